@@ -1,0 +1,8 @@
+//! trepan-core: the drilling method, independent of any platform.
+//!
+//! The scenario format ([`scenario`]), the trajectory planner ([`planner`]) and its closed
+//! splines ([`spline`]). See `../shared/DESIGN.md` §3 for the method made precise.
+
+pub mod planner;
+pub mod spline;
+pub mod scenario;

@@ -1,0 +1,670 @@
+//! The drilling trajectory planner (paper §III-A, `../shared/DESIGN.md` §3).
+//!
+//! All quantities are SI and expressed in the drilling frame F_R1: origin at the circle centre,
+//! z up. The planner keeps n points on a circle of radius R, lowers each at
+//! v_z,i = (1 − c_i)·v0 (eq. 1) by explicit integration z_i(t+T) = z_i(t) − v_z,i·T (eq. 2), joins
+//! them with a closed spline in the angle and moves the drill target around it at a tangential
+//! speed, lap after lap, until the stop rule holds.
+
+use std::f64::consts::TAU;
+
+use nalgebra::Vector3;
+
+use crate::spline::{ClosedSpline, SplineError, SplineKind};
+
+/// Why the planner refused its input.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlannerError {
+    /// A circle needs at least three points.
+    #[error("the circle needs at least 3 points, got {n}")]
+    TooFewPoints {
+        /// The number asked for.
+        n: usize,
+    },
+    /// A parameter that must be a finite positive number is not.
+    #[error("{name} must be finite and > 0, got {value}")]
+    NotPositive {
+        /// Which parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A fraction that must lie in (0, 1] does not.
+    #[error("{name} must lie in (0, 1], got {value}")]
+    NotAFraction {
+        /// Which parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A parameter that must be finite is not.
+    #[error("{name} must be finite, got {value}")]
+    NotFinite {
+        /// Which parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// An estimate has the wrong number of points.
+    #[error("a completion estimate must have {expected} values (one per point), got {got}")]
+    CompletionLength {
+        /// Points on the circle.
+        expected: usize,
+        /// Values in the estimate.
+        got: usize,
+    },
+    /// A completion value is NaN or outside [0, 1]. Never clamped: it means the estimator is
+    /// broken, and a silently clamped value would drive the drill on a guess.
+    #[error("completion of point {index} is {value}, outside [0, 1]")]
+    CompletionOutOfRange {
+        /// Index of the point.
+        index: usize,
+        /// The value given.
+        value: f64,
+    },
+    /// The spline could not be built.
+    #[error(transparent)]
+    Spline(#[from] SplineError),
+}
+
+fn positive(name: &'static str, value: f64) -> Result<f64, PlannerError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(PlannerError::NotPositive { name, value })
+    }
+}
+
+fn fraction(name: &'static str, value: f64) -> Result<f64, PlannerError> {
+    if value > 0.0 && value <= 1.0 {
+        Ok(value)
+    } else {
+        Err(PlannerError::NotAFraction { name, value })
+    }
+}
+
+/// The n points of the circular path in the x–y plane of the drilling frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Circle {
+    n: usize,
+    radius_m: f64,
+}
+
+impl Circle {
+    /// A circle of `n ≥ 3` points and radius `radius_m > 0`.
+    pub fn new(n: usize, radius_m: f64) -> Result<Self, PlannerError> {
+        if n < 3 {
+            return Err(PlannerError::TooFewPoints { n });
+        }
+        Ok(Self {
+            n,
+            radius_m: positive("radius", radius_m)?,
+        })
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Always false: a circle has at least three points.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Radius in metres.
+    pub fn radius_m(&self) -> f64 {
+        self.radius_m
+    }
+
+    /// Angle of point i, θ_i = 2πi/n.
+    pub fn angle(&self, i: usize) -> f64 {
+        TAU * i as f64 / self.n as f64
+    }
+
+    /// The x–y position on the circle at an angle.
+    pub fn xy(&self, angle_rad: f64) -> [f64; 2] {
+        let (sin, cos) = angle_rad.sin_cos();
+        [self.radius_m * cos, self.radius_m * sin]
+    }
+}
+
+/// The monotone completion c_i of each point: the running maximum of what the estimator said
+/// (drilled material does not come back).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Completion {
+    levels: Vec<f64>,
+}
+
+impl Completion {
+    /// All points at zero completion.
+    pub fn new(n: usize) -> Self {
+        Self {
+            levels: vec![0.0; n],
+        }
+    }
+
+    /// The current levels, each in [0, 1].
+    pub fn levels(&self) -> &[f64] {
+        &self.levels
+    }
+
+    /// Takes a new estimate: each level becomes the maximum of itself and the estimate. The
+    /// estimate must have one value per point, each in [0, 1] and not NaN; otherwise nothing is
+    /// changed and the error names the first bad value.
+    pub fn observe(&mut self, estimate: &[f64]) -> Result<(), PlannerError> {
+        if estimate.len() != self.levels.len() {
+            return Err(PlannerError::CompletionLength {
+                expected: self.levels.len(),
+                got: estimate.len(),
+            });
+        }
+        if let Some((index, &value)) = estimate
+            .iter()
+            .enumerate()
+            .find(|(_, c)| !(0.0..=1.0).contains(*c))
+        {
+            return Err(PlannerError::CompletionOutOfRange { index, value });
+        }
+        for (level, &c) in self.levels.iter_mut().zip(estimate) {
+            *level = level.max(c);
+        }
+        Ok(())
+    }
+}
+
+/// The stop rule: drilling ends when at least `point_fraction` of the points have a completion
+/// of at least `completion` (both inclusive; paper: 80 % of the points at ≥ 85 %).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StopRule {
+    point_fraction: f64,
+    completion: f64,
+}
+
+impl StopRule {
+    /// Both thresholds must lie in (0, 1].
+    pub fn new(point_fraction: f64, completion: f64) -> Result<Self, PlannerError> {
+        Ok(Self {
+            point_fraction: fraction("stop point fraction", point_fraction)?,
+            completion: fraction("stop completion", completion)?,
+        })
+    }
+
+    /// The fraction of points that must be complete.
+    pub fn point_fraction(&self) -> f64 {
+        self.point_fraction
+    }
+
+    /// The completion a point needs to count as complete.
+    pub fn completion(&self) -> f64 {
+        self.completion
+    }
+
+    /// Whether the rule holds for these levels.
+    pub fn is_met(&self, levels: &[f64]) -> bool {
+        if levels.is_empty() {
+            return false;
+        }
+        let done = levels.iter().filter(|&&c| c >= self.completion).count();
+        // A fraction written in decimal (0.8) is not exact in binary; this slack makes exactly
+        // 24 of 30 points count as 80 % while 23 of 30 (76.7 %) stays far below it.
+        const SLACK: f64 = 1e-12;
+        done as f64 / levels.len() as f64 >= self.point_fraction - SLACK
+    }
+}
+
+/// Neumaier-compensated running sum: a point's descent is the sum of tens of thousands of
+/// tiny steps (30 Hz for half an hour), and compensation keeps it exact to a few ulps.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct CompensatedSum {
+    sum: f64,
+    compensation: f64,
+}
+
+impl CompensatedSum {
+    fn add(&mut self, x: f64) {
+        let t = self.sum + x;
+        if self.sum.abs() >= x.abs() {
+            self.compensation += (self.sum - t) + x;
+        } else {
+            self.compensation += (x - t) + self.sum;
+        }
+        self.sum = t;
+    }
+
+    fn value(&self) -> f64 {
+        self.sum + self.compensation
+    }
+}
+
+/// The depth law of eqs. 1–2 for all points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DepthLaw {
+    v0_m_per_s: f64,
+    start_z_m: f64,
+    descent: Vec<CompensatedSum>,
+    z: Vec<f64>,
+}
+
+impl DepthLaw {
+    /// n points, all starting at `start_z_m`, lowering at most at `v0_m_per_s`.
+    pub fn new(n: usize, start_z_m: f64, v0_m_per_s: f64) -> Result<Self, PlannerError> {
+        if !start_z_m.is_finite() {
+            return Err(PlannerError::NotFinite {
+                name: "start z",
+                value: start_z_m,
+            });
+        }
+        Ok(Self {
+            v0_m_per_s: positive("v0", v0_m_per_s)?,
+            start_z_m,
+            descent: vec![CompensatedSum::default(); n],
+            z: vec![start_z_m; n],
+        })
+    }
+
+    /// One period: z_i ← z_i − (1 − c_i)·v0·T. `completion` must have one level per point in
+    /// [0, 1] (a [`Completion`] guarantees that).
+    pub fn step(&mut self, completion: &[f64], period_s: f64) {
+        debug_assert_eq!(completion.len(), self.z.len());
+        for ((descent, z), &c) in self.descent.iter_mut().zip(&mut self.z).zip(completion) {
+            descent.add((1.0 - c) * self.v0_m_per_s * period_s);
+            *z = self.start_z_m - descent.value();
+        }
+    }
+
+    /// Current z_i of every point.
+    pub fn depths(&self) -> &[f64] {
+        &self.z
+    }
+
+    /// The common starting z of all points.
+    pub fn start_z_m(&self) -> f64 {
+        self.start_z_m
+    }
+}
+
+/// Where the drill should be: a point of the closed path and the unit tangent of travel there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ToolTarget {
+    /// Position in the drilling frame, metres.
+    pub position_m: Vector3<f64>,
+    /// Unit tangent of the path in the direction of travel.
+    pub tangent: Vector3<f64>,
+    /// Angle around the circle, in [0, 2π).
+    pub angle_rad: f64,
+    /// Completed laps before this point.
+    pub lap: u64,
+}
+
+/// Motion around the circle at a constant tangential speed (measured in the x–y plane),
+/// counter-clockwise seen from above, lap after lap.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Traversal {
+    angular_speed_rad_per_s: f64,
+    angle_rad: f64,
+    lap: u64,
+}
+
+impl Traversal {
+    /// Starts at angle 0 on a circle of `radius_m` at `speed_m_per_s`.
+    pub fn new(radius_m: f64, speed_m_per_s: f64) -> Result<Self, PlannerError> {
+        Ok(Self {
+            angular_speed_rad_per_s: positive("tangential speed", speed_m_per_s)?
+                / positive("radius", radius_m)?,
+            angle_rad: 0.0,
+            lap: 0,
+        })
+    }
+
+    /// Moves on by `dt_s` seconds.
+    pub fn advance(&mut self, dt_s: f64) {
+        let angle = self.angle_rad + self.angular_speed_rad_per_s * dt_s;
+        let laps = (angle / TAU).floor();
+        self.lap += laps as u64;
+        self.angle_rad = angle - laps * TAU;
+    }
+
+    /// Current angle in [0, 2π).
+    pub fn angle_rad(&self) -> f64 {
+        self.angle_rad
+    }
+
+    /// Completed laps.
+    pub fn lap(&self) -> u64 {
+        self.lap
+    }
+
+    /// The target on `spline` (z) over `circle` (x, y) at the current angle.
+    pub fn target(&self, circle: &Circle, spline: &ClosedSpline) -> ToolTarget {
+        let angle = self.angle_rad;
+        let [x, y] = circle.xy(angle);
+        let (z, dz_dangle) = spline.eval_with_slope(angle);
+        let r = circle.radius_m();
+        let (sin, cos) = angle.sin_cos();
+        ToolTarget {
+            position_m: Vector3::new(x, y, z),
+            tangent: Vector3::new(-r * sin, r * cos, dz_dangle).normalize(),
+            angle_rad: angle,
+            lap: self.lap,
+        }
+    }
+}
+
+/// The planner's parameters, SI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerParams {
+    /// Points on the circle, n ≥ 3.
+    pub n_points: usize,
+    /// Circle radius R.
+    pub radius_m: f64,
+    /// Initial lowering speed v0 (eq. 1).
+    pub v0_m_per_s: f64,
+    /// Control period T = 1/f.
+    pub period_s: f64,
+    /// Speed of the drill along the circle (x–y plane).
+    pub tangential_speed_m_per_s: f64,
+    /// When to stop.
+    pub stop: StopRule,
+    /// The spline joining the points.
+    pub interpolation: SplineKind,
+}
+
+/// The whole planner: completion in, tool target out, once per control period.
+#[derive(Debug, Clone)]
+pub struct Planner {
+    params: PlannerParams,
+    circle: Circle,
+    completion: Completion,
+    depth: DepthLaw,
+    spline: ClosedSpline,
+    traversal: Traversal,
+    ticks: u64,
+}
+
+impl Planner {
+    /// All points start at `start_z_m` (the paper: p_z,i(0) = p_z(0) for all i).
+    pub fn new(params: PlannerParams, start_z_m: f64) -> Result<Self, PlannerError> {
+        let circle = Circle::new(params.n_points, params.radius_m)?;
+        positive("control period", params.period_s)?;
+        let depth = DepthLaw::new(params.n_points, start_z_m, params.v0_m_per_s)?;
+        let spline = ClosedSpline::new(params.interpolation, depth.depths())?;
+        Ok(Self {
+            params,
+            circle,
+            completion: Completion::new(params.n_points),
+            depth,
+            spline,
+            traversal: Traversal::new(params.radius_m, params.tangential_speed_m_per_s)?,
+            ticks: 0,
+        })
+    }
+
+    /// Takes a per-point completion estimate (see [`Completion::observe`]).
+    pub fn observe(&mut self, estimate: &[f64]) -> Result<(), PlannerError> {
+        self.completion.observe(estimate)
+    }
+
+    /// Advances one control period: lowers the points, rebuilds the spline, moves along it, and
+    /// returns the new target.
+    pub fn tick(&mut self) -> ToolTarget {
+        let period = self.params.period_s;
+        self.depth.step(self.completion.levels(), period);
+        self.spline
+            .rebuild(self.depth.depths())
+            .expect("depths stay finite: finite start, bounded steps");
+        self.traversal.advance(period);
+        self.ticks += 1;
+        self.target()
+    }
+
+    /// The current target, without advancing.
+    pub fn target(&self) -> ToolTarget {
+        self.traversal.target(&self.circle, &self.spline)
+    }
+
+    /// Whether the stop rule holds.
+    pub fn is_done(&self) -> bool {
+        self.params.stop.is_met(self.completion.levels())
+    }
+
+    /// Ticks so far.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// Planner time, ticks × T.
+    pub fn time_s(&self) -> f64 {
+        self.ticks as f64 * self.params.period_s
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &PlannerParams {
+        &self.params
+    }
+
+    /// The circle.
+    pub fn circle(&self) -> &Circle {
+        &self.circle
+    }
+
+    /// The monotone completion c_i.
+    pub fn completion(&self) -> &[f64] {
+        self.completion.levels()
+    }
+
+    /// The current z_i.
+    pub fn depths(&self) -> &[f64] {
+        self.depth.depths()
+    }
+
+    /// The current spline.
+    pub fn spline(&self) -> &ClosedSpline {
+        &self.spline
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const V0: f64 = 6e-6;
+    const T: f64 = 1.0 / 30.0;
+
+    fn params(n: usize) -> PlannerParams {
+        PlannerParams {
+            n_points: n,
+            radius_m: 8e-3,
+            v0_m_per_s: V0,
+            period_s: T,
+            tangential_speed_m_per_s: 2e-3,
+            stop: StopRule::new(0.8, 0.85).unwrap(),
+            interpolation: SplineKind::Constrained,
+        }
+    }
+
+    #[test]
+    fn uncut_points_sink_at_v0() {
+        for k in [1u64, 10, 1000, 54_000] {
+            let mut law = DepthLaw::new(30, 0.0, V0).unwrap();
+            let zero = vec![0.0; 30];
+            for _ in 0..k {
+                law.step(&zero, T);
+            }
+            let expected = k as f64 * V0 * T;
+            for &z in law.depths() {
+                let depth = -z;
+                assert!(
+                    ((depth - expected) / expected).abs() <= 1e-12,
+                    "k={k}: {depth} vs {expected}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn finished_points_do_not_move() {
+        let mut law = DepthLaw::new(12, 1.5e-3, V0).unwrap();
+        for _ in 0..10_000 {
+            law.step(&[1.0; 12], T);
+        }
+        assert!(law.depths().iter().all(|&z| z == 1.5e-3));
+    }
+
+    #[test]
+    fn partly_cut_points_sink_proportionally() {
+        let mut law = DepthLaw::new(3, 0.0, V0).unwrap();
+        for _ in 0..300 {
+            law.step(&[0.0, 0.5, 0.75], T);
+        }
+        let z = law.depths();
+        let full = 300.0 * V0 * T;
+        assert!((z[0] + full).abs() < 1e-18);
+        assert!((z[1] + 0.5 * full).abs() < 1e-18);
+        assert!((z[2] + 0.25 * full).abs() < 1e-18);
+    }
+
+    #[test]
+    fn completion_is_a_running_maximum() {
+        let mut c = Completion::new(3);
+        c.observe(&[0.2, 0.5, 0.0]).unwrap();
+        c.observe(&[0.1, 0.7, 0.0]).unwrap();
+        assert_eq!(c.levels(), &[0.2, 0.7, 0.0]);
+        c.observe(&[1.0, 0.0, 0.3]).unwrap();
+        assert_eq!(c.levels(), &[1.0, 0.7, 0.3]);
+    }
+
+    #[test]
+    fn bad_completion_is_an_error_and_changes_nothing() {
+        let mut c = Completion::new(3);
+        c.observe(&[0.2, 0.2, 0.2]).unwrap();
+        for (bad, index) in [
+            ([0.5, f64::NAN, 0.5], 1),
+            ([0.5, 0.5, 1.5], 2),
+            ([-0.01, 0.5, 0.5], 0),
+            ([0.5, f64::INFINITY, 0.5], 1),
+        ] {
+            let err = c.observe(&bad).unwrap_err();
+            assert!(
+                matches!(err, PlannerError::CompletionOutOfRange { index: i, .. } if i == index),
+                "{err}"
+            );
+            assert_eq!(c.levels(), &[0.2, 0.2, 0.2]);
+        }
+        assert_eq!(
+            c.observe(&[0.5; 4]),
+            Err(PlannerError::CompletionLength {
+                expected: 3,
+                got: 4
+            })
+        );
+    }
+
+    #[test]
+    fn stop_rule_is_inclusive_at_eighty_percent() {
+        let rule = StopRule::new(0.8, 0.85).unwrap();
+        let levels = |done: usize| -> Vec<f64> {
+            (0..30).map(|i| if i < done { 0.85 } else { 0.849_999 }).collect()
+        };
+        assert!(rule.is_met(&levels(24)), "24/30 = 80 % exactly must stop");
+        assert!(rule.is_met(&levels(30)));
+        assert!(!rule.is_met(&levels(23)), "23/30 must not stop");
+        // Other n where the fraction is exact in decimal but not in binary.
+        let rule = StopRule::new(0.7, 0.9).unwrap();
+        let ten = |done: usize| -> Vec<f64> { (0..10).map(|i| (i < done) as u8 as f64).collect() };
+        assert!(rule.is_met(&ten(7)));
+        assert!(!rule.is_met(&ten(6)));
+        assert!(!rule.is_met(&[]));
+    }
+
+    #[test]
+    fn stop_rule_rejects_bad_fractions() {
+        assert!(StopRule::new(0.0, 0.5).is_err());
+        assert!(StopRule::new(1.5, 0.5).is_err());
+        assert!(StopRule::new(0.5, f64::NAN).is_err());
+        assert!(StopRule::new(1.0, 1.0).is_ok());
+    }
+
+    #[test]
+    fn traversal_moves_at_the_tangential_speed_lap_after_lap() {
+        let r = 8e-3;
+        let speed = 2e-3;
+        let lap_time = TAU * r / speed;
+        let mut t = Traversal::new(r, speed).unwrap();
+        t.advance(lap_time / 4.0);
+        assert!((t.angle_rad() - TAU / 4.0).abs() < 1e-12);
+        assert_eq!(t.lap(), 0);
+        t.advance(lap_time);
+        assert_eq!(t.lap(), 1);
+        assert!((t.angle_rad() - TAU / 4.0).abs() < 1e-12);
+        // Many small steps agree with one big one.
+        let mut small = Traversal::new(r, speed).unwrap();
+        let ticks = (30.0 * 3.5 * lap_time).round() as u64;
+        for _ in 0..ticks {
+            small.advance(T);
+        }
+        let total = ticks as f64 * T * speed / r;
+        assert_eq!(small.lap(), (total / TAU).floor() as u64);
+        assert_eq!(small.lap(), 3);
+        assert!((small.angle_rad() - total.rem_euclid(TAU)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn target_is_on_the_circle_with_a_unit_tangent() {
+        let circle = Circle::new(30, 8e-3).unwrap();
+        let depths: Vec<f64> = (0..30).map(|i| -1e-5 * (i % 4) as f64).collect();
+        let spline = ClosedSpline::constrained(&depths).unwrap();
+        let mut t = Traversal::new(8e-3, 2e-3).unwrap();
+        for _ in 0..500 {
+            t.advance(T);
+            let target = t.target(&circle, &spline);
+            let p = target.position_m;
+            assert!((p.x.hypot(p.y) - 8e-3).abs() < 1e-15);
+            assert!((target.tangent.norm() - 1.0).abs() < 1e-12);
+            // Tangent is horizontal-ish and perpendicular to the radius.
+            assert!(target.tangent.x * p.x + target.tangent.y * p.y < 1e-15);
+            assert_eq!(p.z, spline.eval(target.angle_rad));
+        }
+    }
+
+    #[test]
+    fn planner_sinks_uncut_points_and_stops_on_the_rule() {
+        let mut planner = Planner::new(params(30), 1e-3).unwrap();
+        for _ in 0..30 {
+            planner.tick();
+        }
+        let expected = 1e-3 - 30.0 * V0 * T;
+        assert!(planner.depths().iter().all(|z| (z - expected).abs() < 1e-15));
+        assert!((planner.time_s() - 1.0).abs() < 1e-12);
+        assert!(!planner.is_done());
+        let mut estimate = vec![0.9; 30];
+        estimate[..7].fill(0.0);
+        planner.observe(&estimate).unwrap();
+        assert!(!planner.is_done(), "23 of 30 complete");
+        estimate[6] = 0.85;
+        planner.observe(&estimate).unwrap();
+        assert!(planner.is_done(), "24 of 30 complete");
+        // Completed points hold still, the rest keep sinking.
+        let before = planner.depths().to_vec();
+        planner.tick();
+        assert!((planner.depths()[10] - (before[10] - 0.1 * V0 * T)).abs() < 1e-18);
+        assert!((planner.depths()[0] - (before[0] - V0 * T)).abs() < 1e-18);
+    }
+
+    #[test]
+    fn planner_rejects_bad_parameters() {
+        let mut p = params(2);
+        assert!(matches!(
+            Planner::new(p, 0.0),
+            Err(PlannerError::TooFewPoints { n: 2 })
+        ));
+        p = params(30);
+        p.radius_m = -1.0;
+        assert!(Planner::new(p, 0.0).is_err());
+        p = params(30);
+        p.period_s = 0.0;
+        assert!(Planner::new(p, 0.0).is_err());
+        assert!(Planner::new(params(30), f64::NAN).is_err());
+    }
+}

@@ -1,0 +1,901 @@
+//! The scenario file: typed TOML, validated after parsing.
+//!
+//! A scenario says which platform runs (`[backend]`), how the planner drills (`[planner]`),
+//! which eggs are drawn (`[egg]`), how completion is estimated (`[perception]`) and how many
+//! trials run from which seed (`[trials]`). Fields carry their unit in their name
+//! (`radius_mm`); [`PlannerConfig::params`] and friends convert to SI for the code.
+//!
+//! Loading never half-succeeds: [`Scenario::load`] returns a [`Scenario`] whose every field has
+//! been checked, or a [`ScenarioError`] that names the file, the field path (`planner.radius_mm`)
+//! and, where the TOML gives it, the line and column. Path fields are resolved relative to the
+//! directory of the scenario file.
+//!
+//! The commented default scenario is `scenarios/paper-egg.toml`, the paper's experiment; it is
+//! embedded here as [`DEFAULT_SCENARIO_TOML`].
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::planner::{PlannerError, PlannerParams, StopRule};
+use crate::spline::SplineKind;
+
+/// The commented default scenario (the paper's 20-egg experiment), as TOML text.
+pub const DEFAULT_SCENARIO_TOML: &str = include_str!("../../scenarios/paper-egg.toml");
+
+/// A complete, validated scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Free text: what this scenario is for.
+    #[serde(default)]
+    pub description: String,
+    /// Which platform runs the trials.
+    pub backend: BackendConfig,
+    /// The trajectory planner.
+    pub planner: PlannerConfig,
+    /// The distributions eggs are drawn from (used by the simulator).
+    pub egg: EggConfig,
+    /// How completion is estimated.
+    pub perception: PerceptionConfig,
+    /// How many trials, from which seed.
+    pub trials: TrialsConfig,
+}
+
+/// `[backend]`: which platform runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BackendConfig {
+    /// `"sim"` or `"real"`.
+    pub kind: BackendKind,
+}
+
+/// The platform behind the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BackendKind {
+    /// The simulated arm, egg and camera.
+    Sim,
+    /// The real COBOTTA over b-CAP and a real camera.
+    Real,
+}
+
+/// `[planner]`: the paper's trajectory planner (§III-A).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Points on the circle, n ≥ 3.
+    pub n_points: usize,
+    /// Radius R of the circular path.
+    pub radius_mm: f64,
+    /// Initial lowering speed v0 of eq. 1.
+    pub v0_um_per_s: f64,
+    /// Control frequency f (the period is T = 1/f).
+    pub control_hz: f64,
+    /// Speed of the drill along the circle, in the x–y plane.
+    pub tangential_speed_mm_per_s: f64,
+    /// Stop when at least this fraction of the points ...
+    pub stop_point_fraction: f64,
+    /// ... has at least this completion.
+    pub stop_completion: f64,
+    /// Initial z of every point above the drilling frame's origin.
+    #[serde(default)]
+    pub start_height_mm: f64,
+    /// `"constrained"` (the paper's) or `"periodic_cubic"` (overshoots; for comparison).
+    #[serde(default = "default_interpolation")]
+    pub interpolation: SplineKind,
+}
+
+fn default_interpolation() -> SplineKind {
+    SplineKind::Constrained
+}
+
+impl PlannerConfig {
+    /// The planner's parameters in SI.
+    pub fn params(&self) -> Result<PlannerParams, PlannerError> {
+        Ok(PlannerParams {
+            n_points: self.n_points,
+            radius_m: self.radius_mm * 1e-3,
+            v0_m_per_s: self.v0_um_per_s * 1e-6,
+            period_s: 1.0 / self.control_hz,
+            tangential_speed_m_per_s: self.tangential_speed_mm_per_s * 1e-3,
+            stop: StopRule::new(self.stop_point_fraction, self.stop_completion)?,
+            interpolation: self.interpolation,
+        })
+    }
+
+    /// The initial z of all points, metres.
+    pub fn start_z_m(&self) -> f64 {
+        self.start_height_mm * 1e-3
+    }
+}
+
+/// A distribution a per-trial parameter is drawn from, written as an inline table:
+/// `{ dist = "fixed", value = 1.0 }`, `{ dist = "uniform", min = 0.0, max = 1.0 }` or
+/// `{ dist = "normal", mean = 0.0, std = 1.0, min = -3.0, max = 3.0 }` (a normal truncated to
+/// `[min, max]`; either bound may be left out).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "dist", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Dist {
+    /// Always the same value.
+    Fixed {
+        /// The value.
+        value: f64,
+    },
+    /// Uniform on `[min, max]`.
+    Uniform {
+        /// Lower bound.
+        min: f64,
+        /// Upper bound.
+        max: f64,
+    },
+    /// Normal, optionally truncated to `[min, max]`.
+    Normal {
+        /// Mean.
+        mean: f64,
+        /// Standard deviation, ≥ 0.
+        std: f64,
+        /// Lower truncation bound.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        min: Option<f64>,
+        /// Upper truncation bound.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        max: Option<f64>,
+    },
+}
+
+impl Dist {
+    /// The smallest and largest value the distribution can produce.
+    pub fn support(&self) -> (f64, f64) {
+        match *self {
+            Dist::Fixed { value } => (value, value),
+            Dist::Uniform { min, max } => (min, max),
+            Dist::Normal { min, max, .. } => (
+                min.unwrap_or(f64::NEG_INFINITY),
+                max.unwrap_or(f64::INFINITY),
+            ),
+        }
+    }
+
+    /// The centre of the distribution (for a truncated normal, its untruncated mean).
+    pub fn centre(&self) -> f64 {
+        match *self {
+            Dist::Fixed { value } => value,
+            Dist::Uniform { min, max } => 0.5 * (min + max),
+            Dist::Normal { mean, .. } => mean,
+        }
+    }
+}
+
+/// `[egg]`: the distributions each trial's egg is drawn from. Lengths in millimetres, angles in
+/// degrees. The egg stands upright in the clamp and is drilled around its top.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EggConfig {
+    /// Length L of the egg (long axis).
+    pub length_mm: Dist,
+    /// Breadth B of the egg (largest diameter); never more than the length.
+    pub breadth_mm: Dist,
+    /// Shape asymmetry in [0, 0.5): 0 is an ellipsoid; larger moves the widest section toward
+    /// the blunt end.
+    pub asymmetry: Dist,
+    /// Offset of the egg's axis from the circle centre along x.
+    pub offset_x_mm: Dist,
+    /// Offset along y.
+    pub offset_y_mm: Dist,
+    /// Tilt about the x axis.
+    pub tilt_x_deg: Dist,
+    /// Tilt about the y axis.
+    pub tilt_y_deg: Dist,
+    /// Mean shell thickness of an egg.
+    pub shell_thickness_mm: Dist,
+    /// Standard deviation of the smooth thickness field around that mean, within one egg.
+    pub shell_thickness_variation_mm: f64,
+    /// Correlation length of the thickness field along the shell surface.
+    pub shell_correlation_length_mm: f64,
+    /// Thickness of the membrane under the shell.
+    pub membrane_thickness_mm: Dist,
+}
+
+/// `[perception]`: how the completion c_i is estimated.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerceptionConfig {
+    /// `"network"` (the paper's) or `"oracle"` (ground truth, simulator only).
+    pub kind: PerceptionKind,
+    /// Estimates per second; at most the control frequency.
+    pub perception_hz: f64,
+    /// Directory of the trained network (config + weights); required for `kind = "network"`.
+    /// Relative to the scenario file. Opened when a trial starts.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<PathBuf>,
+}
+
+/// The completion estimator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PerceptionKind {
+    /// The completion network reading the camera image.
+    Network,
+    /// The simulator's ground truth.
+    Oracle,
+}
+
+/// `[trials]`: how many, and from which seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrialsConfig {
+    /// Number of trials, ≥ 1.
+    pub count: u64,
+    /// The scenario seed; each trial's seed is derived from it.
+    pub seed: u64,
+}
+
+/// A 1-based line and column in a scenario file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Location {
+    /// Line, from 1.
+    pub line: usize,
+    /// Column (in characters), from 1.
+    pub column: usize,
+}
+
+/// One thing wrong with one field.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FieldProblem {
+    /// Dotted path of the field, `planner.radius_mm`; empty for the document itself.
+    pub field: String,
+    /// What is wrong.
+    pub message: String,
+    /// Where in the file, when known.
+    pub location: Option<Location>,
+}
+
+/// Why a scenario could not be loaded.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("{}: cannot read scenario: {source}", path.display())]
+    Read {
+        /// The scenario file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML.
+    #[error("{}{}: not valid TOML: {message}", path.display(), at(location))]
+    Syntax {
+        /// The scenario file.
+        path: PathBuf,
+        /// Where the parser stopped.
+        location: Option<Location>,
+        /// The parser's message.
+        message: String,
+    },
+    /// Fields are unknown, missing, of the wrong type, or out of range.
+    #[error("{}", Problems { path, problems })]
+    Invalid {
+        /// The scenario file.
+        path: PathBuf,
+        /// Every problem found, in file order where known.
+        problems: Vec<FieldProblem>,
+    },
+}
+
+impl ScenarioError {
+    /// The problems with fields, if that is what went wrong.
+    pub fn problems(&self) -> &[FieldProblem] {
+        match self {
+            ScenarioError::Invalid { problems, .. } => problems,
+            _ => &[],
+        }
+    }
+}
+
+fn at(location: &Option<Location>) -> String {
+    location
+        .map(|l| format!(":{}:{}", l.line, l.column))
+        .unwrap_or_default()
+}
+
+struct Problems<'a> {
+    path: &'a Path,
+    problems: &'a [FieldProblem],
+}
+
+impl fmt::Display for Problems<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (k, p) in self.problems.iter().enumerate() {
+            if k > 0 {
+                writeln!(f)?;
+            }
+            let field = if p.field.is_empty() {
+                "(document)"
+            } else {
+                &p.field
+            };
+            write!(
+                f,
+                "{}{}: {field}: {}",
+                self.path.display(),
+                at(&p.location),
+                p.message
+            )?;
+        }
+        Ok(())
+    }
+}
+
+impl Scenario {
+    /// Reads, parses and validates a scenario file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        Self::from_toml_str(&text, path, base)
+    }
+
+    /// The default scenario: the paper's experiment, with paths relative to `base_dir`.
+    pub fn default_with_base(base_dir: &Path) -> Self {
+        Self::from_toml_str(
+            DEFAULT_SCENARIO_TOML,
+            Path::new("scenarios/paper-egg.toml"),
+            base_dir,
+        )
+        .expect("the embedded default scenario is valid (tested)")
+    }
+
+    /// Parses and validates scenario text. `origin` names the text in errors; relative path
+    /// fields are resolved against `base_dir`.
+    pub fn from_toml_str(text: &str, origin: &Path, base_dir: &Path) -> Result<Self, ScenarioError> {
+        let document = toml::de::DeTable::parse(text).map_err(|e| ScenarioError::Syntax {
+            path: origin.to_owned(),
+            location: e.span().map(|s| location_of(text, s.start)),
+            message: e.message().trim().to_owned(),
+        })?;
+        let spans = SpanIndex {
+            text,
+            root: document.get_ref(),
+        };
+        let invalid = |problems| ScenarioError::Invalid {
+            path: origin.to_owned(),
+            problems,
+        };
+
+        let deserializer = toml::de::Deserializer::from(document.clone());
+        let mut scenario: Scenario =
+            serde_path_to_error::deserialize(deserializer).map_err(|e| {
+                let mut field = e.path().to_string();
+                if field == "." {
+                    field.clear();
+                }
+                let inner = e.into_inner();
+                let message = inner.message().trim().to_owned();
+                // serde names a missing field only in its message; put it in the path.
+                if let Some(name) = backticked(&message, "missing field `") {
+                    field = join(&field, name);
+                }
+                let location = inner
+                    .span()
+                    .map(|s| location_of(text, s.start))
+                    .or_else(|| spans.locate(&field));
+                invalid(vec![FieldProblem {
+                    field,
+                    message,
+                    location,
+                }])
+            })?;
+
+        let mut problems = scenario.validate();
+        for p in &mut problems {
+            p.location = spans.locate(&p.field);
+        }
+        problems.sort_by_key(|p| p.location.map(|l| (l.line, l.column)));
+        if !problems.is_empty() {
+            return Err(invalid(problems));
+        }
+        if let Some(model) = &mut scenario.perception.model {
+            if model.is_relative() {
+                *model = base_dir.join(&*model);
+            }
+        }
+        Ok(scenario)
+    }
+
+    /// Every value and relation check; returns the problems found (empty when valid).
+    fn validate(&self) -> Vec<FieldProblem> {
+        let mut v = Validator::default();
+        let p = &self.planner;
+        if p.n_points < 3 {
+            v.fail("planner.n_points", format!("must be ≥ 3, got {}", p.n_points));
+        } else if p.n_points > 100_000 {
+            v.fail(
+                "planner.n_points",
+                format!("must be ≤ 100000, got {}", p.n_points),
+            );
+        }
+        v.positive("planner.radius_mm", p.radius_mm);
+        v.positive("planner.v0_um_per_s", p.v0_um_per_s);
+        v.positive("planner.control_hz", p.control_hz);
+        v.positive("planner.tangential_speed_mm_per_s", p.tangential_speed_mm_per_s);
+        v.fraction("planner.stop_point_fraction", p.stop_point_fraction);
+        v.fraction("planner.stop_completion", p.stop_completion);
+        v.at_least("planner.start_height_mm", p.start_height_mm, 0.0);
+
+        let e = &self.egg;
+        let length = v.dist("egg.length_mm", &e.length_mm, Range::positive());
+        let breadth = v.dist("egg.breadth_mm", &e.breadth_mm, Range::positive());
+        v.dist("egg.asymmetry", &e.asymmetry, Range::half_open(0.0, 0.5));
+        v.dist("egg.offset_x_mm", &e.offset_x_mm, Range::finite());
+        v.dist("egg.offset_y_mm", &e.offset_y_mm, Range::finite());
+        v.dist("egg.tilt_x_deg", &e.tilt_x_deg, Range::closed(-45.0, 45.0));
+        v.dist("egg.tilt_y_deg", &e.tilt_y_deg, Range::closed(-45.0, 45.0));
+        let shell = v.dist(
+            "egg.shell_thickness_mm",
+            &e.shell_thickness_mm,
+            Range::positive(),
+        );
+        v.at_least(
+            "egg.shell_thickness_variation_mm",
+            e.shell_thickness_variation_mm,
+            0.0,
+        );
+        v.positive(
+            "egg.shell_correlation_length_mm",
+            e.shell_correlation_length_mm,
+        );
+        v.dist(
+            "egg.membrane_thickness_mm",
+            &e.membrane_thickness_mm,
+            Range::positive(),
+        );
+        if let (Some((l_min, _)), Some((_, b_max))) = (length, breadth)
+            && b_max > l_min
+        {
+            v.fail(
+                "egg.breadth_mm",
+                format!("can reach {b_max} mm, more than the smallest length {l_min} mm"),
+            );
+        }
+        if let Some((b_min, _)) = breadth
+            && p.radius_mm.is_finite()
+            && p.radius_mm >= 0.5 * b_min
+        {
+            v.fail(
+                "planner.radius_mm",
+                format!(
+                    "{} mm does not fit on an egg as narrow as egg.breadth_mm allows ({b_min} mm)",
+                    p.radius_mm
+                ),
+            );
+        }
+        if let Some((s_min, _)) = shell
+            && e.shell_thickness_variation_mm.is_finite()
+            && e.shell_thickness_variation_mm >= s_min
+        {
+            v.fail(
+                "egg.shell_thickness_variation_mm",
+                format!(
+                    "{} mm must be smaller than the thinnest mean shell ({s_min} mm)",
+                    e.shell_thickness_variation_mm
+                ),
+            );
+        }
+
+        let q = &self.perception;
+        v.positive("perception.perception_hz", q.perception_hz);
+        if q.perception_hz.is_finite() && p.control_hz.is_finite() && q.perception_hz > p.control_hz
+        {
+            v.fail(
+                "perception.perception_hz",
+                format!(
+                    "{} Hz is faster than planner.control_hz ({} Hz)",
+                    q.perception_hz, p.control_hz
+                ),
+            );
+        }
+        match (q.kind, &q.model) {
+            (PerceptionKind::Network, None) => v.fail(
+                "perception.model",
+                "is required when perception.kind = \"network\"".into(),
+            ),
+            (_, Some(m)) if m.as_os_str().is_empty() => {
+                v.fail("perception.model", "must not be empty".into())
+            }
+            _ => {}
+        }
+
+        if self.trials.count == 0 {
+            v.fail("trials.count", "must be ≥ 1, got 0".into());
+        }
+        v.problems
+    }
+}
+
+/// The allowed range of a quantity, for checking a distribution's support.
+#[derive(Debug, Clone, Copy)]
+struct Range {
+    min: f64,
+    max: f64,
+    min_inclusive: bool,
+    max_inclusive: bool,
+}
+
+impl Range {
+    fn positive() -> Self {
+        Self::half_open(0.0, f64::INFINITY).exclusive_min()
+    }
+    fn finite() -> Self {
+        Self::closed(f64::MIN, f64::MAX)
+    }
+    fn closed(min: f64, max: f64) -> Self {
+        Self {
+            min,
+            max,
+            min_inclusive: true,
+            max_inclusive: true,
+        }
+    }
+    fn half_open(min: f64, max: f64) -> Self {
+        Self {
+            max_inclusive: false,
+            ..Self::closed(min, max)
+        }
+    }
+    fn exclusive_min(self) -> Self {
+        Self {
+            min_inclusive: false,
+            ..self
+        }
+    }
+    fn admits_min(&self, x: f64) -> bool {
+        if self.min_inclusive {
+            x >= self.min
+        } else {
+            x > self.min
+        }
+    }
+    fn admits_max(&self, x: f64) -> bool {
+        if self.max_inclusive {
+            x <= self.max
+        } else {
+            x < self.max
+        }
+    }
+    fn describe(&self) -> String {
+        let lo = if self.min_inclusive { '[' } else { '(' };
+        let hi = if self.max_inclusive { ']' } else { ')' };
+        let fmt = |x: f64| {
+            if x >= f64::MAX {
+                "∞".to_owned()
+            } else if x <= f64::MIN {
+                "-∞".to_owned()
+            } else {
+                x.to_string()
+            }
+        };
+        format!("{lo}{}, {}{hi}", fmt(self.min), fmt(self.max))
+    }
+}
+
+#[derive(Default)]
+struct Validator {
+    problems: Vec<FieldProblem>,
+}
+
+impl Validator {
+    fn fail(&mut self, field: &str, message: String) {
+        self.problems.push(FieldProblem {
+            field: field.to_owned(),
+            message,
+            location: None,
+        });
+    }
+
+    fn finite(&mut self, field: &str, x: f64) -> bool {
+        if !x.is_finite() {
+            self.fail(field, format!("must be a finite number, got {x}"));
+        }
+        x.is_finite()
+    }
+
+    fn positive(&mut self, field: &str, x: f64) {
+        if self.finite(field, x) && x <= 0.0 {
+            self.fail(field, format!("must be > 0, got {x}"));
+        }
+    }
+
+    fn at_least(&mut self, field: &str, x: f64, min: f64) {
+        if self.finite(field, x) && x < min {
+            self.fail(field, format!("must be ≥ {min}, got {x}"));
+        }
+    }
+
+    fn fraction(&mut self, field: &str, x: f64) {
+        if self.finite(field, x) && !(x > 0.0 && x <= 1.0) {
+            self.fail(field, format!("must lie in (0, 1], got {x}"));
+        }
+    }
+
+    /// Checks a distribution's parameters and that its support lies in `allowed`; returns the
+    /// support when valid.
+    fn dist(&mut self, field: &str, dist: &Dist, allowed: Range) -> Option<(f64, f64)> {
+        let before = self.problems.len();
+        let sub = |name: &str| format!("{field}.{name}");
+        match *dist {
+            Dist::Fixed { value } => {
+                self.finite(&sub("value"), value);
+            }
+            Dist::Uniform { min, max } => {
+                if self.finite(&sub("min"), min) & self.finite(&sub("max"), max) && min > max {
+                    self.fail(&sub("max"), format!("must be ≥ min ({min}), got {max}"));
+                }
+            }
+            Dist::Normal {
+                mean,
+                std,
+                min,
+                max,
+            } => {
+                self.finite(&sub("mean"), mean);
+                if self.finite(&sub("std"), std) && std < 0.0 {
+                    self.fail(&sub("std"), format!("must be ≥ 0, got {std}"));
+                }
+                let lo = min.is_none_or(|x| self.finite(&sub("min"), x));
+                let hi = max.is_none_or(|x| self.finite(&sub("max"), x));
+                if lo && hi {
+                    if let (Some(lo), Some(hi)) = (min, max)
+                        && lo >= hi
+                    {
+                        self.fail(&sub("max"), format!("must be > min ({lo}), got {hi}"));
+                    } else if min.is_some_and(|lo| lo > mean) || max.is_some_and(|hi| hi < mean) {
+                        self.fail(
+                            &sub("mean"),
+                            format!("{mean} lies outside its truncation bounds"),
+                        );
+                    }
+                }
+            }
+        }
+        if self.problems.len() > before {
+            return None;
+        }
+        let (lo, hi) = dist.support();
+        let (lo_name, hi_name) = match dist {
+            Dist::Fixed { .. } => ("value", "value"),
+            _ => ("min", "max"),
+        };
+        if !allowed.admits_min(lo) {
+            let message = if lo == f64::NEG_INFINITY {
+                format!(
+                    "an untruncated normal can go below the allowed range {}: set min",
+                    allowed.describe()
+                )
+            } else {
+                format!("{lo} is outside the allowed range {}", allowed.describe())
+            };
+            self.fail(&sub(lo_name), message);
+        }
+        if !allowed.admits_max(hi) {
+            let message = if hi == f64::INFINITY {
+                format!(
+                    "an untruncated normal can go above the allowed range {}: set max",
+                    allowed.describe()
+                )
+            } else {
+                format!("{hi} is outside the allowed range {}", allowed.describe())
+            };
+            self.fail(&sub(hi_name), message);
+        }
+        (self.problems.len() == before).then_some((lo, hi))
+    }
+}
+
+/// Finds where a dotted field path sits in the parsed document.
+struct SpanIndex<'a> {
+    text: &'a str,
+    root: &'a toml::de::DeTable<'a>,
+}
+
+impl SpanIndex<'_> {
+    /// The location of the deepest part of `field` present in the document.
+    fn locate(&self, field: &str) -> Option<Location> {
+        let mut table = self.root;
+        let mut found = None;
+        for key in field.split('.').filter(|k| !k.is_empty()) {
+            let Some((k, value)) = table.get_key_value(key) else {
+                break;
+            };
+            found = Some(if value.get_ref().is_table() {
+                k.span().start
+            } else {
+                value.span().start
+            });
+            match value.get_ref().as_table() {
+                Some(t) => table = t,
+                None => break,
+            }
+        }
+        found.map(|offset| location_of(self.text, offset))
+    }
+}
+
+fn location_of(text: &str, offset: usize) -> Location {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    Location {
+        line,
+        column: before[line_start..].chars().count() + 1,
+    }
+}
+
+fn backticked<'m>(message: &'m str, prefix: &str) -> Option<&'m str> {
+    let rest = message.strip_prefix(prefix)?;
+    rest.split('`').next()
+}
+
+fn join(path: &str, name: &str) -> String {
+    if path.is_empty() {
+        name.to_owned()
+    } else {
+        format!("{path}.{name}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Scenario, ScenarioError> {
+        Scenario::from_toml_str(text, Path::new("t.toml"), Path::new("/base"))
+    }
+
+    fn edited(from: &str, to: &str) -> String {
+        assert!(DEFAULT_SCENARIO_TOML.contains(from), "{from:?} not in default");
+        DEFAULT_SCENARIO_TOML.replacen(from, to, 1)
+    }
+
+    fn problem(text: &str) -> FieldProblem {
+        match parse(text) {
+            Err(ScenarioError::Invalid { problems, .. }) => problems[0].clone(),
+            other => panic!("expected invalid fields, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn default_scenario_is_the_papers_experiment() {
+        let s = Scenario::default_with_base(Path::new("/base/scenarios"));
+        assert_eq!(s.backend.kind, BackendKind::Sim);
+        assert_eq!(s.planner.v0_um_per_s, 6.0);
+        assert_eq!(s.planner.radius_mm, 8.0);
+        assert_eq!(s.planner.control_hz, 30.0);
+        assert_eq!(s.planner.stop_point_fraction, 0.8);
+        assert_eq!(s.planner.stop_completion, 0.85);
+        assert_eq!(s.trials.count, 20);
+        assert_eq!(s.perception.kind, PerceptionKind::Network);
+        let params = s.planner.params().unwrap();
+        assert!((params.period_s - 1.0 / 30.0).abs() < 1e-15);
+        assert!((params.radius_m - 8e-3).abs() < 1e-15);
+        assert!((params.v0_m_per_s - 6e-6).abs() < 1e-18);
+    }
+
+    #[test]
+    fn relative_paths_resolve_against_the_scenario_directory() {
+        let s = Scenario::default_with_base(Path::new("/base/scenarios"));
+        let model = s.perception.model.unwrap();
+        assert!(model.starts_with("/base/scenarios"), "{model:?}");
+        let abs = edited("model = \"../assets/", "model = \"/abs/");
+        let s = parse(&abs).unwrap();
+        assert!(s.perception.model.unwrap().starts_with("/abs"));
+    }
+
+    #[test]
+    fn unknown_field_names_its_path_and_line() {
+        let p = problem(&edited("radius_mm =", "radius_cm ="));
+        assert!(p.field.starts_with("planner"), "{p:?}");
+        assert!(p.message.contains("radius_cm"), "{p:?}");
+        let line = DEFAULT_SCENARIO_TOML
+            .lines()
+            .position(|l| l.starts_with("radius_mm"))
+            .unwrap()
+            + 1;
+        assert_eq!(p.location.map(|l| l.line), Some(line), "{p:?}");
+    }
+
+    #[test]
+    fn missing_field_is_named() {
+        let text: String = DEFAULT_SCENARIO_TOML
+            .lines()
+            .filter(|l| !l.starts_with("v0_um_per_s"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let p = problem(&text);
+        assert_eq!(p.field, "planner.v0_um_per_s", "{p:?}");
+    }
+
+    #[test]
+    fn wrong_type_is_named() {
+        let p = problem(&edited("n_points = 30", "n_points = \"thirty\""));
+        assert_eq!(p.field, "planner.n_points", "{p:?}");
+        assert!(p.location.is_some());
+    }
+
+    #[test]
+    fn validation_reports_every_problem_with_its_location() {
+        let text = edited("radius_mm = 8.0", "radius_mm = -8.0").replacen(
+            "stop_completion = 0.85",
+            "stop_completion = 1.5",
+            1,
+        );
+        let err = parse(&text).unwrap_err();
+        let fields: Vec<&str> = err.problems().iter().map(|p| p.field.as_str()).collect();
+        assert_eq!(fields, ["planner.radius_mm", "planner.stop_completion"]);
+        assert!(err.problems().iter().all(|p| p.location.is_some()));
+        let shown = err.to_string();
+        assert!(shown.contains("t.toml:"), "{shown}");
+        assert!(shown.contains("must be > 0, got -8"), "{shown}");
+    }
+
+    #[test]
+    fn distributions_are_checked() {
+        let p = problem(&edited(
+            "tilt_x_deg = { dist = \"normal\", mean = 0.0, std = 2.0, min = -10.0, max = 10.0 }",
+            "tilt_x_deg = { dist = \"normal\", mean = 0.0, std = 2.0 }",
+        ));
+        assert_eq!(p.field, "egg.tilt_x_deg.min", "{p:?}");
+        let p = problem(&edited("dist = \"normal\", mean = 0.0, std = 2.0", "dist = \"normal\", mean = 0.0, std = -2.0"));
+        assert!(p.field.ends_with(".std"), "{p:?}");
+        let p = problem(&edited("dist = \"uniform\", min = 0.07, max = 0.1", "dist = \"uniform\", min = 0.1, max = 0.07"));
+        assert_eq!(p.field, "egg.membrane_thickness_mm.max", "{p:?}");
+        let p = problem(&edited("dist = \"uniform\", min = 0.07", "dist = \"triangular\", min = 0.07"));
+        assert!(p.field.starts_with("egg.membrane_thickness_mm"), "{p:?}");
+        assert!(p.message.contains("triangular"), "{p:?}");
+    }
+
+    #[test]
+    fn relations_between_fields_are_checked() {
+        let p = problem(&edited("radius_mm = 8.0", "radius_mm = 30.0"));
+        assert_eq!(p.field, "planner.radius_mm", "{p:?}");
+        let p = problem(&edited("perception_hz = 30.0", "perception_hz = 60.0"));
+        assert_eq!(p.field, "perception.perception_hz", "{p:?}");
+        let text: String = DEFAULT_SCENARIO_TOML
+            .lines()
+            .filter(|l| !l.starts_with("model"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_eq!(problem(&text).field, "perception.model");
+    }
+
+    #[test]
+    fn syntax_errors_have_a_location() {
+        match parse("[planner\nn_points = 3") {
+            Err(ScenarioError::Syntax { location, .. }) => assert_eq!(location.unwrap().line, 1),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn empty_document_is_missing_its_sections() {
+        let p = problem("");
+        assert_eq!(p.field, "backend", "{p:?}");
+    }
+
+    #[test]
+    fn round_trips_through_serialization() {
+        let s = Scenario::default_with_base(Path::new(""));
+        let text = toml::to_string(&s).unwrap();
+        assert_eq!(parse(&text).unwrap().planner, s.planner);
+    }
+
+    #[test]
+    fn locations_count_characters_from_one() {
+        assert_eq!(location_of("a\nbc", 3), Location { line: 2, column: 2 });
+        assert_eq!(location_of("é = 1", 3), Location { line: 1, column: 3 });
+    }
+}
