@@ -1,1 +1,24 @@
-fn main() {}
+//! `trepan`: the command line of the drilling testbed.
+
+mod check;
+mod cli;
+mod files;
+mod spline_figure;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+use cli::{Cli, Command};
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let outcome = match cli.command {
+        Command::Check(args) => check::run(&args),
+        Command::Spline(args) => spline_figure::run(&args).map(|()| ExitCode::SUCCESS),
+    };
+    outcome.unwrap_or_else(|error| {
+        eprintln!("error: {error:#}");
+        ExitCode::FAILURE
+    })
+}

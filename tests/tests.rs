@@ -1,1 +1,28 @@
+//! Whole-system tests of the `trepan` binary.
 
+mod check;
+mod spline;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// Runs the built `trepan` binary with arguments.
+fn trepan(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_trepan"))
+        .args(args)
+        .output()
+        .expect("trepan runs")
+}
+
+/// The repository root.
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).to_owned()
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+fn stdout(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}

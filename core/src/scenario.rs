@@ -61,6 +61,16 @@ pub enum BackendKind {
     Real,
 }
 
+impl BackendKind {
+    /// The name of the kind in the scenario file.
+    pub fn name(self) -> &'static str {
+        match self {
+            BackendKind::Sim => "sim",
+            BackendKind::Real => "real",
+        }
+    }
+}
+
 /// `[planner]`: the paper's trajectory planner (§III-A).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -220,6 +230,16 @@ pub enum PerceptionKind {
     Network,
     /// The simulator's ground truth.
     Oracle,
+}
+
+impl PerceptionKind {
+    /// The name of the kind in the scenario file.
+    pub fn name(self) -> &'static str {
+        match self {
+            PerceptionKind::Network => "network",
+            PerceptionKind::Oracle => "oracle",
+        }
+    }
 }
 
 /// `[trials]`: how many, and from which seed.

@@ -104,6 +104,11 @@ pub struct ClosedSpline {
     knots: Vec<f64>,
     /// dz/du at each knot.
     slopes: Vec<f64>,
+    /// Segment i's coefficients, computed once per rebuild so that evaluation is a few
+    /// multiply-adds.
+    segments: Vec<Segment>,
+    /// Knots per radian, n / 2π.
+    per_radian: f64,
     /// Scratch space of the periodic solve, kept to avoid allocating per rebuild.
     scratch: Vec<f64>,
 }
@@ -115,6 +120,8 @@ impl ClosedSpline {
             kind,
             knots: Vec::with_capacity(depths.len()),
             slopes: Vec::with_capacity(depths.len()),
+            segments: Vec::with_capacity(depths.len()),
+            per_radian: 0.0,
             scratch: Vec::new(),
         };
         spline.rebuild(depths)?;
@@ -150,6 +157,13 @@ impl ClosedSpline {
                 periodic_slopes(&self.knots, &mut self.slopes, &mut self.scratch)
             }
         }
+        let (z, m) = (&self.knots, &self.slopes);
+        self.segments.clear();
+        self.segments.extend((0..n).map(|i| {
+            let j = (i + 1) % n;
+            Segment::hermite(z[i], z[j], m[i], m[j])
+        }));
+        self.per_radian = n as f64 / TAU;
         Ok(())
     }
 
@@ -180,32 +194,38 @@ impl ClosedSpline {
 
     /// Segment `i`, from knot i to knot (i+1) mod n.
     pub fn segment(&self, i: usize) -> Segment {
-        let n = self.len();
-        let j = (i + 1) % n;
-        Segment::hermite(self.knots[i], self.knots[j], self.slopes[i], self.slopes[j])
+        self.segments[i]
     }
 
-    /// The segment index and parameter u ∈ [0, 1) of an angle (any real, wrapped to [0, 2π)).
+    /// The segment index and parameter u ∈ [0, 1) of an angle (any finite real; wrapped to
+    /// [0, 2π)).
+    #[inline]
     pub fn locate(&self, angle_rad: f64) -> (usize, f64) {
         let n = self.len();
-        let t = angle_rad.rem_euclid(TAU) / TAU * n as f64;
+        let mut t = angle_rad * self.per_radian;
+        // Angles in [0, 2π) need no (slow) remainder.
+        if !(0.0..n as f64).contains(&t) {
+            t = t.rem_euclid(n as f64);
+        }
         let floor = t.floor();
-        // rem_euclid can return exactly TAU for tiny negative angles, so wrap the index too.
-        ((floor as usize) % n, t - floor)
+        // rem_euclid can round up to exactly n for tiny negative angles, so wrap the index too.
+        let i = floor as usize;
+        if i >= n { (0, 0.0) } else { (i, t - floor) }
     }
 
     /// Depth at an angle.
+    #[inline]
     pub fn eval(&self, angle_rad: f64) -> f64 {
         let (i, u) = self.locate(angle_rad);
-        self.segment(i).value(u)
+        self.segments[i].value(u)
     }
 
     /// Depth and dz/dθ (per radian) at an angle.
+    #[inline]
     pub fn eval_with_slope(&self, angle_rad: f64) -> (f64, f64) {
         let (i, u) = self.locate(angle_rad);
-        let segment = self.segment(i);
-        let per_radian = self.len() as f64 / TAU;
-        (segment.value(u), segment.slope(u) * per_radian)
+        let segment = &self.segments[i];
+        (segment.value(u), segment.slope(u) * self.per_radian)
     }
 }
 
@@ -358,4 +378,127 @@ mod tests {
         assert!(matches!(err, SplineError::NonFiniteKnot { index: 1, .. }));
         assert_eq!(s, before);
     }
+
+    mod properties {
+        use super::*;
+        use proptest::prelude::*;
+
+        /// Depths as drilling produces them: a mix of distinct values and runs of equal ones
+        /// (finished points hold still), over scales from micrometres to metres.
+        fn depths() -> impl Strategy<Value = Vec<f64>> {
+            (3usize..=200, prop_oneof![Just(1e-6), Just(1e-3), Just(1.0)]).prop_flat_map(
+                |(n, scale)| {
+                    proptest::collection::vec(
+                        prop_oneof![
+                            3 => -1.0f64..1.0,
+                            1 => Just(0.0),
+                            1 => Just(-0.5),
+                        ],
+                        n,
+                    )
+                    .prop_map(move |z| z.into_iter().map(|x| x * scale).collect::<Vec<_>>())
+                },
+            )
+        }
+
+        /// The size of the numbers in segment i, for relative tolerances.
+        fn scale(s: &ClosedSpline, i: usize) -> f64 {
+            let j = (i + 1) % s.len();
+            [s.knots()[i], s.knots()[j], s.slopes()[i], s.slopes()[j]]
+                .iter()
+                .fold(f64::MIN_POSITIVE, |m, x| m.max(x.abs()))
+        }
+
+        proptest! {
+            #[test]
+            fn constrained_passes_through_every_knot(z in depths()) {
+                let s = ClosedSpline::constrained(&z).unwrap();
+                let n = z.len();
+                for i in 0..n {
+                    let seg = s.segment(i);
+                    prop_assert_eq!(seg.value(0.0), z[i]);
+                    let end = seg.value(1.0);
+                    prop_assert!((end - z[(i + 1) % n]).abs() <= 1e-12 * scale(&s, i),
+                        "segment {} ends at {} not {}", i, end, z[(i + 1) % n]);
+                    // Through the angle-based evaluation too; rounding of the angle may land
+                    // at the end of the previous segment instead.
+                    let at_knot = s.eval(TAU * i as f64 / n as f64);
+                    let both = scale(&s, i).max(scale(&s, (i + n - 1) % n));
+                    prop_assert!((at_knot - z[i]).abs() <= 1e-12 * both);
+                }
+            }
+
+            #[test]
+            fn constrained_is_c1_at_every_knot(z in depths()) {
+                let s = ClosedSpline::constrained(&z).unwrap();
+                let n = z.len();
+                for i in 0..n {
+                    let left = s.segment((i + n - 1) % n).slope(1.0);
+                    let right = s.segment(i).slope(0.0);
+                    let tolerance = 1e-9 * scale(&s, (i + n - 1) % n).max(scale(&s, i));
+                    prop_assert!((left - right).abs() <= tolerance,
+                        "knot {}: left {} right {}", i, left, right);
+                }
+            }
+
+            #[test]
+            fn constrained_never_leaves_its_segment_range(z in depths()) {
+                let s = ClosedSpline::constrained(&z).unwrap();
+                let n = z.len();
+                for i in 0..n {
+                    let (a, b) = (z[i], z[(i + 1) % n]);
+                    let (lo, hi) = (a.min(b), a.max(b));
+                    let slack = 1e-12 * scale(&s, i);
+                    let seg = s.segment(i);
+                    for k in 0..=64 {
+                        let v = seg.value(k as f64 / 64.0);
+                        prop_assert!(v >= lo - slack && v <= hi + slack,
+                            "segment {} at u={}: {} outside [{}, {}]", i, k as f64 / 64.0, v, lo, hi);
+                    }
+                }
+            }
+
+            #[test]
+            fn periodic_cubic_passes_through_every_knot_and_is_c1(z in depths()) {
+                let s = ClosedSpline::periodic_cubic(&z).unwrap();
+                let n = z.len();
+                for i in 0..n {
+                    prop_assert_eq!(s.segment(i).value(0.0), z[i]);
+                    let left = s.segment((i + n - 1) % n).slope(1.0);
+                    let right = s.segment(i).slope(0.0);
+                    prop_assert!((left - right).abs() <= 1e-9 * scale(&s, i).max(scale(&s, (i + n - 1) % n)));
+                }
+            }
+        }
+
+        #[test]
+        fn periodic_cubic_overshoots_where_constrained_does_not() {
+            // One deep point among level ones: the C² spline rings below and above the level
+            // segments next to it, the constrained one stays flat there.
+            let mut z = vec![0.0; 12];
+            z[6] = -1e-4;
+            let cubic = ClosedSpline::periodic_cubic(&z).unwrap();
+            let constrained = ClosedSpline::constrained(&z).unwrap();
+            // Segment 4 runs between two level knots (both 0).
+            let overshoot = (0..=100)
+                .map(|k| cubic.segment(4).value(k as f64 / 100.0))
+                .fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(overshoot > 1e-6, "cubic overshoot {overshoot}");
+            assert!((0..=100).all(|k| constrained.segment(4).value(k as f64 / 100.0) == 0.0));
+            // A step down (half the points cut deeper): the cubic rings below the deep level,
+            // the overshoot into the membrane of the paper's Fig. 4; the constrained one never
+            // goes below its deepest knot.
+            let step: Vec<f64> = (0..12).map(|i| if i < 6 { 0.0 } else { -1e-4 }).collect();
+            let lowest = |s: &ClosedSpline| {
+                (0..1200)
+                    .map(|k| s.eval(TAU * k as f64 / 1200.0))
+                    .fold(f64::INFINITY, f64::min)
+            };
+            let cubic_low = lowest(&ClosedSpline::periodic_cubic(&step).unwrap());
+            let constrained_low = lowest(&ClosedSpline::constrained(&step).unwrap());
+            assert!(cubic_low < -1e-4 - 1e-6, "cubic reaches {cubic_low}");
+            assert!(constrained_low >= -1e-4, "constrained reaches {constrained_low}");
+        }
+    }
 }
+

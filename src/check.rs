@@ -1,0 +1,38 @@
+//! `trepan check`: validate scenario files.
+
+use std::process::ExitCode;
+
+use trepan_core::scenario::{DEFAULT_SCENARIO_TOML, Scenario};
+
+use crate::cli::CheckArgs;
+
+/// Exit code when any scenario is invalid (or missing, or unreadable).
+const INVALID: u8 = 2;
+
+pub fn run(args: &CheckArgs) -> anyhow::Result<ExitCode> {
+    if args.print_default {
+        print!("{DEFAULT_SCENARIO_TOML}");
+        return Ok(ExitCode::SUCCESS);
+    }
+    let mut invalid = 0;
+    for file in &args.files {
+        match Scenario::load(file) {
+            Ok(scenario) => println!(
+                "ok {}: {} backend, {} perception, {} trials",
+                file.display(),
+                scenario.backend.kind.name(),
+                scenario.perception.kind.name(),
+                scenario.trials.count
+            ),
+            Err(error) => {
+                invalid += 1;
+                eprintln!("{error}");
+            }
+        }
+    }
+    if invalid > 0 {
+        eprintln!("{invalid} of {} scenario(s) invalid", args.files.len());
+        return Ok(ExitCode::from(INVALID));
+    }
+    Ok(ExitCode::SUCCESS)
+}

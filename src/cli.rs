@@ -1,0 +1,60 @@
+//! The command tree.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+/// Testbed for autonomous robotic drilling of a cranial window (simulated or real COBOTTA).
+#[derive(Debug, Parser)]
+#[command(name = "trepan", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Validate scenario files: exit 0 when all are valid, 2 when any is not.
+    Check(CheckArgs),
+    /// Draw the paper's Fig. 4: constrained and periodic cubic splines through random depths.
+    Spline(SplineArgs),
+}
+
+/// `trepan check`.
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// Scenario files to validate.
+    #[arg(required_unless_present = "print_default")]
+    pub files: Vec<PathBuf>,
+    /// Print the commented default scenario (the paper's experiment) and exit.
+    #[arg(long, conflicts_with = "files")]
+    pub print_default: bool,
+}
+
+/// `trepan spline`.
+#[derive(Debug, Args)]
+pub struct SplineArgs {
+    /// Number of points around the circle.
+    #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u32).range(3..=100_000))]
+    pub n: u32,
+    /// Seed of the random depths.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Radius of the circle, millimetres.
+    #[arg(long, default_value_t = 8.0)]
+    pub radius_mm: f64,
+    /// Depths are drawn uniformly from [-depth, 0], micrometres.
+    #[arg(long, default_value_t = 300.0)]
+    pub depth_um: f64,
+    /// Samples of each spline around the circle (at least 1000).
+    #[arg(long, default_value_t = 3600, value_parser = clap::value_parser!(u32).range(1000..=10_000_000))]
+    pub samples: u32,
+    /// Output figure (PNG).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Output data (CSV: kind,angle_rad,z_m,z_constrained_m,z_cubic_m).
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+}
