@@ -13,7 +13,9 @@ const EVALUATIONS: usize = 10_000;
 
 fn depths(n: usize) -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(4);
-    (0..n).map(|_| -300e-6 * rng.random_range(0.0..1.0)).collect()
+    (0..n)
+        .map(|_| -300e-6 * rng.random_range(0.0..1.0))
+        .collect()
 }
 
 fn bench(c: &mut Criterion) {

@@ -4,13 +4,22 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-/// Writes `path` through a temporary sibling (same directory, same extension, so that writers
+/// Writes `path`, creating its directory if needed, through a temporary sibling (same directory, same extension, so that writers
 /// that pick a format by extension still work) and renames it into place only when `write`
 /// succeeded. On failure the temporary is removed and `path` is untouched.
 pub fn write_atomically(
     path: &Path,
     write: impl FnOnce(&Path) -> anyhow::Result<()>,
 ) -> anyhow::Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| {
+            format!(
+                "cannot create directory {} for {}",
+                dir.display(),
+                path.display()
+            )
+        })?;
+    }
     let tmp = temporary_sibling(path);
     let result = write(&tmp).and_then(|()| {
         std::fs::rename(&tmp, path)
@@ -23,7 +32,10 @@ pub fn write_atomically(
 }
 
 fn temporary_sibling(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy())
+        .unwrap_or_default();
     let mut tmp = format!(".{name}.{}.partial", std::process::id());
     if let Some(ext) = path.extension() {
         tmp.push('.');

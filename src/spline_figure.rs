@@ -142,9 +142,12 @@ impl SplineComparison {
             ))
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 24, y)], green.stroke_width(3)));
         chart
-            .draw_series(self.knots.iter().enumerate().map(|(i, &z)| {
-                Circle::new((deg(self.knot_angle(i)), um(z)), 5, blue.filled())
-            }))?
+            .draw_series(
+                self.knots
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &z)| Circle::new((deg(self.knot_angle(i)), um(z)), 5, blue.filled())),
+            )?
             .label(format!("{} trajectory points", self.knots.len()))
             .legend(move |(x, y)| Circle::new((x + 12, y), 5, blue.filled()));
         chart
@@ -256,8 +259,16 @@ mod tests {
         let samples: Vec<_> = rows.iter().filter(|r| r[0] == "sample").collect();
         assert_eq!(knots.len(), 30);
         assert_eq!(samples.len(), 1000);
-        assert!(knots.iter().all(|r| !r[2].is_empty() && r[3].is_empty() && r[4].is_empty()));
-        assert!(samples.iter().all(|r| r[2].is_empty() && !r[3].is_empty() && !r[4].is_empty()));
+        assert!(
+            knots
+                .iter()
+                .all(|r| !r[2].is_empty() && r[3].is_empty() && r[4].is_empty())
+        );
+        assert!(
+            samples
+                .iter()
+                .all(|r| r[2].is_empty() && !r[3].is_empty() && !r[4].is_empty())
+        );
         // Knot depths are within the drawn range.
         assert!(knots.iter().all(|r| {
             let z: f64 = r[2].parse().unwrap();
@@ -270,7 +281,12 @@ mod tests {
         let a = SplineComparison::random(30, 300e-6, 11, 3600).unwrap();
         let b = SplineComparison::random(30, 300e-6, 11, 3600).unwrap();
         assert_eq!(a.knots, b.knots);
-        assert_ne!(a.knots, SplineComparison::random(30, 300e-6, 12, 3600).unwrap().knots);
+        assert_ne!(
+            a.knots,
+            SplineComparison::random(30, 300e-6, 12, 3600)
+                .unwrap()
+                .knots
+        );
         assert!(a.overshoot(&a.constrained) <= 1e-15);
         assert!(a.overshoot(&a.cubic) > 1e-6, "{}", a.overshoot(&a.cubic));
     }

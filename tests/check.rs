@@ -20,12 +20,7 @@ fn every_shipped_scenario_is_valid() {
     assert!(!files.is_empty());
     for file in &files {
         let out = trepan(&["check", file.to_str().unwrap()]);
-        assert!(
-            out.status.success(),
-            "{}: {}",
-            file.display(),
-            stderr(&out)
-        );
+        assert!(out.status.success(), "{}: {}", file.display(), stderr(&out));
         assert!(stdout(&out).starts_with("ok "), "{}", stdout(&out));
     }
 }
@@ -175,7 +170,10 @@ const CASES: &[Case] = &[
     },
     Case {
         name: "unknown distribution",
-        make: Make::Replace("dist = \"uniform\", min = 0.05", "dist = \"beta\", min = 0.05"),
+        make: Make::Replace(
+            "dist = \"uniform\", min = 0.05",
+            "dist = \"beta\", min = 0.05",
+        ),
         field: "egg.asymmetry",
     },
     Case {
@@ -271,12 +269,18 @@ fn field_errors_carry_line_and_column() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("bad.toml");
     let text = paper().replacen("radius_mm = 8.0", "radius_mm = -8.0", 1);
-    let line = text.lines().position(|l| l.starts_with("radius_mm")).unwrap() + 1;
+    let line = text
+        .lines()
+        .position(|l| l.starts_with("radius_mm"))
+        .unwrap()
+        + 1;
     std::fs::write(&file, text).unwrap();
     let out = trepan(&["check", file.to_str().unwrap()]);
     let err = stderr(&out);
     assert!(
-        err.contains(&format!("bad.toml:{line}:13: planner.radius_mm: must be > 0")),
+        err.contains(&format!(
+            "bad.toml:{line}:13: planner.radius_mm: must be > 0"
+        )),
         "{err}"
     );
 }

@@ -32,7 +32,11 @@ fn spline_writes_the_figure_and_the_csv() {
     assert!(lines.iter().filter(|l| l.starts_with("sample,")).count() >= 1000);
     // Nothing else (no temporaries) is left in the directory.
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
-    assert!(stdout(&out).contains("constrained 0.000 µm"), "{}", stdout(&out));
+    assert!(
+        stdout(&out).contains("constrained 0.000 µm"),
+        "{}",
+        stdout(&out)
+    );
 }
 
 #[test]
@@ -48,11 +52,23 @@ fn spline_rejects_bad_arguments() {
 }
 
 #[test]
-fn spline_into_a_missing_directory_fails_cleanly() {
+fn spline_creates_missing_directories() {
     let dir = tempfile::tempdir().unwrap();
-    let csv = dir.path().join("no/such/dir/data.csv");
+    let csv = dir.path().join("new/dir/data.csv");
+    let out = trepan(&["spline", "--csv", csv.to_str().unwrap()]);
+    assert!(out.status.success());
+    assert!(csv.exists());
+}
+
+#[test]
+fn spline_into_an_impossible_path_fails_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("plain-file");
+    std::fs::write(&file, "").unwrap();
+    let csv = file.join("data.csv");
     let out = trepan(&["spline", "--csv", csv.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("data.csv"), "{err}");
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
 }

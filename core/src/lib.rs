@@ -4,5 +4,5 @@
 //! splines ([`spline`]). See `../shared/DESIGN.md` §3 for the method made precise.
 
 pub mod planner;
-pub mod spline;
 pub mod scenario;
+pub mod spline;

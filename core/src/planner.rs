@@ -565,7 +565,9 @@ mod tests {
     fn stop_rule_is_inclusive_at_eighty_percent() {
         let rule = StopRule::new(0.8, 0.85).unwrap();
         let levels = |done: usize| -> Vec<f64> {
-            (0..30).map(|i| if i < done { 0.85 } else { 0.849_999 }).collect()
+            (0..30)
+                .map(|i| if i < done { 0.85 } else { 0.849_999 })
+                .collect()
         };
         assert!(rule.is_met(&levels(24)), "24/30 = 80 % exactly must stop");
         assert!(rule.is_met(&levels(30)));
@@ -635,7 +637,12 @@ mod tests {
             planner.tick();
         }
         let expected = 1e-3 - 30.0 * V0 * T;
-        assert!(planner.depths().iter().all(|z| (z - expected).abs() < 1e-15));
+        assert!(
+            planner
+                .depths()
+                .iter()
+                .all(|z| (z - expected).abs() < 1e-15)
+        );
         assert!((planner.time_s() - 1.0).abs() < 1e-12);
         assert!(!planner.is_done());
         let mut estimate = vec![0.9; 30];

@@ -372,7 +372,11 @@ impl Scenario {
 
     /// Parses and validates scenario text. `origin` names the text in errors; relative path
     /// fields are resolved against `base_dir`.
-    pub fn from_toml_str(text: &str, origin: &Path, base_dir: &Path) -> Result<Self, ScenarioError> {
+    pub fn from_toml_str(
+        text: &str,
+        origin: &Path,
+        base_dir: &Path,
+    ) -> Result<Self, ScenarioError> {
         let document = toml::de::DeTable::parse(text).map_err(|e| ScenarioError::Syntax {
             path: origin.to_owned(),
             location: e.span().map(|s| location_of(text, s.start)),
@@ -419,10 +423,10 @@ impl Scenario {
         if !problems.is_empty() {
             return Err(invalid(problems));
         }
-        if let Some(model) = &mut scenario.perception.model {
-            if model.is_relative() {
-                *model = base_dir.join(&*model);
-            }
+        if let Some(model) = &mut scenario.perception.model
+            && model.is_relative()
+        {
+            *model = base_dir.join(&*model);
         }
         Ok(scenario)
     }
@@ -432,7 +436,10 @@ impl Scenario {
         let mut v = Validator::default();
         let p = &self.planner;
         if p.n_points < 3 {
-            v.fail("planner.n_points", format!("must be ≥ 3, got {}", p.n_points));
+            v.fail(
+                "planner.n_points",
+                format!("must be ≥ 3, got {}", p.n_points),
+            );
         } else if p.n_points > 100_000 {
             v.fail(
                 "planner.n_points",
@@ -442,7 +449,10 @@ impl Scenario {
         v.positive("planner.radius_mm", p.radius_mm);
         v.positive("planner.v0_um_per_s", p.v0_um_per_s);
         v.positive("planner.control_hz", p.control_hz);
-        v.positive("planner.tangential_speed_mm_per_s", p.tangential_speed_mm_per_s);
+        v.positive(
+            "planner.tangential_speed_mm_per_s",
+            p.tangential_speed_mm_per_s,
+        );
         v.fraction("planner.stop_point_fraction", p.stop_point_fraction);
         v.fraction("planner.stop_completion", p.stop_completion);
         v.at_least("planner.start_height_mm", p.start_height_mm, 0.0);
@@ -777,7 +787,10 @@ mod tests {
     }
 
     fn edited(from: &str, to: &str) -> String {
-        assert!(DEFAULT_SCENARIO_TOML.contains(from), "{from:?} not in default");
+        assert!(
+            DEFAULT_SCENARIO_TOML.contains(from),
+            "{from:?} not in default"
+        );
         DEFAULT_SCENARIO_TOML.replacen(from, to, 1)
     }
 
@@ -869,11 +882,20 @@ mod tests {
             "tilt_x_deg = { dist = \"normal\", mean = 0.0, std = 2.0 }",
         ));
         assert_eq!(p.field, "egg.tilt_x_deg.min", "{p:?}");
-        let p = problem(&edited("dist = \"normal\", mean = 0.0, std = 2.0", "dist = \"normal\", mean = 0.0, std = -2.0"));
+        let p = problem(&edited(
+            "dist = \"normal\", mean = 0.0, std = 2.0",
+            "dist = \"normal\", mean = 0.0, std = -2.0",
+        ));
         assert!(p.field.ends_with(".std"), "{p:?}");
-        let p = problem(&edited("dist = \"uniform\", min = 0.07, max = 0.1", "dist = \"uniform\", min = 0.1, max = 0.07"));
+        let p = problem(&edited(
+            "dist = \"uniform\", min = 0.07, max = 0.1",
+            "dist = \"uniform\", min = 0.1, max = 0.07",
+        ));
         assert_eq!(p.field, "egg.membrane_thickness_mm.max", "{p:?}");
-        let p = problem(&edited("dist = \"uniform\", min = 0.07", "dist = \"triangular\", min = 0.07"));
+        let p = problem(&edited(
+            "dist = \"uniform\", min = 0.07",
+            "dist = \"triangular\", min = 0.07",
+        ));
         assert!(p.field.starts_with("egg.membrane_thickness_mm"), "{p:?}");
         assert!(p.message.contains("triangular"), "{p:?}");
     }

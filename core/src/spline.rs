@@ -296,7 +296,9 @@ mod tests {
     use super::*;
 
     fn wavy(n: usize) -> Vec<f64> {
-        (0..n).map(|i| ((i * 7919) % 13) as f64 * 1e-5 - 6e-5).collect()
+        (0..n)
+            .map(|i| ((i * 7919) % 13) as f64 * 1e-5 - 6e-5)
+            .collect()
     }
 
     #[test]
@@ -462,8 +464,8 @@ mod tests {
             fn periodic_cubic_passes_through_every_knot_and_is_c1(z in depths()) {
                 let s = ClosedSpline::periodic_cubic(&z).unwrap();
                 let n = z.len();
-                for i in 0..n {
-                    prop_assert_eq!(s.segment(i).value(0.0), z[i]);
+                for (i, &knot) in z.iter().enumerate() {
+                    prop_assert_eq!(s.segment(i).value(0.0), knot);
                     let left = s.segment((i + n - 1) % n).slope(1.0);
                     let right = s.segment(i).slope(0.0);
                     prop_assert!((left - right).abs() <= 1e-9 * scale(&s, i).max(scale(&s, (i + n - 1) % n)));
@@ -497,8 +499,10 @@ mod tests {
             let cubic_low = lowest(&ClosedSpline::periodic_cubic(&step).unwrap());
             let constrained_low = lowest(&ClosedSpline::constrained(&step).unwrap());
             assert!(cubic_low < -1e-4 - 1e-6, "cubic reaches {cubic_low}");
-            assert!(constrained_low >= -1e-4, "constrained reaches {constrained_low}");
+            assert!(
+                constrained_low >= -1e-4,
+                "constrained reaches {constrained_low}"
+            );
         }
     }
 }
-
