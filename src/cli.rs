@@ -18,6 +18,8 @@ pub struct Cli {
 pub enum Command {
     /// Validate scenario files: exit 0 when all are valid, 2 when any is not.
     Check(CheckArgs),
+    /// Print the pose of a link of the arm in its base frame, as JSON.
+    Kinematics(KinematicsArgs),
     /// Draw the paper's Fig. 4: constrained and periodic cubic splines through random depths.
     Spline(SplineArgs),
 }
@@ -57,4 +59,26 @@ pub struct SplineArgs {
     /// Output data (CSV: kind,angle_rad,z_m,z_constrained_m,z_cubic_m).
     #[arg(long)]
     pub csv: Option<PathBuf>,
+}
+
+/// `trepan kinematics`.
+#[derive(Debug, Args)]
+pub struct KinematicsArgs {
+    /// Joint angles in degrees, comma-separated, one per joint (q1,...,q6).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_negative_numbers = true,
+        required = true
+    )]
+    pub q: Vec<f64>,
+    /// The link whose pose to print.
+    #[arg(long, default_value = "drill_tip")]
+    pub link: String,
+    /// URDF to load instead of the shipped CVR038 (assets/cvr038.urdf).
+    #[arg(long)]
+    pub urdf: Option<PathBuf>,
+    /// The base link of the chain.
+    #[arg(long, default_value = "base_link")]
+    pub base: String,
 }

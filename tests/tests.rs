@@ -1,7 +1,9 @@
 //! Whole-system tests of the `trepan` binary.
 
 mod check;
+mod kinematics;
 mod spline;
+mod tracking;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

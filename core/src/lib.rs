@@ -3,6 +3,9 @@
 //! The scenario format ([`scenario`]), the trajectory planner ([`planner`]) and its closed
 //! splines ([`spline`]). See `../shared/DESIGN.md` §3 for the method made precise.
 
+pub mod arm;
+pub mod control;
+pub mod kinematics;
 pub mod planner;
 pub mod scenario;
 pub mod spline;

@@ -292,6 +292,9 @@ pub struct ToolTarget {
     pub position_m: Vector3<f64>,
     /// Unit tangent of the path in the direction of travel.
     pub tangent: Vector3<f64>,
+    /// Velocity of the target along the path at the tangential speed, m/s (the slow sinking
+    /// of the points is left to feedback).
+    pub velocity_m_per_s: Vector3<f64>,
     /// Angle around the circle, in [0, 2π).
     pub angle_rad: f64,
     /// Completed laps before this point.
@@ -343,9 +346,11 @@ impl Traversal {
         let (z, dz_dangle) = spline.eval_with_slope(angle);
         let r = circle.radius_m();
         let (sin, cos) = angle.sin_cos();
+        let d_dangle = Vector3::new(-r * sin, r * cos, dz_dangle);
         ToolTarget {
             position_m: Vector3::new(x, y, z),
-            tangent: Vector3::new(-r * sin, r * cos, dz_dangle).normalize(),
+            tangent: d_dangle.normalize(),
+            velocity_m_per_s: d_dangle * self.angular_speed_rad_per_s,
             angle_rad: angle,
             lap: self.lap,
         }
@@ -624,6 +629,12 @@ mod tests {
             let p = target.position_m;
             assert!((p.x.hypot(p.y) - 8e-3).abs() < 1e-15);
             assert!((target.tangent.norm() - 1.0).abs() < 1e-12);
+            let v = target.velocity_m_per_s;
+            assert!(
+                (v.xy().norm() - 2e-3).abs() < 1e-15,
+                "x–y speed is the tangential speed"
+            );
+            assert!(v.normalize().dot(&target.tangent) > 1.0 - 1e-12);
             // Tangent is horizontal-ish and perpendicular to the radius.
             assert!(target.tangent.x * p.x + target.tangent.y * p.y < 1e-15);
             assert_eq!(p.z, spline.eval(target.angle_rad));

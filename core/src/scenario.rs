@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::control::ControllerConfig;
 use crate::planner::{PlannerError, PlannerParams, StopRule};
 use crate::spline::SplineKind;
 
@@ -37,6 +38,9 @@ pub struct Scenario {
     pub planner: PlannerConfig,
     /// The distributions eggs are drawn from (used by the simulator).
     pub egg: EggConfig,
+    /// The task-space controller (defaults when the section is left out).
+    #[serde(default)]
+    pub controller: ControllerConfig,
     /// How completion is estimated.
     pub perception: PerceptionConfig,
     /// How many trials, from which seed.
@@ -517,6 +521,12 @@ impl Scenario {
             );
         }
 
+        if p.control_hz.is_finite() && p.control_hz > 0.0 {
+            for (field, message) in self.controller.problems(1.0 / p.control_hz) {
+                v.fail(&format!("controller.{field}"), message);
+            }
+        }
+
         let q = &self.perception;
         v.positive("perception.perception_hz", q.perception_hz);
         if q.perception_hz.is_finite() && p.control_hz.is_finite() && q.perception_hz > p.control_hz
@@ -912,6 +922,28 @@ mod tests {
             .map(|l| format!("{l}\n"))
             .collect();
         assert_eq!(problem(&text).field, "perception.model");
+    }
+
+    #[test]
+    fn controller_gains_are_checked_against_the_control_period() {
+        let p = problem(&edited(
+            "position_gain_per_s = 10.0",
+            "position_gain_per_s = 45.0",
+        ));
+        assert_eq!(p.field, "controller.position_gain_per_s", "{p:?}");
+        assert!(p.location.is_some());
+        let text: String = DEFAULT_SCENARIO_TOML
+            .lines()
+            .take_while(|l| !l.starts_with("[controller]"))
+            .chain(
+                DEFAULT_SCENARIO_TOML
+                    .lines()
+                    .skip_while(|l| !l.starts_with("[perception]")),
+            )
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let s = parse(&text).unwrap();
+        assert_eq!(s.controller, ControllerConfig::default());
     }
 
     #[test]
