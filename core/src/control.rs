@@ -510,6 +510,7 @@ mod tests {
         let mut arm = IdealArm::new(&q0, c.velocity_bounds());
         let errors = run(&c, &mut arm, &goal, None, 120, |_, _| {});
         let first = errors.iter().position(|&e| e < 10e-6).expect("converges") + 1;
+        println!("5 mm step: below 10 µm after {:.3} s", first as f64 * T);
         assert!(
             first as f64 * T <= 2.0,
             "below 10 µm after {} s",
