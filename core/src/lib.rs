@@ -8,4 +8,5 @@ pub mod control;
 pub mod kinematics;
 pub mod planner;
 pub mod scenario;
+pub mod session;
 pub mod spline;

@@ -1,0 +1,619 @@
+//! The voxel band: shell and membrane as cubic voxels in an annulus around the planned circle,
+//! with material removal by a spherical burr, the contact force, membrane damage and the ground
+//! truth of completion.
+//!
+//! Layout: vertical columns of voxels on a square grid in the drilling frame (x, y), only the
+//! columns whose centres lie in the annulus are stored, so memory grows with the band, not the
+//! egg. A column holds up to 64 voxels as a bit set, from its top layer down: first the shell,
+//! then the membrane. Layer k spans z ∈ [kΔ, (k+1)Δ) in the drilling frame, in f64, so
+//! micrometres survive. A voxel is inside the burr when its centre is.
+//!
+//! Removal law: a voxel inside the burr loses integrity at `removal_rate_per_s` (it goes after
+//! 1/rate seconds of contact), so the volume removed per second is the rate times the volume
+//! of material inside the burr — Preston's wear law with the contact force proportional to the
+//! interference. The force is `contact_stiffness` times the interference volume, along the mean
+//! direction from the material to the burr centre.
+//!
+//! Why not parry's `Voxels`: the drill–shell interaction needs the overlapped voxels of one
+//! sphere per substep, their layer (shell or membrane) and a partial integrity per voxel;
+//! parry's voxel queries return voxels (no materials, no integrity), its `contact`/`distance`
+//! are unsupported for voxels, and rapier contacts against sub-millimetre voxels in a metre
+//! world are unreliable (stack notes §1, §8). `benches/voxel_removal.rs` measures both.
+
+use nalgebra::Vector3;
+
+use crate::egg::ColumnGeometry;
+
+/// Integrity of an untouched voxel.
+const INTACT: u16 = u16::MAX;
+/// No integrity slot allocated (the column was never touched).
+const NO_SLOT: u32 = u32::MAX;
+
+/// One column of voxels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Column {
+    /// Layer index of the topmost voxel.
+    k_top: i32,
+    /// Shell voxels, from the top.
+    n_shell: u8,
+    /// Membrane voxels, below the shell.
+    n_membrane: u8,
+    /// Bit b set = the voxel of layer k_top − b is present.
+    filled: u64,
+    /// Exact height of the shell–membrane interface.
+    membrane_top_z: f64,
+    /// Index into the integrity pool, or `NO_SLOT`.
+    slot: u32,
+    /// Seconds the burr has rubbed the membrane here.
+    rub_s: f32,
+}
+
+impl Column {
+    fn layers(&self) -> u32 {
+        self.n_shell as u32 + self.n_membrane as u32
+    }
+}
+
+/// A contiguous run of stored columns in one grid row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Span {
+    i_start: u32,
+    i_end: u32,
+    first: u32,
+}
+
+/// Where the burr rubbed or cut into the membrane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MembraneContact {
+    /// Column centre, drilling frame, metres.
+    pub x_m: f64,
+    /// Column centre, drilling frame, metres.
+    pub y_m: f64,
+    /// How far the burr reached below the shell–membrane interface, metres.
+    pub penetration_m: f64,
+    /// Accumulated rubbing there, seconds.
+    pub rub_s: f64,
+}
+
+/// What one application of the burr did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BurrContact {
+    /// Voxels removed in this step.
+    pub removed_voxels: u32,
+    /// Volume of material inside the burr, m³.
+    pub interference_m3: f64,
+    /// Contact force on the burr, N.
+    pub force_n: Vector3<f64>,
+    /// Deepest reach below the membrane's top in this step, metres (0 when none).
+    pub max_penetration_m: f64,
+    /// The column where the burr reached deepest or rubbed longest, when it touched the
+    /// membrane.
+    pub worst_membrane: Option<MembraneContact>,
+}
+
+/// Parameters of the band and the burr's material law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BandParams {
+    /// Edge of a voxel, metres.
+    pub voxel_m: f64,
+    /// Inner radius of the annulus, metres.
+    pub inner_radius_m: f64,
+    /// Outer radius, metres.
+    pub outer_radius_m: f64,
+    /// A voxel inside the burr goes after 1/rate seconds.
+    pub removal_rate_per_s: f64,
+    /// Force per interference volume, N/m³.
+    pub contact_stiffness_n_per_m3: f64,
+}
+
+/// Why a band could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum BandError {
+    /// The surface is missing under part of the band.
+    #[error("the egg does not lie under the band at ({x_m:.4}, {y_m:.4}) m")]
+    NoSurface {
+        /// Where.
+        x_m: f64,
+        /// Where.
+        y_m: f64,
+    },
+    /// A column needs more than 64 voxels.
+    #[error("shell and membrane need {layers} voxels of {voxel_um} µm in one column; at most 64 fit: use larger voxels")]
+    TooManyLayers {
+        /// Layers needed.
+        layers: i64,
+        /// Voxel edge.
+        voxel_um: f64,
+    },
+    /// Bad parameters.
+    #[error("band: {0}")]
+    Params(String),
+}
+
+/// The voxelised shell and membrane in an annulus.
+#[derive(Debug, Clone)]
+pub struct Band {
+    params: BandParams,
+    /// Columns per grid side; column i has its centre at x = (i − half + 0.5)·Δ.
+    half: i64,
+    rows: Vec<[Option<Span>; 2]>,
+    columns: Vec<Column>,
+    centres: Vec<[f64; 2]>,
+    integrity: Vec<[u16; 64]>,
+    shell_voxels: u64,
+    removed_shell: u64,
+    removed_membrane: u64,
+}
+
+impl Band {
+    /// Voxelises the layers `geometry(x, y)` gives over the annulus.
+    pub fn new(
+        params: BandParams,
+        mut geometry: impl FnMut(f64, f64) -> Option<ColumnGeometry>,
+    ) -> Result<Self, BandError> {
+        let p = &params;
+        if !(p.voxel_m > 0.0 && p.inner_radius_m >= 0.0 && p.outer_radius_m > p.inner_radius_m) {
+            return Err(BandError::Params(format!("{p:?}")));
+        }
+        let d = p.voxel_m;
+        let half = (p.outer_radius_m / d).ceil() as i64;
+        let (r_in2, r_out2) = (p.inner_radius_m.powi(2), p.outer_radius_m.powi(2));
+        let centre = |i: i64| (i - half) as f64 * d + 0.5 * d;
+        let mut rows = Vec::with_capacity(2 * half as usize);
+        let mut columns = Vec::new();
+        let mut centres = Vec::new();
+        let mut shell_voxels = 0;
+        for j in 0..2 * half {
+            let y = centre(j);
+            let mut spans = [None, None];
+            let mut open: Option<Span> = None;
+            let mut count = 0;
+            for i in 0..=2 * half {
+                let x = centre(i);
+                let r2 = x * x + y * y;
+                let inside = i < 2 * half && r2 >= r_in2 && r2 <= r_out2;
+                match (inside, open.as_mut()) {
+                    (true, None) => {
+                        open = Some(Span {
+                            i_start: i as u32,
+                            i_end: i as u32 + 1,
+                            first: columns.len() as u32,
+                        })
+                    }
+                    (true, Some(span)) => span.i_end = i as u32 + 1,
+                    (false, Some(_)) => {
+                        spans[count] = open.take();
+                        count += 1;
+                    }
+                    (false, None) => {}
+                }
+                if inside {
+                    let g = geometry(x, y).ok_or(BandError::NoSurface { x_m: x, y_m: y })?;
+                    let column = voxelise(&g, d)?;
+                    shell_voxels += column.n_shell as u64;
+                    columns.push(column);
+                    centres.push([x, y]);
+                }
+            }
+            rows.push(spans);
+        }
+        Ok(Self {
+            params,
+            half,
+            rows,
+            columns,
+            centres,
+            integrity: Vec::new(),
+            shell_voxels,
+            removed_shell: 0,
+            removed_membrane: 0,
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &BandParams {
+        &self.params
+    }
+
+    /// Number of stored columns.
+    pub fn column_count(&self) -> usize {
+        self.columns.len()
+    }
+
+    /// Bytes the band holds (columns, their centres, the integrity of touched columns).
+    pub fn memory_bytes(&self) -> usize {
+        self.columns.len() * (std::mem::size_of::<Column>() + 16)
+            + self.integrity.len() * std::mem::size_of::<[u16; 64]>()
+            + self.rows.len() * std::mem::size_of::<[Option<Span>; 2]>()
+    }
+
+    /// Shell voxels at the start.
+    pub fn shell_voxels(&self) -> u64 {
+        self.shell_voxels
+    }
+
+    /// Shell and membrane voxels removed so far.
+    pub fn removed_voxels(&self) -> (u64, u64) {
+        (self.removed_shell, self.removed_membrane)
+    }
+
+    /// Volume removed so far, m³.
+    pub fn removed_volume_m3(&self) -> f64 {
+        (self.removed_shell + self.removed_membrane) as f64 * self.params.voxel_m.powi(3)
+    }
+
+    fn grid(&self, v: f64) -> i64 {
+        (v / self.params.voxel_m).floor() as i64 + self.half
+    }
+
+    /// Index of the column containing (x, y), if stored.
+    fn column_at(&self, x: f64, y: f64) -> Option<usize> {
+        let (i, j) = (self.grid(x), self.grid(y));
+        let row = self.rows.get(usize::try_from(j).ok()?)?;
+        let i = u32::try_from(i).ok()?;
+        row.iter()
+            .flatten()
+            .find(|s| i >= s.i_start && i < s.i_end)
+            .map(|s| (s.first + i - s.i_start) as usize)
+    }
+
+    /// Calls `f(index)` for every stored column whose centre lies in the square
+    /// [x0, x1] × [y0, y1].
+    fn for_columns_in(&self, x0: f64, x1: f64, y0: f64, y1: f64, mut f: impl FnMut(usize)) {
+        let d = self.params.voxel_m;
+        let to_index = |v: f64| ((v / d) - 0.5).ceil() as i64 + self.half;
+        let to_index_hi = |v: f64| ((v / d) - 0.5).floor() as i64 + self.half;
+        let (j0, j1) = (to_index(y0).max(0), to_index_hi(y1).min(2 * self.half - 1));
+        let (i0, i1) = (to_index(x0).max(0), to_index_hi(x1));
+        for j in j0..=j1 {
+            for span in self.rows[j as usize].iter().flatten() {
+                let lo = i0.max(span.i_start as i64);
+                let hi = i1.min(span.i_end as i64 - 1);
+                for i in lo..=hi {
+                    f((span.first as i64 + i - span.i_start as i64) as usize);
+                }
+            }
+        }
+    }
+
+    /// Applies the burr (centre `c` in the drilling frame, radius `r`) for `dt_s` seconds:
+    /// damages and removes the voxels inside it, measures the contact, records rubbing.
+    pub fn apply_burr(&mut self, c: Vector3<f64>, r: f64, dt_s: f64) -> BurrContact {
+        let d = self.params.voxel_m;
+        let voxel_volume = d * d * d;
+        let damage = (self.params.removal_rate_per_s * dt_s * INTACT as f64).round() as u32;
+        let mut out = BurrContact::default();
+        let mut worst_rub: f64 = 0.0;
+        let mut touched = Vec::new();
+        self.for_columns_in(c.x - r, c.x + r, c.y - r, c.y + r, |index| touched.push(index));
+        for index in touched {
+            let [x, y] = self.centres[index];
+            let rho2 = (x - c.x).powi(2) + (y - c.y).powi(2);
+            if rho2 >= r * r {
+                continue;
+            }
+            let reach = (r * r - rho2).sqrt();
+            let (bottom, top) = (c.z - reach, c.z + reach);
+            let column = self.columns[index];
+            // Membrane contact is geometric: the burr below the shell–membrane interface.
+            let penetration = column.membrane_top_z - bottom;
+            if penetration > 0.0 {
+                let rub = {
+                    let col = &mut self.columns[index];
+                    col.rub_s += dt_s as f32;
+                    col.rub_s as f64
+                };
+                if penetration > out.max_penetration_m || rub > worst_rub {
+                    out.max_penetration_m = out.max_penetration_m.max(penetration);
+                    worst_rub = worst_rub.max(rub);
+                    out.worst_membrane = Some(MembraneContact {
+                        x_m: x,
+                        y_m: y,
+                        penetration_m: penetration,
+                        rub_s: rub,
+                    });
+                }
+            }
+            if column.filled == 0 {
+                continue;
+            }
+            // Layers whose centres are inside [bottom, top]: k ∈ [k_lo, k_hi].
+            let k_lo = ((bottom / d) - 0.5).ceil() as i64;
+            let k_hi = ((top / d) - 0.5).floor() as i64;
+            let k_bottom = column.k_top as i64 - column.layers() as i64 + 1;
+            let (k_lo, k_hi) = (k_lo.max(k_bottom), k_hi.min(column.k_top as i64));
+            if k_lo > k_hi {
+                continue;
+            }
+            // Bits b = k_top − k, so b runs from k_top − k_hi to k_top − k_lo.
+            let (b_lo, b_hi) = ((column.k_top as i64 - k_hi) as u32, (column.k_top as i64 - k_lo) as u32);
+            let mask = bit_range(b_lo, b_hi);
+            let mut inside = column.filled & mask;
+            if inside == 0 {
+                continue;
+            }
+            let slot = self.slot(index);
+            let col = &mut self.columns[index];
+            while inside != 0 {
+                let b = inside.trailing_zeros();
+                inside &= inside - 1;
+                let k = column.k_top as i64 - b as i64;
+                let voxel = Vector3::new(x, y, (k as f64 + 0.5) * d);
+                let away = c - voxel;
+                let norm = away.norm();
+                if norm > 0.0 {
+                    out.force_n += away / norm;
+                }
+                out.interference_m3 += voxel_volume;
+                let health = &mut self.integrity[slot][b as usize];
+                *health = health.saturating_sub(damage.min(INTACT as u32) as u16);
+                if *health == 0 {
+                    col.filled &= !(1u64 << b);
+                    out.removed_voxels += 1;
+                    if b < col.n_shell as u32 {
+                        self.removed_shell += 1;
+                    } else {
+                        self.removed_membrane += 1;
+                    }
+                }
+            }
+        }
+        // Force: stiffness × interference along the mean outward direction.
+        let count = out.interference_m3 / voxel_volume;
+        if count > 0.0 {
+            let direction = out.force_n / count;
+            out.force_n = direction * self.params.contact_stiffness_n_per_m3 * out.interference_m3;
+        }
+        out
+    }
+
+    fn slot(&mut self, index: usize) -> usize {
+        let column = &mut self.columns[index];
+        if column.slot == NO_SLOT {
+            column.slot = self.integrity.len() as u32;
+            self.integrity.push([INTACT; 64]);
+        }
+        column.slot as usize
+    }
+
+    /// Removed fraction of the shell in the column containing (x, y), counting the lost
+    /// integrity of voxels being cut; `None` outside the band.
+    pub fn completion_at(&self, x: f64, y: f64) -> Option<f64> {
+        self.column_at(x, y).map(|i| self.column_completion(i))
+    }
+
+    fn column_completion(&self, index: usize) -> f64 {
+        let column = &self.columns[index];
+        let n = column.n_shell as u32;
+        if n == 0 {
+            return 1.0;
+        }
+        let lost: f64 = (0..n)
+            .map(|b| {
+                if column.filled & (1 << b) == 0 {
+                    1.0
+                } else if column.slot == NO_SLOT {
+                    0.0
+                } else {
+                    1.0 - self.integrity[column.slot as usize][b as usize] as f64 / INTACT as f64
+                }
+            })
+            .sum();
+        lost / n as f64
+    }
+
+    /// Remaining shell in the column containing (x, y), metres (present voxels × Δ).
+    pub fn residual_shell_at(&self, x: f64, y: f64) -> Option<f64> {
+        self.column_at(x, y).map(|i| {
+            let c = &self.columns[i];
+            (c.filled & low_bits(c.n_shell as u32)).count_ones() as f64 * self.params.voxel_m
+        })
+    }
+
+    /// The completion of the path at an angle: the deepest cut (largest column completion)
+    /// within `half_width_m` of the circle of radius `radius_m`, across the groove.
+    pub fn completion_at_angle(&self, radius_m: f64, angle_rad: f64, half_width_m: f64) -> f64 {
+        let (sin, cos) = angle_rad.sin_cos();
+        self.radial_samples(radius_m, half_width_m)
+            .filter_map(|r| self.completion_at(r * cos, r * sin))
+            .fold(0.0, f64::max)
+    }
+
+    /// The thinnest shell left across the whole band at an angle, metres: where the patch
+    /// would break along that radial line.
+    pub fn residual_at_angle(&self, angle_rad: f64) -> f64 {
+        let (sin, cos) = angle_rad.sin_cos();
+        let (r0, r1) = (self.params.inner_radius_m, self.params.outer_radius_m);
+        self.radial_samples(0.5 * (r0 + r1), 0.5 * (r1 - r0))
+            .filter_map(|r| self.residual_shell_at(r * cos, r * sin))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    fn radial_samples(&self, radius_m: f64, half_width_m: f64) -> impl Iterator<Item = f64> {
+        let d = self.params.voxel_m;
+        let steps = (half_width_m / d).ceil() as i64;
+        (-steps..=steps).map(move |k| radius_m + k as f64 * d)
+    }
+
+    /// Centres of every removed shell voxel, drilling frame (for drawing the groove).
+    pub fn removed_voxel_centres(&self) -> Vec<[f64; 3]> {
+        let d = self.params.voxel_m;
+        let mut out = Vec::new();
+        for (column, &[x, y]) in self.columns.iter().zip(&self.centres) {
+            let mut gone = !column.filled & low_bits(column.layers());
+            while gone != 0 {
+                let b = gone.trailing_zeros();
+                gone &= gone - 1;
+                out.push([x, y, (column.k_top as f64 - b as f64 + 0.5) * d]);
+            }
+        }
+        out
+    }
+
+    /// Seconds of rubbing at the worst place of the membrane, and where.
+    pub fn worst_rubbing(&self) -> Option<MembraneContact> {
+        self.columns
+            .iter()
+            .zip(&self.centres)
+            .filter(|(c, _)| c.rub_s > 0.0)
+            .max_by(|a, b| a.0.rub_s.total_cmp(&b.0.rub_s))
+            .map(|(c, &[x, y])| MembraneContact {
+                x_m: x,
+                y_m: y,
+                penetration_m: 0.0,
+                rub_s: c.rub_s as f64,
+            })
+    }
+}
+
+/// The lowest `n` bits set (n ≤ 64).
+fn low_bits(n: u32) -> u64 {
+    if n == 0 { 0 } else { bit_range(0, n - 1) }
+}
+
+/// Bits lo..=hi set (hi < 64).
+fn bit_range(lo: u32, hi: u32) -> u64 {
+    if lo > hi {
+        return 0;
+    }
+    let upper = if hi >= 63 { u64::MAX } else { (1u64 << (hi + 1)) - 1 };
+    upper & !((1u64 << lo) - 1)
+}
+
+/// The voxels of one column: those whose centres lie between the membrane's underside and
+/// the outer surface.
+fn voxelise(g: &ColumnGeometry, d: f64) -> Result<Column, BandError> {
+    // Layer k holds material when its centre (k + ½)Δ is inside the layer.
+    let first = |z: f64| ((z / d) - 0.5).ceil() as i64;
+    let last = |z: f64| ((z / d) - 0.5).floor() as i64;
+    let k_top = last(g.outer_z);
+    let k_membrane_top = last(g.membrane_top_z);
+    let k_bottom = first(g.membrane_bottom_z);
+    let n_shell = k_top - k_membrane_top;
+    let n_membrane = k_membrane_top - k_bottom + 1;
+    let layers = n_shell + n_membrane.max(0);
+    if layers > 64 {
+        return Err(BandError::TooManyLayers {
+            layers,
+            voxel_um: d * 1e6,
+        });
+    }
+    Ok(Column {
+        k_top: k_top as i32,
+        n_shell: n_shell.max(0) as u8,
+        n_membrane: n_membrane.max(0) as u8,
+        filled: low_bits(layers.max(0) as u32),
+        membrane_top_z: g.membrane_top_z,
+        slot: NO_SLOT,
+        rub_s: 0.0,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    fn flat(shell: f64, membrane: f64) -> impl FnMut(f64, f64) -> Option<ColumnGeometry> {
+        move |_, _| {
+            Some(ColumnGeometry {
+                outer_z: 0.0,
+                membrane_top_z: -shell,
+                membrane_bottom_z: -shell - membrane,
+            })
+        }
+    }
+
+    fn params(rate: f64) -> BandParams {
+        BandParams {
+            voxel_m: 20e-6,
+            inner_radius_m: 7e-3,
+            outer_radius_m: 9e-3,
+            removal_rate_per_s: rate,
+            contact_stiffness_n_per_m3: 1e9,
+        }
+    }
+
+    #[test]
+    fn flat_shell_voxelises_to_the_expected_layers() {
+        let band = Band::new(params(1e6), flat(0.32e-3, 0.08e-3)).unwrap();
+        let area = PI * (9e-3f64.powi(2) - 7e-3f64.powi(2));
+        let expected = (area / 4e-10).round() as i64;
+        let got = band.column_count() as i64;
+        assert!((got - expected).abs() < expected / 100, "{got} vs {expected}");
+        assert_eq!(band.shell_voxels(), band.column_count() as u64 * 16);
+        assert_eq!(band.completion_at(8e-3, 0.0), Some(0.0));
+        assert_eq!(band.completion_at(0.0, 0.0), None, "inside the annulus hole");
+        assert!((band.residual_at_angle(1.0) - 0.32e-3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn straight_sweep_removes_the_swept_volume() {
+        // A slab thicker than the burr, the burr centred in it: the removed volume is the
+        // capsule swept by the sphere, πr²ℓ + 4/3 πr³.
+        let mut band = Band::new(params(1e9), flat(1.0e-3, 0.1e-3)).unwrap();
+        let r = 0.25e-3;
+        let (start, length) = (Vector3::new(8e-3, -1e-3, -0.5e-3), 2e-3);
+        let steps = 400;
+        for k in 0..=steps {
+            let c = start + Vector3::new(0.0, length * k as f64 / steps as f64, 0.0);
+            band.apply_burr(c, r, 1e-3);
+        }
+        let analytic = PI * r * r * length + 4.0 / 3.0 * PI * r.powi(3);
+        let removed = band.removed_volume_m3();
+        let error = (removed - analytic).abs() / analytic;
+        assert!(error < 0.05, "removed {removed:e} vs {analytic:e} ({:.2} %)", error * 100.0);
+        // Removed voxels never come back: sweeping again removes nothing.
+        let before = band.removed_voxels();
+        for k in 0..=steps {
+            let c = start + Vector3::new(0.0, length * k as f64 / steps as f64, 0.0);
+            assert_eq!(band.apply_burr(c, r, 1e-3).removed_voxels, 0);
+        }
+        assert_eq!(band.removed_voxels(), before);
+    }
+
+    #[test]
+    fn removal_takes_one_over_rate_seconds_of_contact() {
+        let mut band = Band::new(params(10.0), flat(0.32e-3, 0.08e-3)).unwrap();
+        let c = Vector3::new(8e-3, 0.0, 0.1e-3);
+        // The burr bottom at −0.15 mm: 7 top layers under it, for 0.09 s (< 0.1 s): nothing goes.
+        for _ in 0..9 {
+            assert_eq!(band.apply_burr(c, 0.25e-3, 0.01).removed_voxels, 0);
+        }
+        let partial = band.completion_at(8e-3, 0.0).unwrap();
+        assert!(partial > 0.3 && partial < 0.45, "{partial}");
+        let contact = band.apply_burr(c, 0.25e-3, 0.011);
+        assert!(contact.removed_voxels > 0);
+        assert!(contact.force_n.z > 0.0, "the shell pushes the burr up: {:?}", contact.force_n);
+        let c_done = band.completion_at(8e-3, 0.0).unwrap();
+        assert!((c_done - 7.0 / 16.0).abs() < 1e-9, "{c_done}");
+    }
+
+    #[test]
+    fn membrane_contact_is_measured() {
+        let mut band = Band::new(params(1e9), flat(0.32e-3, 0.08e-3)).unwrap();
+        // Burr bottom 30 µm below the interface.
+        let c = Vector3::new(8e-3, 0.0, -0.32e-3 - 30e-6 + 0.25e-3);
+        let contact = band.apply_burr(c, 0.25e-3, 0.1);
+        // The nearest column centres are 10 µm off in x and in y, where the sphere's bottom is
+        // 0.4 µm higher.
+        let rho2 = 2.0 * 10e-6f64.powi(2);
+        let expected = 30e-6 - (0.25e-3 - (0.25e-3f64.powi(2) - rho2).sqrt());
+        assert!((contact.max_penetration_m - expected).abs() < 1e-9, "{}", contact.max_penetration_m);
+        let worst = contact.worst_membrane.unwrap();
+        assert!((worst.x_m - 8e-3).abs() < 20e-6 && worst.y_m.abs() < 20e-6);
+        assert!(band.removed_voxels().1 > 0);
+        assert!(band.worst_rubbing().unwrap().rub_s >= 0.1 - 1e-6);
+        assert_eq!(band.completion_at(8e-3, 0.0), Some(1.0));
+        assert!(band.residual_at_angle(0.0) < 1e-12);
+    }
+
+    #[test]
+    fn bit_ranges() {
+        assert_eq!(bit_range(0, 0), 1);
+        assert_eq!(bit_range(2, 4), 0b11100);
+        assert_eq!(bit_range(0, 63), u64::MAX);
+        assert_eq!(bit_range(5, 4), 0);
+    }
+}

@@ -1,0 +1,346 @@
+//! The parametric egg: an ovoid shell with a smooth random thickness field and a membrane,
+//! drawn per trial from the scenario's distributions.
+//!
+//! Shape: Hügelschäffer's egg curve, a surface of revolution whose radius at height u along its
+//! axis (u = 0 at the middle, u = L/2 at the blunt top) is
+//! ρ(u) = (B/2)·√((L² − 4u²)/(L² − 8wu + 4w²)), w = asymmetry·L (w = 0 is an ellipsoid; w > 0
+//! makes the top blunter and moves the widest section toward it). The egg stands blunt end up,
+//! its centre at the clamp plus the drawn offset, its axis tilted about x then y.
+
+use nalgebra::{Rotation3, Vector3};
+use rand::{Rng, RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::Serialize;
+use trepan_core::scenario::{Dist, EggConfig};
+
+/// Draws one value of a distribution. A truncated normal is sampled by rejection (its bounds
+/// contain the mean, which validation guarantees, so rejection ends quickly); after many
+/// misses it falls back to a uniform draw within the bounds.
+pub fn sample(dist: &Dist, rng: &mut impl Rng) -> f64 {
+    match *dist {
+        Dist::Fixed { value } => value,
+        Dist::Uniform { min, max } => {
+            if min == max {
+                min
+            } else {
+                rng.random_range(min..=max)
+            }
+        }
+        Dist::Normal {
+            mean,
+            std,
+            min,
+            max,
+        } => {
+            let (lo, hi) = (min.unwrap_or(f64::NEG_INFINITY), max.unwrap_or(f64::INFINITY));
+            for _ in 0..1000 {
+                let z: f64 = StandardNormal.sample(rng);
+                let x = mean + std * z;
+                if x >= lo && x <= hi {
+                    return x;
+                }
+            }
+            rng.random_range(lo.max(mean - 6.0 * std)..=hi.min(mean + 6.0 * std))
+        }
+    }
+}
+
+/// The parameters of one egg, as drawn (SI).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EggParams {
+    /// Length L, metres.
+    pub length_m: f64,
+    /// Breadth B, metres.
+    pub breadth_m: f64,
+    /// Asymmetry w / L.
+    pub asymmetry: f64,
+    /// Offset of the egg axis from the circle centre, metres.
+    pub offset_x_m: f64,
+    /// Offset along y, metres.
+    pub offset_y_m: f64,
+    /// Tilt about x, radians.
+    pub tilt_x_rad: f64,
+    /// Tilt about y, radians.
+    pub tilt_y_rad: f64,
+    /// Mean shell thickness, metres.
+    pub shell_thickness_m: f64,
+    /// Standard deviation of the thickness field, metres.
+    pub shell_thickness_variation_m: f64,
+    /// Correlation length of the thickness field, metres.
+    pub shell_correlation_length_m: f64,
+    /// Membrane thickness, metres.
+    pub membrane_thickness_m: f64,
+    /// Seed of the thickness field.
+    pub field_seed: u64,
+}
+
+impl EggParams {
+    /// Draws an egg from the scenario's distributions with a trial's random stream.
+    pub fn draw(config: &EggConfig, rng: &mut ChaCha8Rng) -> Self {
+        let mm = 1e-3;
+        Self {
+            length_m: sample(&config.length_mm, rng) * mm,
+            breadth_m: sample(&config.breadth_mm, rng) * mm,
+            asymmetry: sample(&config.asymmetry, rng),
+            offset_x_m: sample(&config.offset_x_mm, rng) * mm,
+            offset_y_m: sample(&config.offset_y_mm, rng) * mm,
+            tilt_x_rad: sample(&config.tilt_x_deg, rng).to_radians(),
+            tilt_y_rad: sample(&config.tilt_y_deg, rng).to_radians(),
+            shell_thickness_m: sample(&config.shell_thickness_mm, rng) * mm,
+            shell_thickness_variation_m: config.shell_thickness_variation_mm * mm,
+            shell_correlation_length_m: config.shell_correlation_length_mm * mm,
+            membrane_thickness_m: sample(&config.membrane_thickness_mm, rng) * mm,
+            field_seed: rng.random(),
+        }
+    }
+
+    /// The tilt magnitude: angle between the egg axis and the vertical, radians.
+    pub fn tilt_rad(&self) -> f64 {
+        self.tilt_x_rad.hypot(self.tilt_y_rad)
+    }
+}
+
+/// Number of random Fourier modes of the thickness field.
+const FIELD_MODES: usize = 32;
+
+/// A drawn egg placed in the drilling frame's horizontal coordinates: x, y relative to the
+/// circle centre, z relative to the egg centre's height (the platform fixes the heights).
+#[derive(Debug, Clone)]
+pub struct Egg {
+    params: EggParams,
+    /// Egg centre.
+    centre: Vector3<f64>,
+    /// Unit axis toward the blunt top.
+    axis: Vector3<f64>,
+    /// w, metres.
+    w: f64,
+    /// Thickness field: wave vectors (1/m) and phases.
+    modes: Vec<(f64, f64, f64)>,
+}
+
+/// The layers of the shell under one point of the surface, along the vertical.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ColumnGeometry {
+    /// Height of the outer shell surface.
+    pub outer_z: f64,
+    /// Height of the shell–membrane interface.
+    pub membrane_top_z: f64,
+    /// Height of the membrane's underside.
+    pub membrane_bottom_z: f64,
+}
+
+impl Egg {
+    /// Places an egg: centre at (offset_x, offset_y, 0), axis tilted.
+    pub fn new(params: EggParams) -> Self {
+        let axis = Rotation3::from_axis_angle(&Vector3::y_axis(), params.tilt_y_rad)
+            * Rotation3::from_axis_angle(&Vector3::x_axis(), params.tilt_x_rad)
+            * Vector3::z();
+        let mut rng = ChaCha8Rng::seed_from_u64(params.field_seed);
+        let l = params.shell_correlation_length_m;
+        let modes = (0..FIELD_MODES)
+            .map(|_| {
+                let kx: f64 = StandardNormal.sample(&mut rng);
+                let ky: f64 = StandardNormal.sample(&mut rng);
+                (kx / l, ky / l, rng.random_range(0.0..std::f64::consts::TAU))
+            })
+            .collect();
+        Self {
+            centre: Vector3::new(params.offset_x_m, params.offset_y_m, 0.0),
+            axis,
+            w: params.asymmetry * params.length_m,
+            params,
+            modes,
+        }
+    }
+
+    /// The drawn parameters.
+    pub fn params(&self) -> &EggParams {
+        &self.params
+    }
+
+    /// Moves the egg vertically by `dz`.
+    pub fn lift(&mut self, dz: f64) {
+        self.centre.z += dz;
+    }
+
+    /// The egg centre.
+    pub fn centre(&self) -> Vector3<f64> {
+        self.centre
+    }
+
+    /// The unit axis toward the top.
+    pub fn axis(&self) -> Vector3<f64> {
+        self.axis
+    }
+
+    /// ρ(u)² and its derivative in u.
+    fn profile_sq(&self, u: f64) -> (f64, f64) {
+        let (l, b, w) = (self.params.length_m, self.params.breadth_m, self.w);
+        let num = l * l - 4.0 * u * u;
+        let den = l * l - 8.0 * w * u + 4.0 * w * w;
+        let k = 0.25 * b * b;
+        (k * num / den, k * (-8.0 * u * den + 8.0 * w * num) / (den * den))
+    }
+
+    /// Signed implicit function of the outer surface (negative inside) and its gradient.
+    fn implicit(&self, p: &Vector3<f64>) -> (f64, Vector3<f64>) {
+        let d = p - self.centre;
+        let u = d.dot(&self.axis);
+        let half = 0.5 * self.params.length_m;
+        let radial_sq = d.norm_squared() - u * u;
+        if u.abs() >= half {
+            // Beyond the ends: outside, distance-like value keeps bisection working.
+            let excess = u.abs() - half;
+            return (radial_sq + excess * excess + 1e-12, d);
+        }
+        let (g, dg) = self.profile_sq(u);
+        let value = radial_sq - g;
+        let gradient = 2.0 * (d - u * self.axis) - dg * self.axis;
+        (value, gradient)
+    }
+
+    /// Height of the egg's top (the highest point of the outer surface above the centre is at
+    /// most L/2 + a little for the tilt).
+    fn upper_bound_z(&self) -> f64 {
+        self.centre.z + self.params.length_m
+    }
+
+    /// The outer surface height above (x, y), and the surface's unit outward normal there.
+    /// `None` when the vertical line misses the egg.
+    pub fn surface(&self, x: f64, y: f64) -> Option<(f64, Vector3<f64>)> {
+        let top = self.upper_bound_z();
+        let outside = |z: f64| self.implicit(&Vector3::new(x, y, z)).0 > 0.0;
+        // March down from above the egg until inside, then bisect.
+        let step = 0.25e-3;
+        let mut hi = top;
+        let mut lo = None;
+        let mut z = top;
+        while z > self.centre.z {
+            if !outside(z) {
+                lo = Some(z);
+                break;
+            }
+            hi = z;
+            z -= step;
+        }
+        let mut lo = lo?;
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if outside(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+            if hi - lo < 1e-12 {
+                break;
+            }
+        }
+        let z = 0.5 * (lo + hi);
+        let (_, gradient) = self.implicit(&Vector3::new(x, y, z));
+        Some((z, gradient.normalize()))
+    }
+
+    /// Shell thickness (normal to the surface) at the surface point above (x, y).
+    pub fn shell_thickness(&self, x: f64, y: f64) -> f64 {
+        let p = &self.params;
+        let scale = (2.0 / FIELD_MODES as f64).sqrt() * p.shell_thickness_variation_m;
+        let field: f64 = self
+            .modes
+            .iter()
+            .map(|&(kx, ky, phase)| (kx * x + ky * y + phase).cos())
+            .sum();
+        // Never thinner than a third of the mean, whatever the field does.
+        (p.shell_thickness_m + scale * field).max(p.shell_thickness_m / 3.0)
+    }
+
+    /// The vertical layering of shell and membrane above (x, y). The layers are offsets of the
+    /// outer surface along its normal; along the vertical they are thicker by 1/|n_z|.
+    pub fn column(&self, x: f64, y: f64) -> Option<ColumnGeometry> {
+        let (outer_z, normal) = self.surface(x, y)?;
+        let stretch = 1.0 / normal.z.abs().max(0.2);
+        let shell = self.shell_thickness(x, y) * stretch;
+        let membrane = self.params.membrane_thickness_m * stretch;
+        Some(ColumnGeometry {
+            outer_z,
+            membrane_top_z: outer_z - shell,
+            membrane_bottom_z: outer_z - shell - membrane,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn nominal() -> EggParams {
+        EggParams {
+            length_m: 57e-3,
+            breadth_m: 43e-3,
+            asymmetry: 0.0,
+            offset_x_m: 0.0,
+            offset_y_m: 0.0,
+            tilt_x_rad: 0.0,
+            tilt_y_rad: 0.0,
+            shell_thickness_m: 0.33e-3,
+            shell_thickness_variation_m: 0.0,
+            shell_correlation_length_m: 5e-3,
+            membrane_thickness_m: 0.08e-3,
+            field_seed: 1,
+        }
+    }
+
+    #[test]
+    fn ellipsoid_surface_is_exact() {
+        let egg = Egg::new(nominal());
+        let (a, c) = (43e-3 / 2.0, 57e-3 / 2.0);
+        for (x, y) in [(0.0, 0.0), (8e-3, 0.0), (3e-3, -5e-3)] {
+            let (z, n) = egg.surface(x, y).unwrap();
+            let expected = c * (1.0 - (x * x + y * y) / (a * a)).sqrt();
+            assert!((z - expected).abs() < 1e-9, "{z} vs {expected}");
+            assert!(n.z > 0.0);
+        }
+        assert!(egg.surface(30e-3, 0.0).is_none());
+    }
+
+    #[test]
+    fn tilt_raises_one_side_of_the_circle() {
+        let mut p = nominal();
+        p.tilt_y_rad = 8f64.to_radians();
+        let egg = Egg::new(p);
+        let (left, _) = egg.surface(-8e-3, 0.0).unwrap();
+        let (right, _) = egg.surface(8e-3, 0.0).unwrap();
+        // Rotating +y tips the top toward +x.
+        assert!(right - left > 1e-3, "{left} {right}");
+    }
+
+    #[test]
+    fn thickness_field_has_the_asked_spread() {
+        let mut p = nominal();
+        p.shell_thickness_variation_m = 0.015e-3;
+        let egg = Egg::new(p);
+        let samples: Vec<f64> = (0..400)
+            .map(|k| egg.shell_thickness((k % 20) as f64 * 3e-3, (k / 20) as f64 * 3e-3))
+            .collect();
+        let mean = samples.iter().sum::<f64>() / samples.len() as f64;
+        let sd = (samples.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / samples.len() as f64).sqrt();
+        assert!((mean - 0.33e-3).abs() < 0.01e-3, "{mean}");
+        assert!(sd > 0.005e-3 && sd < 0.03e-3, "{sd}");
+        // Smooth: nearby points are close.
+        assert!((egg.shell_thickness(1e-3, 1e-3) - egg.shell_thickness(1.02e-3, 1e-3)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn draws_are_reproducible_and_in_bounds() {
+        let config = trepan_core::scenario::Scenario::default_with_base(std::path::Path::new("")).egg;
+        let a = EggParams::draw(&config, &mut ChaCha8Rng::seed_from_u64(5));
+        let b = EggParams::draw(&config, &mut ChaCha8Rng::seed_from_u64(5));
+        assert_eq!(a, b);
+        for seed in 0..200 {
+            let e = EggParams::draw(&config, &mut ChaCha8Rng::seed_from_u64(seed));
+            assert!((52e-3..=62e-3).contains(&e.length_m));
+            assert!((0.24e-3..=0.42e-3).contains(&e.shell_thickness_m));
+            assert!(e.tilt_x_rad.abs() <= 10f64.to_radians() + 1e-12);
+        }
+    }
+}
