@@ -20,6 +20,8 @@ pub enum Command {
     Check(CheckArgs),
     /// Print the pose of a link of the arm in its base frame, as JSON.
     Kinematics(KinematicsArgs),
+    /// Run one simulated trial and print its outcome.
+    Trial(TrialArgs),
     /// Draw the paper's Fig. 4: constrained and periodic cubic splines through random depths.
     Spline(SplineArgs),
 }
@@ -81,4 +83,29 @@ pub struct KinematicsArgs {
     /// The base link of the chain.
     #[arg(long, default_value = "base_link")]
     pub base: String,
+}
+
+/// Which completion estimator drives the planner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PerceptionChoice {
+    /// The simulator's exact completion.
+    Oracle,
+    /// The trained completion network.
+    Network,
+}
+
+/// `trepan trial`.
+#[derive(Debug, Args)]
+pub struct TrialArgs {
+    /// The scenario file.
+    pub scenario: PathBuf,
+    /// The trial seed (the egg drawn and everything random in the trial).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Override the scenario's estimator.
+    #[arg(long, value_enum)]
+    pub perception: Option<PerceptionChoice>,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    pub json: bool,
 }

@@ -5,6 +5,7 @@ mod cli;
 mod files;
 mod kinematics;
 mod spline_figure;
+mod trial;
 
 use std::process::ExitCode;
 
@@ -17,6 +18,7 @@ fn main() -> ExitCode {
     let outcome = match cli.command {
         Command::Check(args) => check::run(&args),
         Command::Kinematics(args) => kinematics::run(&args).map(|()| ExitCode::SUCCESS),
+        Command::Trial(args) => trial::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Spline(args) => spline_figure::run(&args).map(|()| ExitCode::SUCCESS),
     };
     outcome.unwrap_or_else(|error| {

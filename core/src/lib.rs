@@ -6,6 +6,7 @@
 pub mod arm;
 pub mod control;
 pub mod kinematics;
+pub mod outcome;
 pub mod planner;
 pub mod scenario;
 pub mod session;

@@ -43,6 +43,9 @@ pub struct Scenario {
     pub controller: ControllerConfig,
     /// How completion is estimated.
     pub perception: PerceptionConfig,
+    /// The simulator (defaults when the section is left out).
+    #[serde(default)]
+    pub sim: SimConfig,
     /// How many trials, from which seed.
     pub trials: TrialsConfig,
 }
@@ -242,6 +245,60 @@ impl PerceptionKind {
         match self {
             PerceptionKind::Network => "network",
             PerceptionKind::Oracle => "oracle",
+        }
+    }
+}
+
+/// `[sim]`: the simulated platform: physics, voxels, the drill's material law, the membrane's
+/// damage model and the judge.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// Physics and material-removal steps per second (whole multiples of the control rate).
+    pub substep_hz: f64,
+    /// Voxel edge.
+    pub voxel_um: f64,
+    /// The band reaches this far inside and outside the planned circle.
+    pub band_half_width_mm: f64,
+    /// Radius of the spherical burr.
+    pub burr_radius_mm: f64,
+    /// A voxel inside the burr goes after 1/rate seconds of contact.
+    pub removal_rate_per_s: f64,
+    /// Contact force per interference volume.
+    pub contact_stiffness_n_per_mm3: f64,
+    /// The membrane ruptures when the burr reaches deeper than this below its top.
+    pub membrane_tolerance_um: f64,
+    /// ... or when the burr rubs one place of it for longer than this in all.
+    pub rub_limit_s: f64,
+    /// The judge: the patch lifts out when, at every angle, the thinnest shell left across
+    /// the groove is at most this.
+    pub residual_shell_um: f64,
+    /// A trial that has not stopped by then is a timeout.
+    pub max_time_min: f64,
+    /// Joint servo stiffness per effective inertia.
+    pub servo_stiffness_per_s2: f64,
+    /// Joint servo damping per effective inertia.
+    pub servo_damping_per_s: f64,
+    /// Joint servo integral gain (removes the sag under gravity).
+    pub servo_integral_per_s: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            substep_hz: 240.0,
+            voxel_um: 20.0,
+            band_half_width_mm: 0.6,
+            burr_radius_mm: 0.25,
+            removal_rate_per_s: 50.0,
+            contact_stiffness_n_per_mm3: 50.0,
+            membrane_tolerance_um: 30.0,
+            rub_limit_s: 1.0,
+            residual_shell_um: 100.0,
+            max_time_min: 60.0,
+            servo_stiffness_per_s2: 1e6,
+            servo_damping_per_s: 2e3,
+            servo_integral_per_s: 50.0,
         }
     }
 }
@@ -525,6 +582,61 @@ impl Scenario {
             for (field, message) in self.controller.problems(1.0 / p.control_hz) {
                 v.fail(&format!("controller.{field}"), message);
             }
+        }
+
+        let sim = &self.sim;
+        for (field, value) in [
+            ("sim.substep_hz", sim.substep_hz),
+            ("sim.voxel_um", sim.voxel_um),
+            ("sim.band_half_width_mm", sim.band_half_width_mm),
+            ("sim.burr_radius_mm", sim.burr_radius_mm),
+            ("sim.removal_rate_per_s", sim.removal_rate_per_s),
+            (
+                "sim.contact_stiffness_n_per_mm3",
+                sim.contact_stiffness_n_per_mm3,
+            ),
+            ("sim.membrane_tolerance_um", sim.membrane_tolerance_um),
+            ("sim.rub_limit_s", sim.rub_limit_s),
+            ("sim.residual_shell_um", sim.residual_shell_um),
+            ("sim.max_time_min", sim.max_time_min),
+            ("sim.servo_stiffness_per_s2", sim.servo_stiffness_per_s2),
+            ("sim.servo_damping_per_s", sim.servo_damping_per_s),
+            ("sim.servo_integral_per_s", sim.servo_integral_per_s),
+        ] {
+            v.positive(field, value);
+        }
+        if sim.voxel_um.is_finite() && sim.voxel_um > 20.0 {
+            v.fail(
+                "sim.voxel_um",
+                format!(
+                    "must be ≤ 20 (a 300 µm shell then spans ≥ 15 voxels), got {}",
+                    sim.voxel_um
+                ),
+            );
+        }
+        if sim.substep_hz.is_finite() && p.control_hz.is_finite() && p.control_hz > 0.0 {
+            let ratio = sim.substep_hz / p.control_hz;
+            if ratio < 1.0 || (ratio - ratio.round()).abs() > 1e-9 {
+                v.fail(
+                    "sim.substep_hz",
+                    format!(
+                        "{} Hz must be a whole multiple of planner.control_hz ({} Hz)",
+                        sim.substep_hz, p.control_hz
+                    ),
+                );
+            }
+        }
+        if sim.band_half_width_mm.is_finite()
+            && sim.burr_radius_mm.is_finite()
+            && sim.band_half_width_mm <= sim.burr_radius_mm
+        {
+            v.fail(
+                "sim.band_half_width_mm",
+                format!(
+                    "{} mm must exceed sim.burr_radius_mm ({} mm) so the burr stays in the band",
+                    sim.band_half_width_mm, sim.burr_radius_mm
+                ),
+            );
         }
 
         let q = &self.perception;

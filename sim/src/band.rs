@@ -119,7 +119,9 @@ pub enum BandError {
         y_m: f64,
     },
     /// A column needs more than 64 voxels.
-    #[error("shell and membrane need {layers} voxels of {voxel_um} µm in one column; at most 64 fit: use larger voxels")]
+    #[error(
+        "shell and membrane need {layers} voxels of {voxel_um} µm in one column; at most 64 fit: use larger voxels"
+    )]
     TooManyLayers {
         /// Layers needed.
         layers: i64,
@@ -286,7 +288,9 @@ impl Band {
         let mut out = BurrContact::default();
         let mut worst_rub: f64 = 0.0;
         let mut touched = Vec::new();
-        self.for_columns_in(c.x - r, c.x + r, c.y - r, c.y + r, |index| touched.push(index));
+        self.for_columns_in(c.x - r, c.x + r, c.y - r, c.y + r, |index| {
+            touched.push(index)
+        });
         for index in touched {
             let [x, y] = self.centres[index];
             let rho2 = (x - c.x).powi(2) + (y - c.y).powi(2);
@@ -327,7 +331,10 @@ impl Band {
                 continue;
             }
             // Bits b = k_top − k, so b runs from k_top − k_hi to k_top − k_lo.
-            let (b_lo, b_hi) = ((column.k_top as i64 - k_hi) as u32, (column.k_top as i64 - k_lo) as u32);
+            let (b_lo, b_hi) = (
+                (column.k_top as i64 - k_hi) as u32,
+                (column.k_top as i64 - k_lo) as u32,
+            );
             let mask = bit_range(b_lo, b_hi);
             let mut inside = column.filled & mask;
             if inside == 0 {
@@ -477,7 +484,11 @@ fn bit_range(lo: u32, hi: u32) -> u64 {
     if lo > hi {
         return 0;
     }
-    let upper = if hi >= 63 { u64::MAX } else { (1u64 << (hi + 1)) - 1 };
+    let upper = if hi >= 63 {
+        u64::MAX
+    } else {
+        (1u64 << (hi + 1)) - 1
+    };
     upper & !((1u64 << lo) - 1)
 }
 
@@ -541,10 +552,17 @@ mod tests {
         let area = PI * (9e-3f64.powi(2) - 7e-3f64.powi(2));
         let expected = (area / 4e-10).round() as i64;
         let got = band.column_count() as i64;
-        assert!((got - expected).abs() < expected / 100, "{got} vs {expected}");
+        assert!(
+            (got - expected).abs() < expected / 100,
+            "{got} vs {expected}"
+        );
         assert_eq!(band.shell_voxels(), band.column_count() as u64 * 16);
         assert_eq!(band.completion_at(8e-3, 0.0), Some(0.0));
-        assert_eq!(band.completion_at(0.0, 0.0), None, "inside the annulus hole");
+        assert_eq!(
+            band.completion_at(0.0, 0.0),
+            None,
+            "inside the annulus hole"
+        );
         assert!((band.residual_at_angle(1.0) - 0.32e-3).abs() < 1e-12);
     }
 
@@ -563,7 +581,11 @@ mod tests {
         let analytic = PI * r * r * length + 4.0 / 3.0 * PI * r.powi(3);
         let removed = band.removed_volume_m3();
         let error = (removed - analytic).abs() / analytic;
-        assert!(error < 0.05, "removed {removed:e} vs {analytic:e} ({:.2} %)", error * 100.0);
+        assert!(
+            error < 0.05,
+            "removed {removed:e} vs {analytic:e} ({:.2} %)",
+            error * 100.0
+        );
         // Removed voxels never come back: sweeping again removes nothing.
         let before = band.removed_voxels();
         for k in 0..=steps {
@@ -585,7 +607,11 @@ mod tests {
         assert!(partial > 0.3 && partial < 0.45, "{partial}");
         let contact = band.apply_burr(c, 0.25e-3, 0.011);
         assert!(contact.removed_voxels > 0);
-        assert!(contact.force_n.z > 0.0, "the shell pushes the burr up: {:?}", contact.force_n);
+        assert!(
+            contact.force_n.z > 0.0,
+            "the shell pushes the burr up: {:?}",
+            contact.force_n
+        );
         let c_done = band.completion_at(8e-3, 0.0).unwrap();
         assert!((c_done - 7.0 / 16.0).abs() < 1e-9, "{c_done}");
     }
@@ -600,7 +626,11 @@ mod tests {
         // 0.4 µm higher.
         let rho2 = 2.0 * 10e-6f64.powi(2);
         let expected = 30e-6 - (0.25e-3 - (0.25e-3f64.powi(2) - rho2).sqrt());
-        assert!((contact.max_penetration_m - expected).abs() < 1e-9, "{}", contact.max_penetration_m);
+        assert!(
+            (contact.max_penetration_m - expected).abs() < 1e-9,
+            "{}",
+            contact.max_penetration_m
+        );
         let worst = contact.worst_membrane.unwrap();
         assert!((worst.x_m - 8e-3).abs() < 20e-6 && worst.y_m.abs() < 20e-6);
         assert!(band.removed_voxels().1 > 0);

@@ -33,7 +33,10 @@ pub fn sample(dist: &Dist, rng: &mut impl Rng) -> f64 {
             min,
             max,
         } => {
-            let (lo, hi) = (min.unwrap_or(f64::NEG_INFINITY), max.unwrap_or(f64::INFINITY));
+            let (lo, hi) = (
+                min.unwrap_or(f64::NEG_INFINITY),
+                max.unwrap_or(f64::INFINITY),
+            );
             for _ in 0..1000 {
                 let z: f64 = StandardNormal.sample(rng);
                 let x = mean + std * z;
@@ -180,7 +183,10 @@ impl Egg {
         let num = l * l - 4.0 * u * u;
         let den = l * l - 8.0 * w * u + 4.0 * w * w;
         let k = 0.25 * b * b;
-        (k * num / den, k * (-8.0 * u * den + 8.0 * w * num) / (den * den))
+        (
+            k * num / den,
+            k * (-8.0 * u * den + 8.0 * w * num) / (den * den),
+        )
     }
 
     /// Signed implicit function of the outer surface (negative inside) and its gradient.
@@ -323,16 +329,20 @@ mod tests {
             .map(|k| egg.shell_thickness((k % 20) as f64 * 3e-3, (k / 20) as f64 * 3e-3))
             .collect();
         let mean = samples.iter().sum::<f64>() / samples.len() as f64;
-        let sd = (samples.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / samples.len() as f64).sqrt();
+        let sd =
+            (samples.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / samples.len() as f64).sqrt();
         assert!((mean - 0.33e-3).abs() < 0.01e-3, "{mean}");
         assert!(sd > 0.005e-3 && sd < 0.03e-3, "{sd}");
         // Smooth: nearby points are close.
-        assert!((egg.shell_thickness(1e-3, 1e-3) - egg.shell_thickness(1.02e-3, 1e-3)).abs() < 1e-6);
+        assert!(
+            (egg.shell_thickness(1e-3, 1e-3) - egg.shell_thickness(1.02e-3, 1e-3)).abs() < 1e-6
+        );
     }
 
     #[test]
     fn draws_are_reproducible_and_in_bounds() {
-        let config = trepan_core::scenario::Scenario::default_with_base(std::path::Path::new("")).egg;
+        let config =
+            trepan_core::scenario::Scenario::default_with_base(std::path::Path::new("")).egg;
         let a = EggParams::draw(&config, &mut ChaCha8Rng::seed_from_u64(5));
         let b = EggParams::draw(&config, &mut ChaCha8Rng::seed_from_u64(5));
         assert_eq!(a, b);

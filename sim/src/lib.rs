@@ -1,7 +1,11 @@
 //! trepan-sim: the simulated platform (`../shared/DESIGN.md` §4).
 //!
 //! The parametric egg ([`egg`]), the voxel band of shell and membrane with material removal
-//! ([`band`]). Depends only on `trepan-core`.
+//! ([`band`]), the rapier scene with the arm ([`scene`]), the platform that steps them together
+//! ([`platform`]) and one judged trial ([`trial`]). Depends only on `trepan-core`.
 
 pub mod band;
 pub mod egg;
+pub mod platform;
+pub mod scene;
+pub mod trial;

@@ -1,0 +1,275 @@
+//! The simulated platform: the rapier arm, the voxel band and the membrane's damage model,
+//! advanced together in substeps.
+
+use std::f64::consts::TAU;
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use trepan_core::arm::{Arm, ArmError, check_command};
+use trepan_core::kinematics::SerialChain;
+use trepan_core::session::{Observation, Platform, PlatformError};
+
+use crate::band::{Band, BurrContact};
+use crate::scene::Scene;
+
+/// The arm as the loop sees it: the measured joints of the rapier multibody and the command
+/// the platform applies during the next tick.
+#[derive(Debug, Clone)]
+pub struct SimArm {
+    q: Vec<f64>,
+    u: Vec<f64>,
+    velocity_limits: Vec<f64>,
+}
+
+impl Arm for SimArm {
+    fn dof(&self) -> usize {
+        self.q.len()
+    }
+
+    fn joint_positions(&self) -> Vec<f64> {
+        self.q.clone()
+    }
+
+    fn command(&mut self, u: &[f64]) -> Result<(), ArmError> {
+        let checked = check_command(u, &self.velocity_limits);
+        match &checked {
+            Ok(()) => self.u.copy_from_slice(u),
+            Err(_) => self.u.fill(0.0),
+        }
+        checked
+    }
+}
+
+/// How the membrane broke.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RuptureKind {
+    /// The burr reached deeper than the tolerance below the membrane's top.
+    Penetration,
+    /// The burr rubbed one place for longer than the limit.
+    Rubbing,
+}
+
+/// Where and when the membrane broke.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Rupture {
+    /// How.
+    pub kind: RuptureKind,
+    /// Sim time, seconds.
+    pub time_s: f64,
+    /// Where, drilling frame, metres.
+    pub x_m: f64,
+    /// Where, drilling frame, metres.
+    pub y_m: f64,
+    /// Angle of that place around the circle, degrees in [0, 360).
+    pub angle_deg: f64,
+    /// Penetration there, metres.
+    pub penetration_m: f64,
+    /// Rubbing there, seconds.
+    pub rub_s: f64,
+}
+
+/// Limits of the membrane's damage model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MembraneLimits {
+    /// Deepest allowed reach below the membrane's top, metres.
+    pub tolerance_m: f64,
+    /// Longest allowed rubbing at one place, seconds.
+    pub rub_limit_s: f64,
+}
+
+/// Running figures of a trial.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ContactStats {
+    /// Deepest reach below the membrane's top, metres.
+    pub max_penetration_m: f64,
+    /// Largest contact force, newtons.
+    pub max_force_n: f64,
+    /// The last substep's contact.
+    pub last: BurrContact,
+    /// Largest distance between the simulated arm's burr and where an ideal arm following the
+    /// same commands would have it, metres.
+    pub max_servo_error_m: f64,
+}
+
+/// The simulated arm, egg and band.
+pub struct SimPlatform {
+    scene: Scene,
+    arm: SimArm,
+    chain: SerialChain,
+    band: Band,
+    frame: Isometry3<f64>,
+    radius_m: f64,
+    angles: Vec<f64>,
+    completion_half_width_m: f64,
+    burr_radius_m: f64,
+    substeps: u32,
+    limits: MembraneLimits,
+    time_s: f64,
+    rupture: Option<Rupture>,
+    stats: ContactStats,
+}
+
+impl SimPlatform {
+    /// Assembles a platform. `frame` is the drilling frame in the arm's base frame; the band
+    /// lives in drilling-frame coordinates; `angles` are the planner's point angles on a circle
+    /// of `radius_m`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        scene: Scene,
+        chain: SerialChain,
+        band: Band,
+        frame: Isometry3<f64>,
+        radius_m: f64,
+        angles: Vec<f64>,
+        burr_radius_m: f64,
+        substeps: u32,
+        limits: MembraneLimits,
+    ) -> Self {
+        let q = scene.joint_positions();
+        Self {
+            arm: SimArm {
+                u: vec![0.0; q.len()],
+                q,
+                velocity_limits: chain.velocity_limits(),
+            },
+            scene,
+            chain,
+            band,
+            frame,
+            radius_m,
+            angles,
+            // Across the groove, the oracle reads the deepest cut within a fifth of the burr
+            // radius of the circle: where the burr's bottom passes.
+            completion_half_width_m: 0.2 * burr_radius_m,
+            burr_radius_m,
+            substeps,
+            limits,
+            time_s: 0.0,
+            rupture: None,
+            stats: ContactStats::default(),
+        }
+    }
+
+    /// The band.
+    pub fn band(&self) -> &Band {
+        &self.band
+    }
+
+    /// How the membrane broke, if it did.
+    pub fn rupture(&self) -> Option<&Rupture> {
+        self.rupture.as_ref()
+    }
+
+    /// Running contact figures.
+    pub fn stats(&self) -> &ContactStats {
+        &self.stats
+    }
+
+    /// The burr centre in the drilling frame at joint positions `q`.
+    fn burr_in_frame(&self, q: &[f64]) -> Result<Vector3<f64>, PlatformError> {
+        let tip = self
+            .chain
+            .forward(q)
+            .map_err(|e| PlatformError::Other(e.to_string()))?;
+        Ok(self
+            .frame
+            .inverse_transform_point(&Point3::from(tip.translation.vector))
+            .coords)
+    }
+
+    /// The exact completion at every planner point.
+    pub fn true_completion(&self) -> Vec<f64> {
+        self.angles
+            .iter()
+            .map(|&a| {
+                self.band
+                    .completion_at_angle(self.radius_m, a, self.completion_half_width_m)
+            })
+            .collect()
+    }
+
+    fn record_membrane(&mut self, contact: &BurrContact) {
+        self.stats.max_penetration_m = self.stats.max_penetration_m.max(contact.max_penetration_m);
+        if self.rupture.is_some() {
+            return;
+        }
+        let Some(worst) = contact.worst_membrane else {
+            return;
+        };
+        let kind = if worst.penetration_m > self.limits.tolerance_m {
+            RuptureKind::Penetration
+        } else if worst.rub_s > self.limits.rub_limit_s {
+            RuptureKind::Rubbing
+        } else {
+            return;
+        };
+        self.rupture = Some(Rupture {
+            kind,
+            time_s: self.time_s,
+            x_m: worst.x_m,
+            y_m: worst.y_m,
+            angle_deg: worst.y_m.atan2(worst.x_m).rem_euclid(TAU).to_degrees(),
+            penetration_m: worst.penetration_m,
+            rub_s: worst.rub_s,
+        });
+    }
+}
+
+impl Platform for SimPlatform {
+    fn arm(&self) -> &dyn Arm {
+        &self.arm
+    }
+
+    fn arm_mut(&mut self) -> &mut dyn Arm {
+        &mut self.arm
+    }
+
+    fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    fn drilling_frame(&self) -> Isometry3<f64> {
+        self.frame
+    }
+
+    fn observe(&mut self) -> Result<Observation, PlatformError> {
+        Ok(Observation {
+            time_s: self.time_s,
+            true_completion: Some(self.true_completion()),
+        })
+    }
+
+    fn tick(&mut self, period_s: f64) -> Result<(), PlatformError> {
+        let dt = period_s / self.substeps as f64;
+        let u = self.arm.u.clone();
+        for _ in 0..self.substeps {
+            self.scene.step(&u);
+            self.time_s += dt;
+            let q = self.scene.joint_positions();
+            if q.iter().any(|x| !x.is_finite()) {
+                return Err(PlatformError::Other(
+                    "physics produced non-finite joint positions".into(),
+                ));
+            }
+            let burr = self.burr_in_frame(&q)?;
+            let contact = self.band.apply_burr(burr, self.burr_radius_m, dt);
+            self.stats.max_force_n = self.stats.max_force_n.max(contact.force_n.norm());
+            self.record_membrane(&contact);
+            self.stats.last = contact;
+            self.arm.q = q;
+        }
+        let ideal = self.burr_in_frame(self.scene.servo_targets())?;
+        let actual = self.burr_in_frame(&self.arm.q)?;
+        self.stats.max_servo_error_m = self.stats.max_servo_error_m.max((ideal - actual).norm());
+        Ok(())
+    }
+
+    fn halted(&self) -> Option<String> {
+        self.rupture.map(|r| {
+            format!(
+                "membrane ruptured by {:?} at {:.1}° after {:.1} s",
+                r.kind, r.angle_deg, r.time_s
+            )
+        })
+    }
+}
