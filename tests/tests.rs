@@ -4,6 +4,7 @@ mod check;
 mod kinematics;
 mod spline;
 mod tracking;
+mod trial;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

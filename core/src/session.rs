@@ -212,7 +212,7 @@ impl<'a> DrillingSession<'a> {
             if platform.time_s() >= self.timing.max_time_s {
                 break SessionEnd::Timeout;
             }
-            if tick % every == 0 {
+            if tick.is_multiple_of(every) {
                 let estimate = platform
                     .observe()
                     .map_err(|e| e.to_string())

@@ -215,31 +215,50 @@ impl Egg {
     /// The outer surface height above (x, y), and the surface's unit outward normal there.
     /// `None` when the vertical line misses the egg.
     pub fn surface(&self, x: f64, y: f64) -> Option<(f64, Vector3<f64>)> {
-        let top = self.upper_bound_z();
+        self.surface_near(x, y, None)
+    }
+
+    /// As [`surface`](Self::surface), starting the search at `guess` (the height found at a
+    /// nearby point), which makes voxelising a band several times faster.
+    pub fn surface_near(&self, x: f64, y: f64, guess: Option<f64>) -> Option<(f64, Vector3<f64>)> {
         let outside = |z: f64| self.implicit(&Vector3::new(x, y, z)).0 > 0.0;
-        // March down from above the egg until inside, then bisect.
-        let step = 0.25e-3;
-        let mut hi = top;
-        let mut lo = None;
-        let mut z = top;
-        while z > self.centre.z {
-            if !outside(z) {
-                lo = Some(z);
-                break;
+        // Bracket the first crossing from above: hi outside, lo inside.
+        let bracket = guess.and_then(|g| {
+            let mut width = 50e-6;
+            for _ in 0..8 {
+                let (hi, lo) = (g + width, g - width);
+                if outside(hi) && !outside(lo) {
+                    return Some((hi, lo));
+                }
+                width *= 2.0;
             }
-            hi = z;
-            z -= step;
-        }
-        let mut lo = lo?;
-        for _ in 0..60 {
+            None
+        });
+        let (mut hi, mut lo) = match bracket {
+            Some(b) => b,
+            None => {
+                // March down from above the egg until inside.
+                let step = 0.25e-3;
+                let mut hi = self.upper_bound_z();
+                let mut z = hi;
+                loop {
+                    if z <= self.centre.z {
+                        return None;
+                    }
+                    if !outside(z) {
+                        break (hi, z);
+                    }
+                    hi = z;
+                    z -= step;
+                }
+            }
+        };
+        while hi - lo > 1e-11 {
             let mid = 0.5 * (lo + hi);
             if outside(mid) {
                 hi = mid;
             } else {
                 lo = mid;
-            }
-            if hi - lo < 1e-12 {
-                break;
             }
         }
         let z = 0.5 * (lo + hi);
@@ -263,7 +282,12 @@ impl Egg {
     /// The vertical layering of shell and membrane above (x, y). The layers are offsets of the
     /// outer surface along its normal; along the vertical they are thicker by 1/|n_z|.
     pub fn column(&self, x: f64, y: f64) -> Option<ColumnGeometry> {
-        let (outer_z, normal) = self.surface(x, y)?;
+        self.column_near(x, y, None)
+    }
+
+    /// As [`column`](Self::column), with a guess of the outer surface's height.
+    pub fn column_near(&self, x: f64, y: f64, guess: Option<f64>) -> Option<ColumnGeometry> {
+        let (outer_z, normal) = self.surface_near(x, y, guess)?;
         let stretch = 1.0 / normal.z.abs().max(0.2);
         let shell = self.shell_thickness(x, y) * stretch;
         let membrane = self.params.membrane_thickness_m * stretch;
@@ -307,6 +331,19 @@ mod tests {
             assert!(n.z > 0.0);
         }
         assert!(egg.surface(30e-3, 0.0).is_none());
+    }
+
+    #[test]
+    fn a_guess_finds_the_same_surface() {
+        let mut p = nominal();
+        p.tilt_x_rad = 0.1;
+        p.asymmetry = 0.1;
+        let egg = Egg::new(p);
+        let (z, _) = egg.surface(7e-3, 2e-3).unwrap();
+        for guess in [z, z + 0.3e-3, z - 2e-3] {
+            let (near, _) = egg.surface_near(7e-3, 2e-3, Some(guess)).unwrap();
+            assert!((near - z).abs() < 1e-10, "{near} vs {z}");
+        }
     }
 
     #[test]

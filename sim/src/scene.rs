@@ -88,6 +88,9 @@ impl Scene {
             make_roots_fixed: true,
             // Keep one rapier joint per URDF joint so indices match.
             squeeze_empty_fixed_links: false,
+            // No arm colliders: they would meet nothing (see above) and cost broad-phase work;
+            // masses come from the URDF's inertials.
+            create_colliders_from_collision_shapes: false,
             rigid_body_blueprint: RigidBodyBuilder::dynamic().can_sleep(false),
             ..Default::default()
         };
@@ -99,11 +102,6 @@ impl Scene {
             &mut multibody_joints,
             UrdfMultibodyOptions::DISABLE_SELF_CONTACTS,
         );
-        for link in &handles.links {
-            for collider in &link.colliders {
-                colliders[collider.handle].set_collision_groups(InteractionGroups::none());
-            }
-        }
         let joints = joint_names
             .iter()
             .map(|name| {
@@ -148,6 +146,9 @@ impl Scene {
 
         let params = IntegrationParameters {
             dt: substep_s as f32,
+            // One solver pass per step: the physics step already is the substep (≥ 240 Hz), the
+            // servos are implicit, and rapier rebuilds the multibody mass matrix every pass.
+            num_solver_iterations: 1,
             ..Default::default()
         };
         let mut scene = Self {
@@ -195,7 +196,7 @@ impl Scene {
         };
         // The root's free coordinates disappear at the first forward kinematics.
         multibody.forward_kinematics(&self.bodies, true);
-        let mut displacement = vec![0.0 as Real; multibody.ndofs()];
+        let mut displacement = vec![0.0; multibody.ndofs()];
         for (&id, &qi) in ids.iter().zip(q) {
             if let Some(link) = multibody.link(id) {
                 displacement[link.assembly_id()] = qi as Real - link.joint().coords()[3];
@@ -223,16 +224,16 @@ impl Scene {
             .zip(u)
         {
             let target = target + integral;
-            if let Some((multibody, id)) = self.multibody_joints.get_mut(handle) {
-                if let Some(link) = multibody.link_mut(id) {
-                    link.joint.data.set_motor(
-                        JointAxis::AngX,
-                        target as Real,
-                        velocity as Real,
-                        k as Real,
-                        c as Real,
-                    );
-                }
+            if let Some((multibody, id)) = self.multibody_joints.get_mut(handle)
+                && let Some(link) = multibody.link_mut(id)
+            {
+                link.joint.data.set_motor(
+                    JointAxis::AngX,
+                    target as Real,
+                    velocity as Real,
+                    k as Real,
+                    c as Real,
+                );
             }
         }
     }

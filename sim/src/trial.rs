@@ -202,7 +202,15 @@ impl Trial {
                 removal_rate_per_s: sim.removal_rate_per_s,
                 contact_stiffness_n_per_m3: sim.contact_stiffness_n_per_mm3 * 1e9,
             },
-            |x, y| egg.column(x, y),
+            {
+                // Columns come row by row: the last surface height is a good first guess.
+                let mut last = None;
+                move |x, y| {
+                    let column = egg.column_near(x, y, last);
+                    last = column.map(|c| c.outer_z);
+                    column
+                }
+            },
         )?;
 
         // Bring the burr to the start of the path (the paper's operator did this by hand).

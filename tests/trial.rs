@@ -1,0 +1,238 @@
+//! Whole simulated trials: the paper's success, its two failure modes, the tilt effect, and
+//! determinism.
+
+use serde_json::Value;
+use trepan_core::outcome::{Cause, Outcome};
+use trepan_core::scenario::Scenario;
+use trepan_core::session::{CompletionEstimator, EstimatorError, Observation, OracleEstimator};
+use trepan_sim::egg::EggParams;
+use trepan_sim::trial::{Trial, TrialReport};
+
+use crate::{root, stderr, stdout, trepan};
+
+fn paper() -> Scenario {
+    Scenario::load(root().join("scenarios/paper-egg.toml")).unwrap()
+}
+
+/// The nominal egg: the distributions' centres, untilted, centred, uniform thickness.
+fn nominal_egg(tilt_deg: f64) -> EggParams {
+    EggParams {
+        length_m: 57e-3,
+        breadth_m: 43e-3,
+        asymmetry: 0.1,
+        offset_x_m: 0.0,
+        offset_y_m: 0.0,
+        tilt_x_rad: 0.0,
+        tilt_y_rad: tilt_deg.to_radians(),
+        shell_thickness_m: 0.33e-3,
+        shell_thickness_variation_m: 0.0,
+        shell_correlation_length_m: 5e-3,
+        membrane_thickness_m: 0.085e-3,
+        field_seed: 1,
+    }
+}
+
+fn run(
+    scenario: &Scenario,
+    egg: EggParams,
+    estimator: &mut dyn CompletionEstimator,
+) -> TrialReport {
+    let trial = Trial::with_egg(scenario, 1, egg).unwrap();
+    trial.run("test", estimator, Vec::new()).0
+}
+
+/// The paper's misprediction: finished points read as only partly done.
+struct BiasedLow(OracleEstimator, f64);
+
+impl CompletionEstimator for BiasedLow {
+    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
+        Ok(self
+            .0
+            .estimate(observation)?
+            .iter()
+            .map(|c| c * self.1)
+            .collect())
+    }
+}
+
+#[test]
+fn untilted_nominal_egg_succeeds_with_the_oracle() {
+    let scenario = paper();
+    let report = run(&scenario, nominal_egg(0.0), &mut OracleEstimator);
+    assert_eq!(report.outcome, Outcome::Success, "{}", report.detail);
+    assert!(report.cause.is_none());
+    let tolerance = scenario.sim.membrane_tolerance_um;
+    assert!(
+        report.max_membrane_penetration_um <= tolerance,
+        "{} µm",
+        report.max_membrane_penetration_um
+    );
+    // The paper's range: minutes.
+    assert!(
+        (60.0..3600.0).contains(&report.drilling_time_s),
+        "{}",
+        report.drilling_time_s
+    );
+    assert!(report.max_residual_shell_um <= scenario.sim.residual_shell_um);
+    assert!(
+        report.max_tracking_error_um < 20.0,
+        "{}",
+        report.max_tracking_error_um
+    );
+}
+
+#[test]
+fn fifty_times_faster_descent_ruptures_the_membrane() {
+    let mut scenario = paper();
+    scenario.planner.v0_um_per_s *= 50.0;
+    let report = run(&scenario, nominal_egg(0.0), &mut OracleEstimator);
+    assert_eq!(report.outcome, Outcome::Failure);
+    assert_eq!(
+        report.cause,
+        Some(Cause::MembraneRuptured),
+        "{}",
+        report.detail
+    );
+    let rupture = report.rupture.expect("where and when");
+    assert!(
+        (rupture.x_m.hypot(rupture.y_m) - 8e-3).abs() < 0.6e-3,
+        "on the circle: {rupture:?}"
+    );
+    assert!(
+        report.detail.contains("penetration") && report.detail.contains('°'),
+        "{}",
+        report.detail
+    );
+}
+
+#[test]
+fn an_oracle_biased_low_over_drills_and_ruptures_the_membrane() {
+    let scenario = paper();
+    let report = run(
+        &scenario,
+        nominal_egg(0.0),
+        &mut BiasedLow(OracleEstimator, 0.8),
+    );
+    assert_eq!(
+        report.cause,
+        Some(Cause::MembraneRuptured),
+        "{}",
+        report.detail
+    );
+    assert!(report.max_membrane_penetration_um > scenario.sim.membrane_tolerance_um);
+    assert!(report.rupture.is_some());
+}
+
+#[test]
+fn drilling_time_grows_with_tilt() {
+    let scenario = paper();
+    let reports: Vec<TrialReport> = [0.0, 4.0, 8.0]
+        .iter()
+        .map(|&tilt| run(&scenario, nominal_egg(tilt), &mut OracleEstimator))
+        .collect();
+    for (tilt, r) in [0, 4, 8].iter().zip(&reports) {
+        println!(
+            "tilt {tilt}°: {:.1} s, {:?} {:?}: {}",
+            r.drilling_time_s, r.outcome, r.cause, r.detail
+        );
+    }
+    assert!(reports[0].drilling_time_s < reports[1].drilling_time_s);
+    assert!(reports[1].drilling_time_s < reports[2].drilling_time_s);
+}
+
+/// The JSON of `trepan trial`, without the wall time.
+fn trial_json(seed: &str, threads: &str) -> Value {
+    let scenario = root().join("scenarios/paper-egg.toml");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_trepan"))
+        .args([
+            "trial",
+            scenario.to_str().unwrap(),
+            "--perception",
+            "oracle",
+            "--seed",
+            seed,
+            "--json",
+        ])
+        .env("RAYON_NUM_THREADS", threads)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut value: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let wall = value.as_object_mut().unwrap().remove("wall_time_s");
+    assert!(wall.is_some_and(|w| w.as_f64().unwrap() > 0.0));
+    value
+}
+
+#[test]
+fn same_seed_gives_bit_identical_trials() {
+    let first = trial_json("3", "1");
+    assert_eq!(first, trial_json("3", "1"));
+    assert_eq!(first, trial_json("3", "2"));
+    assert_ne!(first["egg"], trial_json("4", "1")["egg"]);
+    for key in [
+        "outcome",
+        "cause",
+        "drilling_time_s",
+        "max_membrane_penetration_um",
+        "egg",
+    ] {
+        assert!(first.get(key).is_some(), "{key}");
+    }
+}
+
+#[test]
+fn trials_in_rayon_pools_of_one_and_two_threads_agree() {
+    let scenario = paper();
+    let run_in = |threads: usize| -> Vec<String> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            use rayon::prelude::*;
+            [5u64, 6]
+                .par_iter()
+                .map(|&seed| {
+                    let trial = Trial::new(&scenario, seed).unwrap();
+                    let mut report = trial.run("oracle", &mut OracleEstimator, Vec::new()).0;
+                    report.wall_time_s = 0.0;
+                    serde_json::to_string(&report).unwrap()
+                })
+                .collect()
+        })
+    };
+    assert_eq!(run_in(1), run_in(2));
+}
+
+#[test]
+fn trial_cli_names_bad_input() {
+    let out = trepan(&["trial", "/no/such/scenario.toml", "--perception", "oracle"]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("/no/such/scenario.toml"),
+        "{}",
+        stderr(&out)
+    );
+    let paper = root().join("scenarios/paper-egg.toml");
+    let out = trepan(&["trial", paper.to_str().unwrap(), "--perception", "network"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("network"), "{}", stderr(&out));
+    let out = trepan(&[
+        "trial",
+        paper.to_str().unwrap(),
+        "--perception",
+        "oracle",
+        "--seed",
+        "2",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stdout(&out).starts_with("trial 2 (oracle): "),
+        "{}",
+        stdout(&out)
+    );
+}
