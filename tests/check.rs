@@ -190,6 +190,26 @@ const CASES: &[Case] = &[
         field: "planner.radius_mm",
     },
     Case {
+        name: "substeps not a multiple of the control rate",
+        make: Make::Replace("substep_hz = 240.0", "substep_hz = 250.0"),
+        field: "sim.substep_hz",
+    },
+    Case {
+        name: "voxels too coarse",
+        make: Make::Replace("voxel_um = 20.0", "voxel_um = 50.0"),
+        field: "sim.voxel_um",
+    },
+    Case {
+        name: "unknown sim field",
+        make: Make::Replace("rub_limit_s = 1.0", "rub_limit_min = 1.0"),
+        field: "sim.rub_limit_min",
+    },
+    Case {
+        name: "controller gain too high for the period",
+        make: Make::Replace("position_gain_per_s = 10.0", "position_gain_per_s = 100.0"),
+        field: "controller.position_gain_per_s",
+    },
+    Case {
         name: "not TOML",
         make: Make::Whole("this is = not [toml\n"),
         field: "not valid TOML",

@@ -287,6 +287,12 @@ impl Trial {
         &self.platform
     }
 
+    /// The loop's parts, for driving the platform tick by tick (benches, tools): the planner,
+    /// the controller, the platform and the loop timing.
+    pub fn into_parts(self) -> (Planner, Controller, SimPlatform, SessionTiming) {
+        (self.planner, self.controller, self.platform, self.timing)
+    }
+
     /// Runs the trial to its end and judges it.
     pub fn run(
         mut self,
