@@ -79,13 +79,45 @@ pub fn check_command(u: &[f64], velocity_limits: &[f64]) -> Result<(), ArmError>
     Ok(())
 }
 
+/// The joint velocity an arm holds between commands: each new command is checked against the
+/// joint count and velocity limits, and a refused one leaves the arm commanded to zero.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeldVelocity {
+    u: Vec<f64>,
+    velocity_limits: Vec<f64>,
+}
+
+impl HeldVelocity {
+    /// At rest, with these limits (rad/s, one per joint).
+    pub fn new(velocity_limits: &[f64]) -> Self {
+        Self {
+            u: vec![0.0; velocity_limits.len()],
+            velocity_limits: velocity_limits.to_vec(),
+        }
+    }
+
+    /// Takes a command (see [`Arm::command`]).
+    pub fn set(&mut self, u: &[f64]) -> Result<(), ArmError> {
+        let checked = check_command(u, &self.velocity_limits);
+        match checked {
+            Ok(()) => self.u.copy_from_slice(u),
+            Err(_) => self.u.fill(0.0),
+        }
+        checked
+    }
+
+    /// The velocity being held.
+    pub fn get(&self) -> &[f64] {
+        &self.u
+    }
+}
+
 /// A kinematic arm without dynamics: positions integrate the commanded velocities exactly,
 /// q(t + dt) = q(t) + u·dt. For testing the controller and the planner in closed loop.
 #[derive(Debug, Clone, PartialEq)]
 pub struct IdealArm {
     q: Vec<f64>,
-    u: Vec<f64>,
-    velocity_limits: Vec<f64>,
+    held: HeldVelocity,
 }
 
 impl IdealArm {
@@ -94,21 +126,20 @@ impl IdealArm {
         assert_eq!(q0.len(), velocity_limits.len(), "one limit per joint");
         Self {
             q: q0.to_vec(),
-            u: vec![0.0; q0.len()],
-            velocity_limits: velocity_limits.to_vec(),
+            held: HeldVelocity::new(velocity_limits),
         }
     }
 
     /// Lets `dt_s` seconds pass at the commanded velocity.
     pub fn advance(&mut self, dt_s: f64) {
-        for (q, u) in self.q.iter_mut().zip(&self.u) {
+        for (q, u) in self.q.iter_mut().zip(self.held.get()) {
             *q += u * dt_s;
         }
     }
 
     /// The velocity being held.
     pub fn velocity(&self) -> &[f64] {
-        &self.u
+        self.held.get()
     }
 }
 
@@ -122,16 +153,7 @@ impl Arm for IdealArm {
     }
 
     fn command(&mut self, u: &[f64]) -> Result<(), ArmError> {
-        match check_command(u, &self.velocity_limits) {
-            Ok(()) => {
-                self.u.copy_from_slice(u);
-                Ok(())
-            }
-            Err(e) => {
-                self.u.fill(0.0);
-                Err(e)
-            }
-        }
+        self.held.set(u)
     }
 }
 

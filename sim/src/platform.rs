@@ -4,7 +4,7 @@
 use std::f64::consts::TAU;
 
 use nalgebra::{Isometry3, Point3, Vector3};
-use trepan_core::arm::{Arm, ArmError, check_command};
+use trepan_core::arm::{Arm, ArmError, HeldVelocity};
 use trepan_core::kinematics::SerialChain;
 use trepan_core::session::{Observation, Platform, PlatformError};
 
@@ -16,8 +16,7 @@ use crate::scene::Scene;
 #[derive(Debug, Clone)]
 pub struct SimArm {
     q: Vec<f64>,
-    u: Vec<f64>,
-    velocity_limits: Vec<f64>,
+    held: HeldVelocity,
 }
 
 impl Arm for SimArm {
@@ -30,12 +29,7 @@ impl Arm for SimArm {
     }
 
     fn command(&mut self, u: &[f64]) -> Result<(), ArmError> {
-        let checked = check_command(u, &self.velocity_limits);
-        match &checked {
-            Ok(()) => self.u.copy_from_slice(u),
-            Err(_) => self.u.fill(0.0),
-        }
-        checked
+        self.held.set(u)
     }
 }
 
@@ -128,9 +122,8 @@ impl SimPlatform {
         let q = scene.joint_positions();
         Self {
             arm: SimArm {
-                u: vec![0.0; q.len()],
                 q,
-                velocity_limits: chain.velocity_limits(),
+                held: HeldVelocity::new(&chain.velocity_limits()),
             },
             scene,
             chain,
@@ -241,7 +234,7 @@ impl Platform for SimPlatform {
 
     fn tick(&mut self, period_s: f64) -> Result<(), PlatformError> {
         let dt = period_s / self.substeps as f64;
-        let u = self.arm.u.clone();
+        let u = self.arm.held.get().to_vec();
         for _ in 0..self.substeps {
             self.scene.step(&u);
             self.time_s += dt;
