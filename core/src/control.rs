@@ -126,15 +126,14 @@ pub struct ToolGoal {
 }
 
 impl ToolGoal {
-    /// The goal for a planner target, with the drilling frame's pose in the base frame. The
-    /// drill points along −z of the drilling frame.
+    /// The goal for a planner target, with the drilling frame's pose in the base frame.
     pub fn from_target(drilling_frame: &Isometry3<f64>, target: &ToolTarget) -> Self {
         Self {
             position_m: drilling_frame
                 .transform_point(&nalgebra::Point3::from(target.position_m))
                 .coords,
             velocity_m_per_s: drilling_frame.rotation * target.velocity_m_per_s,
-            axis: -(drilling_frame.rotation * Vector3::z_axis()),
+            axis: drilling_frame.rotation * target.axis,
         }
     }
 

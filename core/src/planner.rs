@@ -8,7 +8,7 @@
 
 use std::f64::consts::TAU;
 
-use nalgebra::Vector3;
+use nalgebra::{Unit, Vector3};
 
 use crate::spline::{ClosedSpline, SplineError, SplineKind};
 
@@ -299,6 +299,8 @@ pub struct ToolTarget {
     pub angle_rad: f64,
     /// Completed laps before this point.
     pub lap: u64,
+    /// Direction of the drill axis, drilling frame.
+    pub axis: Unit<Vector3<f64>>,
 }
 
 /// Motion around the circle at a constant tangential speed (measured in the x–y plane),
@@ -339,7 +341,8 @@ impl Traversal {
         self.lap
     }
 
-    /// The target on `spline` (z) over `circle` (x, y) at the current angle.
+    /// The target on `spline` (z) over `circle` (x, y) at the current angle, with the drill
+    /// straight down.
     pub fn target(&self, circle: &Circle, spline: &ClosedSpline) -> ToolTarget {
         let angle = self.angle_rad;
         let [x, y] = circle.xy(angle);
@@ -353,6 +356,7 @@ impl Traversal {
             velocity_m_per_s: d_dangle * self.angular_speed_rad_per_s,
             angle_rad: angle,
             lap: self.lap,
+            axis: -Vector3::z_axis(),
         }
     }
 }
@@ -374,6 +378,9 @@ pub struct PlannerParams {
     pub stop: StopRule,
     /// The spline joining the points.
     pub interpolation: SplineKind,
+    /// Direction of the drill axis (handpiece toward burr) in the drilling frame; straight
+    /// down is −z.
+    pub tool_axis: Unit<Vector3<f64>>,
 }
 
 /// The whole planner: completion in, tool target out, once per control period.
@@ -426,7 +433,10 @@ impl Planner {
 
     /// The current target, without advancing.
     pub fn target(&self) -> ToolTarget {
-        self.traversal.target(&self.circle, &self.spline)
+        ToolTarget {
+            axis: self.params.tool_axis,
+            ..self.traversal.target(&self.circle, &self.spline)
+        }
     }
 
     /// Whether the stop rule holds.
@@ -486,6 +496,7 @@ mod tests {
             tangential_speed_m_per_s: 2e-3,
             stop: StopRule::new(0.8, 0.85).unwrap(),
             interpolation: SplineKind::Constrained,
+            tool_axis: -Vector3::z_axis(),
         }
     }
 

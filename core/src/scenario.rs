@@ -102,6 +102,10 @@ pub struct PlannerConfig {
     /// `"constrained"` (the paper's) or `"periodic_cubic"` (overshoots; for comparison).
     #[serde(default = "default_interpolation")]
     pub interpolation: SplineKind,
+    /// Tilt of the drill axis from the vertical, the handpiece leaning to the side (−y) so the
+    /// camera above sees the burr.
+    #[serde(default)]
+    pub tool_tilt_deg: f64,
 }
 
 fn default_interpolation() -> SplineKind {
@@ -119,7 +123,14 @@ impl PlannerConfig {
             tangential_speed_m_per_s: self.tangential_speed_mm_per_s * 1e-3,
             stop: StopRule::new(self.stop_point_fraction, self.stop_completion)?,
             interpolation: self.interpolation,
+            tool_axis: self.tool_axis(),
         })
+    }
+
+    /// The drill axis in the drilling frame: down, the handpiece leaning toward −y by the tilt.
+    pub fn tool_axis(&self) -> nalgebra::Unit<nalgebra::Vector3<f64>> {
+        let t = self.tool_tilt_deg.to_radians();
+        nalgebra::Unit::new_normalize(nalgebra::Vector3::new(0.0, t.sin(), -t.cos()))
     }
 
     /// The initial z of all points, metres.
@@ -517,6 +528,14 @@ impl Scenario {
         v.fraction("planner.stop_point_fraction", p.stop_point_fraction);
         v.fraction("planner.stop_completion", p.stop_completion);
         v.at_least("planner.start_height_mm", p.start_height_mm, 0.0);
+        if v.finite("planner.tool_tilt_deg", p.tool_tilt_deg)
+            && !(0.0..=60.0).contains(&p.tool_tilt_deg)
+        {
+            v.fail(
+                "planner.tool_tilt_deg",
+                format!("must lie in [0, 60], got {}", p.tool_tilt_deg),
+            );
+        }
 
         let e = &self.egg;
         let length = v.dist("egg.length_mm", &e.length_mm, Range::positive());

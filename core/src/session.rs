@@ -374,6 +374,7 @@ mod tests {
             tangential_speed_m_per_s: 4e-3,
             stop: StopRule::new(0.8, 0.85).unwrap(),
             interpolation: SplineKind::Constrained,
+            tool_axis: -Vector3::z_axis(),
         };
         let planner = Planner::new(params, 0.0).unwrap();
         let start = frame * nalgebra::Point3::from(planner.target().position_m);

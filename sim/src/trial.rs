@@ -4,11 +4,11 @@
 use std::f64::consts::TAU;
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use trepan_core::control::{ControlError, Controller};
+use trepan_core::control::{ControlError, Controller, ToolGoal};
 use trepan_core::kinematics::{CVR038_DRILL_TIP, CVR038_URDF, SerialChain, poses};
 use trepan_core::outcome::{Cause, Outcome};
 use trepan_core::planner::{Planner, PlannerError};
@@ -214,9 +214,9 @@ impl Trial {
         )?;
 
         // Bring the burr to the start of the path (the paper's operator did this by hand).
-        let start = frame * nalgebra::Point3::from(planner.target().position_m);
+        let first = ToolGoal::from_target(&frame, &planner.target());
         let home = poses::radians(poses::HOME_DEG);
-        let (q0, error) = reach(&controller, &home, start.coords, -Vector3::z_axis(), 3000);
+        let (q0, error) = reach(&controller, &home, first.position_m, first.axis, 3000);
         if error > 1e-6 {
             return Err(TrialError::Unreachable {
                 error_um: error * 1e6,

@@ -1,0 +1,156 @@
+//! The camera as the method sees it: a pinhole model (intrinsics and pose) and frames.
+//!
+//! Conventions (OpenCV's): the camera frame has x to the right of the image, y down it and z
+//! along the optical axis, out of the lens. Pixel (u, v) counts from the top-left corner of the
+//! image; the centre of the top-left pixel is (0.5, 0.5).
+
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+/// Focal lengths and principal point, in pixels, and the image size.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intrinsics {
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Focal length along u, pixels.
+    pub fx: f64,
+    /// Focal length along v, pixels.
+    pub fy: f64,
+    /// Principal point u, pixels.
+    pub cx: f64,
+    /// Principal point v, pixels.
+    pub cy: f64,
+}
+
+/// A pinhole camera: intrinsics and the camera's pose in the world (camera → world).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraModel {
+    /// Focal lengths, principal point, size.
+    pub intrinsics: Intrinsics,
+    /// Pose of the camera frame in the world frame.
+    pub pose: Isometry3<f64>,
+}
+
+impl CameraModel {
+    /// A camera `distance_m` straight above `target`, looking down, with image x along world
+    /// +x and image y along world −y, seeing `view_m` of the plane through `target` across the
+    /// image width.
+    pub fn looking_down(
+        target: Vector3<f64>,
+        distance_m: f64,
+        view_m: f64,
+        width: u32,
+        height: u32,
+    ) -> Self {
+        let f = width as f64 * distance_m / view_m;
+        // Columns: camera x → world +x, camera y → world −y, camera z (optical axis) → world −z.
+        let rotation = Rotation3::from_matrix_unchecked(Matrix3::new(
+            1.0, 0.0, 0.0, //
+            0.0, -1.0, 0.0, //
+            0.0, 0.0, -1.0,
+        ));
+        Self {
+            intrinsics: Intrinsics {
+                width,
+                height,
+                fx: f,
+                fy: f,
+                cx: 0.5 * width as f64,
+                cy: 0.5 * height as f64,
+            },
+            pose: Isometry3::from_parts(
+                Translation3::from(target + Vector3::new(0.0, 0.0, distance_m)),
+                UnitQuaternion::from_rotation_matrix(&rotation),
+            ),
+        }
+    }
+
+    /// A world point in the camera frame.
+    pub fn to_camera(&self, world: &Vector3<f64>) -> Vector3<f64> {
+        self.pose
+            .inverse_transform_point(&Point3::from(*world))
+            .coords
+    }
+
+    /// The pixel a world point lands on, `None` behind the camera.
+    pub fn project(&self, world: &Vector3<f64>) -> Option<[f64; 2]> {
+        let p = self.to_camera(world);
+        if p.z <= 0.0 {
+            return None;
+        }
+        let k = &self.intrinsics;
+        Some([k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy])
+    }
+
+    /// Whether a pixel position lies inside the image.
+    pub fn in_image(&self, [u, v]: [f64; 2]) -> bool {
+        u >= 0.0
+            && v >= 0.0
+            && u < self.intrinsics.width as f64
+            && v < self.intrinsics.height as f64
+    }
+}
+
+/// One image from a camera.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// RGB, 8 bits per channel, rows from the top.
+    pub rgb: Vec<u8>,
+    /// When it was taken, seconds of platform time.
+    pub time_s: f64,
+    /// The camera that took it.
+    pub camera: CameraModel,
+}
+
+/// Why a camera gave no frame.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CameraError {
+    /// No device or adapter to capture or render with.
+    #[error("no camera: {0}")]
+    Unavailable(String),
+    /// Capture or rendering failed.
+    #[error("capture failed: {0}")]
+    Capture(String),
+}
+
+/// Something that produces frames.
+///
+/// # Implementation
+/// `capture` returns the newest frame, stamped with the platform time it shows, and the
+/// camera model it was taken with; it must not change the scene.
+pub trait Camera {
+    /// The newest frame.
+    fn capture(&mut self) -> Result<Frame, CameraError>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn looking_down_projects_the_target_to_the_centre() {
+        let target = Vector3::new(0.2, -0.04, 0.06);
+        let cam = CameraModel::looking_down(target, 0.15, 0.024, 300, 300);
+        let [u, v] = cam.project(&target).unwrap();
+        assert!((u - 150.0).abs() < 1e-9 && (v - 150.0).abs() < 1e-9);
+        // 12 mm to +x lands at the right edge; +y goes up the image.
+        let [u, _] = cam
+            .project(&(target + Vector3::new(0.012, 0.0, 0.0)))
+            .unwrap();
+        assert!((u - 300.0).abs() < 1e-9, "{u}");
+        let [_, v] = cam
+            .project(&(target + Vector3::new(0.0, 0.006, 0.0)))
+            .unwrap();
+        assert!((v - 75.0).abs() < 1e-9, "{v}");
+        assert!(
+            cam.project(&(target + Vector3::new(0.0, 0.0, 0.2)))
+                .is_none()
+        );
+    }
+}
