@@ -384,6 +384,33 @@ impl Band {
         column.slot as usize
     }
 
+    /// The square grid the columns sit on: (edge coordinate of its low corner in x and y,
+    /// metres; column pitch; columns per side). Column (i, j) spans
+    /// [edge + iΔ, edge + (i+1)Δ) × [edge + jΔ, edge + (j+1)Δ).
+    pub fn grid_square(&self) -> (f64, f64, u32) {
+        let d = self.params.voxel_m;
+        (-(self.half as f64) * d, d, 2 * self.half as u32)
+    }
+
+    /// Writes every column's completion into `out` (row-major over [`grid_square`]
+    /// (Self::grid_square), `side²` values; 0 outside the annulus).
+    pub fn completion_grid(&self, out: &mut [f32]) {
+        let side = 2 * self.half as usize;
+        out.fill(0.0);
+        for (j, row) in self.rows.iter().enumerate() {
+            for span in row.iter().flatten() {
+                for i in span.i_start..span.i_end {
+                    let index = (span.first + i - span.i_start) as usize;
+                    if self.columns[index].slot != NO_SLOT
+                        || self.columns[index].filled != low_bits(self.columns[index].layers())
+                    {
+                        out[j * side + i as usize] = self.column_completion(index) as f32;
+                    }
+                }
+            }
+        }
+    }
+
     /// Removed fraction of the shell in the column containing (x, y), counting the lost
     /// integrity of voxels being cut; `None` outside the band.
     pub fn completion_at(&self, x: f64, y: f64) -> Option<f64> {

@@ -7,5 +7,6 @@
 pub mod band;
 pub mod egg;
 pub mod platform;
+pub mod render;
 pub mod scene;
 pub mod trial;
