@@ -22,6 +22,8 @@ pub enum Command {
     Kinematics(KinematicsArgs),
     /// Run one simulated trial and print its outcome.
     Trial(TrialArgs),
+    /// Run an oracle trial and write camera frames with their labels every few seconds.
+    Render(RenderArgs),
     /// Draw the paper's Fig. 4: constrained and periodic cubic splines through random depths.
     Spline(SplineArgs),
 }
@@ -108,4 +110,20 @@ pub struct TrialArgs {
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `trepan render`.
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// The scenario file.
+    pub scenario: PathBuf,
+    /// The trial seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Directory for the frames (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Seconds of sim time between frames.
+    #[arg(long, default_value_t = 10.0)]
+    pub every: f64,
 }

@@ -4,6 +4,7 @@ mod check;
 mod cli;
 mod files;
 mod kinematics;
+mod render;
 mod spline_figure;
 mod trial;
 
@@ -19,6 +20,7 @@ fn main() -> ExitCode {
         Command::Check(args) => check::run(&args),
         Command::Kinematics(args) => kinematics::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Trial(args) => trial::run(&args).map(|()| ExitCode::SUCCESS),
+        Command::Render(args) => render::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Spline(args) => spline_figure::run(&args).map(|()| ExitCode::SUCCESS),
     };
     outcome.unwrap_or_else(|error| {

@@ -210,6 +210,11 @@ const CASES: &[Case] = &[
         field: "controller.position_gain_per_s",
     },
     Case {
+        name: "camera view narrower than the band",
+        make: Make::Replace("view_mm = 24.0", "view_mm = 10.0"),
+        field: "camera.view_mm",
+    },
+    Case {
         name: "not TOML",
         make: Make::Whole("this is = not [toml\n"),
         field: "not valid TOML",

@@ -2,6 +2,7 @@
 
 mod check;
 mod kinematics;
+mod render;
 mod spline;
 mod tracking;
 mod trial;

@@ -46,6 +46,9 @@ pub struct Scenario {
     /// The simulator (defaults when the section is left out).
     #[serde(default)]
     pub sim: SimConfig,
+    /// The camera above the egg (defaults when the section is left out).
+    #[serde(default)]
+    pub camera: CameraConfig,
     /// How many trials, from which seed.
     pub trials: TrialsConfig,
 }
@@ -314,6 +317,37 @@ impl Default for SimConfig {
     }
 }
 
+/// `[camera]`: the camera above the drilling frame's origin, looking down.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraConfig {
+    /// Image width.
+    pub width_px: u32,
+    /// Image height.
+    pub height_px: u32,
+    /// Height of the camera above the drilling frame's origin.
+    pub distance_mm: f64,
+    /// Width of the drilling plane seen across the image.
+    pub view_mm: f64,
+    /// Standard deviation of the pixel noise, as a fraction of full scale.
+    pub noise_std: f64,
+    /// Draw the shell's colour, speckle and the light per trial from the trial seed.
+    pub random_look: bool,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        Self {
+            width_px: 300,
+            height_px: 300,
+            distance_mm: 150.0,
+            view_mm: 24.0,
+            noise_std: 0.01,
+            random_look: true,
+        }
+    }
+}
+
 /// `[trials]`: how many, and from which seed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -491,7 +525,8 @@ impl Scenario {
         for p in &mut problems {
             p.location = spans.locate(&p.field);
         }
-        problems.sort_by_key(|p| p.location.map(|l| (l.line, l.column)));
+        // File order; problems with fields the file leaves out (defaults) last.
+        problems.sort_by_key(|p| p.location.map_or((usize::MAX, 0), |l| (l.line, l.column)));
         if !problems.is_empty() {
             return Err(invalid(problems));
         }
@@ -654,6 +689,38 @@ impl Scenario {
                 format!(
                     "{} mm must exceed sim.burr_radius_mm ({} mm) so the burr stays in the band",
                     sim.band_half_width_mm, sim.burr_radius_mm
+                ),
+            );
+        }
+
+        let cam = &self.camera;
+        for (field, px) in [
+            ("camera.width_px", cam.width_px),
+            ("camera.height_px", cam.height_px),
+        ] {
+            if !(16..=4096).contains(&px) {
+                v.fail(field, format!("must lie in [16, 4096], got {px}"));
+            }
+        }
+        v.positive("camera.distance_mm", cam.distance_mm);
+        v.positive("camera.view_mm", cam.view_mm);
+        if v.finite("camera.noise_std", cam.noise_std) && !(0.0..=0.5).contains(&cam.noise_std) {
+            v.fail(
+                "camera.noise_std",
+                format!("must lie in [0, 0.5], got {}", cam.noise_std),
+            );
+        }
+        let circle = 2.0 * (p.radius_mm + sim.band_half_width_mm);
+        if cam.view_mm.is_finite()
+            && circle.is_finite()
+            && cam.view_mm * (cam.height_px.min(cam.width_px) as f64 / cam.width_px.max(1) as f64)
+                < circle
+        {
+            v.fail(
+                "camera.view_mm",
+                format!(
+                    "{} mm does not show the whole {circle} mm band around the circle",
+                    cam.view_mm
                 ),
             );
         }

@@ -392,18 +392,17 @@ impl Band {
         (-(self.half as f64) * d, d, 2 * self.half as u32)
     }
 
-    /// Writes every column's completion into `out` (row-major over [`grid_square`]
-    /// (Self::grid_square), `side²` values; 0 outside the annulus).
+    /// Writes the completion of every column touched so far into `out` (row-major over
+    /// [`grid_square`](Self::grid_square), `side²` values). Entries of untouched columns and
+    /// outside the annulus are left as they are: start from zeros and keep the buffer.
     pub fn completion_grid(&self, out: &mut [f32]) {
         let side = 2 * self.half as usize;
-        out.fill(0.0);
         for (j, row) in self.rows.iter().enumerate() {
             for span in row.iter().flatten() {
                 for i in span.i_start..span.i_end {
                     let index = (span.first + i - span.i_start) as usize;
-                    if self.columns[index].slot != NO_SLOT
-                        || self.columns[index].filled != low_bits(self.columns[index].layers())
-                    {
+                    // Only the burr changes a column, and it gives it an integrity slot.
+                    if self.columns[index].slot != NO_SLOT {
                         out[j * side + i as usize] = self.column_completion(index) as f32;
                     }
                 }

@@ -8,8 +8,46 @@ use trepan_core::arm::{Arm, ArmError, HeldVelocity};
 use trepan_core::kinematics::SerialChain;
 use trepan_core::session::{Observation, Platform, PlatformError};
 
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use trepan_core::camera::{Camera, CameraError, Frame};
+
 use crate::band::{Band, BurrContact};
+use crate::render::{RenderError, Rendered, Renderer, add_noise};
 use crate::scene::Scene;
+
+/// The simulated camera: the renderer and the noise of its sensor.
+pub struct SimCamera {
+    renderer: Renderer,
+    noise_std: f64,
+    rng: ChaCha8Rng,
+}
+
+impl SimCamera {
+    /// A camera rendering with `renderer`, adding Gaussian noise of `noise_std` (fraction of
+    /// full scale) drawn from `seed`.
+    pub fn new(renderer: Renderer, noise_std: f64, seed: u64) -> Self {
+        Self {
+            renderer,
+            noise_std,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+
+    /// The adapter it renders with.
+    pub fn adapter(&self) -> &str {
+        self.renderer.adapter()
+    }
+}
+
+/// Where recorded frames go, with the exact completion at the planner's points.
+pub type FrameSink = Box<dyn FnMut(Rendered, &[f64]) -> Result<(), String>>;
+
+struct Recording {
+    every_s: f64,
+    next_s: f64,
+    sink: FrameSink,
+}
 
 /// The arm as the loop sees it: the measured joints of the rapier multibody and the command
 /// the platform applies during the next tick.
@@ -101,6 +139,8 @@ pub struct SimPlatform {
     time_s: f64,
     rupture: Option<Rupture>,
     stats: ContactStats,
+    camera: Option<SimCamera>,
+    recording: Option<Recording>,
 }
 
 impl SimPlatform {
@@ -140,7 +180,64 @@ impl SimPlatform {
             time_s: 0.0,
             rupture: None,
             stats: ContactStats::default(),
+            camera: None,
+            recording: None,
         }
+    }
+
+    /// Gives the platform a camera.
+    pub fn attach_camera(&mut self, camera: SimCamera) {
+        self.camera = Some(camera);
+    }
+
+    /// The camera, if attached.
+    pub fn camera(&self) -> Option<&SimCamera> {
+        self.camera.as_ref()
+    }
+
+    /// Renders what the camera sees now, with its labels. The frame's camera model is in the
+    /// arm's base frame.
+    pub fn render(&mut self) -> Result<Rendered, RenderError> {
+        let tip = self.frame.inverse()
+            * self
+                .chain
+                .forward(&self.arm.q)
+                .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let Some(camera) = self.camera.as_mut() else {
+            return Err(RenderError::NoAdapter(
+                "no camera attached to this platform".into(),
+            ));
+        };
+        let mut out = camera.renderer.render(&self.band, &tip, self.time_s)?;
+        add_noise(&mut out.frame.rgb, camera.noise_std, &mut camera.rng);
+        out.frame.camera.pose = self.frame * out.frame.camera.pose;
+        Ok(out)
+    }
+
+    /// Renders a frame every `every_s` seconds of sim time, from now on, into `sink`.
+    pub fn record_every(&mut self, every_s: f64, sink: FrameSink) {
+        self.recording = Some(Recording {
+            every_s,
+            next_s: self.time_s,
+            sink,
+        });
+    }
+
+    fn record_if_due(&mut self) -> Result<(), PlatformError> {
+        let due = self
+            .recording
+            .as_ref()
+            .is_some_and(|r| self.time_s + 1e-9 >= r.next_s);
+        if !due {
+            return Ok(());
+        }
+        let rendered = self
+            .render()
+            .map_err(|e| PlatformError::Other(e.to_string()))?;
+        let points = self.true_completion();
+        let recording = self.recording.as_mut().expect("checked above");
+        recording.next_s += recording.every_s;
+        (recording.sink)(rendered, &points).map_err(PlatformError::Other)
     }
 
     /// The band.
@@ -226,6 +323,7 @@ impl Platform for SimPlatform {
     }
 
     fn observe(&mut self) -> Result<Observation, PlatformError> {
+        self.record_if_due()?;
         Ok(Observation {
             time_s: self.time_s,
             true_completion: Some(self.true_completion()),
@@ -263,6 +361,15 @@ impl Platform for SimPlatform {
                 "membrane ruptured by {:?} at {:.1}° after {:.1} s",
                 r.kind, r.angle_deg, r.time_s
             )
+        })
+    }
+}
+
+impl Camera for SimPlatform {
+    fn capture(&mut self) -> Result<Frame, CameraError> {
+        self.render().map(|r| r.frame).map_err(|e| match e {
+            RenderError::NoAdapter(m) => CameraError::Unavailable(m),
+            other => CameraError::Capture(other.to_string()),
         })
     }
 }

@@ -159,7 +159,7 @@ struct Uniforms {
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 // Float targets are not renderable on Mesa's desktop GL without an extension override; the
 // completion travels as its f32 bits in an unsigned integer target instead.
-const LABEL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Uint;
+const LABEL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rg32Uint;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 /// Dimensions of the drill as drawn, metres, along the tip frame's −z from the burr centre.
@@ -511,7 +511,7 @@ impl Renderer {
             .create_view(&wgpu::TextureViewDescriptor::default());
         Ok(Self {
             color: Target::new(&device, COLOR_FORMAT, 4, w, h),
-            labels: Target::new(&device, LABEL_FORMAT, 16, w, h),
+            labels: Target::new(&device, LABEL_FORMAT, 8, w, h),
             device,
             queue,
             pipeline,
@@ -670,11 +670,11 @@ impl Renderer {
         let mut completion = Vec::with_capacity(n);
         let mut drill = Vec::with_capacity(n);
         let mut part = Vec::with_capacity(n);
-        for px in labels.chunks_exact(16) {
-            let words: [u32; 4] = bytemuck::pod_read_unaligned(px);
+        for px in labels.chunks_exact(8) {
+            let words: [u32; 2] = bytemuck::pod_read_unaligned(px);
             completion.push(f32::from_bits(words[0]));
-            drill.push(words[1] as u8);
-            part.push(words[2] as u8);
+            drill.push((words[1] & 0xff) as u8);
+            part.push((words[1] >> 8) as u8);
         }
         Ok(Rendered {
             frame: Frame {
@@ -808,14 +808,23 @@ fn drill_mesh(d: &DrillShape) -> (Vec<Vertex>, Vec<u32>) {
     (vertices, indices)
 }
 
-/// Adds Gaussian noise of `std` (fraction of full scale) to an RGB image.
+/// Adds zero-mean noise of standard deviation `std` (fraction of full scale) to an RGB image.
+///
+/// The noise is the sum of four uniform bytes of one random word per value (Irwin–Hall, close
+/// to Gaussian and several times cheaper than a normal draw, which counts at 60 frames a
+/// second).
 pub fn add_noise(rgb: &mut [u8], std: f64, rng: &mut impl Rng) {
     if std <= 0.0 {
         return;
     }
+    // Four uniforms on 0..=255 sum to mean 510 with variance 4 · (256² − 1) / 12.
+    let scale = std * 255.0 / (4.0 * (256.0f64 * 256.0 - 1.0) / 12.0).sqrt();
     for v in rgb {
-        let z: f64 = rand_distr::Distribution::sample(&rand_distr::StandardNormal, rng);
-        *v = (*v as f64 + z * std * 255.0).round().clamp(0.0, 255.0) as u8;
+        let word: u32 = rng.random();
+        let sum = (word & 0xff) + ((word >> 8) & 0xff) + ((word >> 16) & 0xff) + (word >> 24);
+        *v = (*v as f64 + (sum as f64 - 510.0) * scale)
+            .round()
+            .clamp(0.0, 255.0) as u8;
     }
 }
 

@@ -1,6 +1,6 @@
 // trepan's camera: the egg's shell with the groove, and the drill, seen by a pinhole camera.
-// Two outputs: the image (Rgba8Unorm) and the labels (Rgba32Uint: completion as f32 bits,
-// drill mask, material id).
+// Two outputs: the image (Rgba8Unorm) and the labels (Rg32Uint: completion as f32 bits;
+// drill mask | part << 8).
 
 struct Uniforms {
     view_proj: mat4x4<f32>,
@@ -30,7 +30,7 @@ struct VsOut {
 
 struct FsOut {
     @location(0) color: vec4<f32>,
-    @location(1) labels: vec4<u32>,
+    @location(1) labels: vec2<u32>,
 };
 
 @vertex
@@ -84,7 +84,7 @@ fn fs_main(i: VsOut) -> FsOut {
         let steel = vec3<f32>(0.62, 0.64, 0.67) * (0.3 + 0.7 * lambert) + vec3<f32>(0.35) * spec;
         o.color = vec4<f32>(min(steel, vec3<f32>(1.0)), 1.0);
         // Part: 1 burr, 2 neck, shank or handpiece.
-        o.labels = vec4<u32>(bitcast<u32>(0.0), 1u, u32(round(i.material)), 0u);
+        o.labels = vec2<u32>(bitcast<u32>(0.0), 1u | (u32(round(i.material)) << 8u));
         return o;
     }
     let c = completion_at(i.world.xy);
@@ -98,6 +98,6 @@ fn fs_main(i: VsOut) -> FsOut {
         rgb = groove(shell, c, grain) * shade;
     }
     o.color = vec4<f32>(clamp(rgb, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
-    o.labels = vec4<u32>(bitcast<u32>(c), 0u, 0u, 0u);
+    o.labels = vec2<u32>(bitcast<u32>(c), 0u);
     return o;
 }

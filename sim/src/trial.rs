@@ -8,18 +8,20 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
+use trepan_core::camera::CameraModel;
 use trepan_core::control::{ControlError, Controller, ToolGoal};
 use trepan_core::kinematics::{CVR038_DRILL_TIP, CVR038_URDF, SerialChain, poses};
 use trepan_core::outcome::{Cause, Outcome};
 use trepan_core::planner::{Planner, PlannerError};
-use trepan_core::scenario::Scenario;
+use trepan_core::scenario::{CameraConfig, Scenario};
 use trepan_core::session::{
     CompletionEstimator, DrillingSession, Observer, SessionEnd, SessionTiming, reach,
 };
 
 use crate::band::{Band, BandError, BandParams};
 use crate::egg::{Egg, EggParams};
-use crate::platform::{MembraneLimits, Rupture, SimPlatform};
+use crate::platform::{MembraneLimits, Rupture, SimCamera, SimPlatform};
+use crate::render::{DrillShape, Look, RenderError, Renderer};
 use crate::scene::{Fixtures, Scene, SceneError, ServoParams};
 
 /// Where the clamp holds the egg: under the drill at the arm's home pose, world frame.
@@ -140,12 +142,16 @@ pub struct TrialReport {
 pub struct Trial {
     seed: u64,
     egg: EggParams,
+    /// The egg placed in the drilling frame, for the camera.
+    placed_egg: Egg,
+    camera: CameraConfig,
     platform: SimPlatform,
     planner: Planner,
     controller: Controller,
     timing: SessionTiming,
     residual_limit_m: f64,
     stop_completion: f64,
+    burr_radius_m: f64,
 }
 
 impl Trial {
@@ -188,6 +194,7 @@ impl Trial {
             })?
             + sim.burr_radius_mm * 1e-3;
         egg.lift(-top);
+        let placed_egg = egg.clone();
         let frame = Isometry3::from_parts(
             Translation3::new(CLAMP_XY_M[0], CLAMP_XY_M[1], EGG_CENTRE_Z_M + top),
             UnitQuaternion::identity(),
@@ -265,6 +272,8 @@ impl Trial {
         Ok(Self {
             seed,
             egg: egg_params,
+            placed_egg,
+            camera: scenario.camera.clone(),
             platform,
             planner,
             controller,
@@ -273,8 +282,46 @@ impl Trial {
                 max_time_s: sim.max_time_min * 60.0,
             },
             residual_limit_m: sim.residual_shell_um * 1e-6,
+            burr_radius_m: sim.burr_radius_mm * 1e-3,
             stop_completion: scenario.planner.stop_completion,
         })
+    }
+
+    /// Gives the platform the scenario's camera, looking down at the drilling frame's origin.
+    /// The look is drawn from the trial seed when the scenario asks for it.
+    pub fn attach_camera(&mut self) -> Result<(), RenderError> {
+        let c = &self.camera;
+        let model = CameraModel::looking_down(
+            nalgebra::Vector3::zeros(),
+            c.distance_mm * 1e-3,
+            c.view_mm * 1e-3,
+            c.width_px,
+            c.height_px,
+        );
+        // A stream of its own, so that adding a camera changes nothing else in the trial.
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ 0xCA3E_7A00_5EED_0001);
+        let look = if c.random_look {
+            Look::random(&mut rng)
+        } else {
+            Look::nominal()
+        };
+        let egg = &self.placed_egg;
+        let renderer = Renderer::new(
+            model,
+            |x, y| egg.surface(x, y),
+            self.platform.band(),
+            DrillShape::cvr038(self.burr_radius_m),
+            look,
+        )?;
+        let noise_seed = rand::RngExt::random(&mut rng);
+        self.platform
+            .attach_camera(SimCamera::new(renderer, c.noise_std, noise_seed));
+        Ok(())
+    }
+
+    /// The platform, to record from it.
+    pub fn platform_mut(&mut self) -> &mut SimPlatform {
+        &mut self.platform
     }
 
     /// The drawn egg.
