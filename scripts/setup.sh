@@ -3,9 +3,11 @@
 # The README's commands and .ci/run call this; nothing is to be installed by hand.
 #
 #   fonts-dejavu-core   TrueType font for the text of plots (plotters draws text with ab_glyph)
+#   libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1
+#                       headless rendering without a GPU: wgpu's GL backend over EGL on llvmpipe
 set -euo pipefail
 
-packages=(fonts-dejavu-core)
+packages=(fonts-dejavu-core libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1)
 
 missing=()
 for p in "${packages[@]}"; do

@@ -331,6 +331,8 @@ pub struct CameraConfig {
     pub view_mm: f64,
     /// Standard deviation of the pixel noise, as a fraction of full scale.
     pub noise_std: f64,
+    /// Radius of a box blur (defocus), pixels; 0 for none.
+    pub blur_px: u32,
     /// Draw the shell's colour, speckle and the light per trial from the trial seed.
     pub random_look: bool,
 }
@@ -343,6 +345,7 @@ impl Default for CameraConfig {
             distance_mm: 150.0,
             view_mm: 24.0,
             noise_std: 0.01,
+            blur_px: 0,
             random_look: true,
         }
     }
@@ -703,6 +706,12 @@ impl Scenario {
             }
         }
         v.positive("camera.distance_mm", cam.distance_mm);
+        if cam.blur_px > 8 {
+            v.fail(
+                "camera.blur_px",
+                format!("must be at most 8, got {}", cam.blur_px),
+            );
+        }
         v.positive("camera.view_mm", cam.view_mm);
         if v.finite("camera.noise_std", cam.noise_std) && !(0.0..=0.5).contains(&cam.noise_std) {
             v.fail(

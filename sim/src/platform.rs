@@ -13,23 +13,25 @@ use rand_chacha::ChaCha8Rng;
 use trepan_core::camera::{Camera, CameraError, Frame};
 
 use crate::band::{Band, BurrContact};
-use crate::render::{RenderError, Rendered, Renderer, add_noise};
+use crate::render::{RenderError, Rendered, Renderer, add_noise, box_blur};
 use crate::scene::Scene;
 
 /// The simulated camera: the renderer and the noise of its sensor.
 pub struct SimCamera {
     renderer: Renderer,
     noise_std: f64,
+    blur_px: u32,
     rng: ChaCha8Rng,
 }
 
 impl SimCamera {
-    /// A camera rendering with `renderer`, adding Gaussian noise of `noise_std` (fraction of
-    /// full scale) drawn from `seed`.
-    pub fn new(renderer: Renderer, noise_std: f64, seed: u64) -> Self {
+    /// A camera rendering with `renderer`, blurring by `blur_px` and adding noise of
+    /// `noise_std` (fraction of full scale) drawn from `seed`.
+    pub fn new(renderer: Renderer, blur_px: u32, noise_std: f64, seed: u64) -> Self {
         Self {
             renderer,
             noise_std,
+            blur_px,
             rng: ChaCha8Rng::seed_from_u64(seed),
         }
     }
@@ -209,6 +211,12 @@ impl SimPlatform {
             ));
         };
         let mut out = camera.renderer.render(&self.band, &tip, self.time_s)?;
+        box_blur(
+            &mut out.frame.rgb,
+            out.frame.width,
+            out.frame.height,
+            camera.blur_px,
+        );
         add_noise(&mut out.frame.rgb, camera.noise_std, &mut camera.rng);
         out.frame.camera.pose = self.frame * out.frame.camera.pose;
         Ok(out)

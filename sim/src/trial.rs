@@ -315,7 +315,7 @@ impl Trial {
         )?;
         let noise_seed = rand::RngExt::random(&mut rng);
         self.platform
-            .attach_camera(SimCamera::new(renderer, c.noise_std, noise_seed));
+            .attach_camera(SimCamera::new(renderer, c.blur_px, c.noise_std, noise_seed));
         Ok(())
     }
 
