@@ -66,6 +66,37 @@ impl CameraModel {
         }
     }
 
+    /// A camera at `eye` looking at `target`, image y pointing as close to `down` as the view
+    /// allows, seeing `view_m` across the image width at the target's distance.
+    pub fn look_at(
+        eye: Vector3<f64>,
+        target: Vector3<f64>,
+        down: Vector3<f64>,
+        view_m: f64,
+        width: u32,
+        height: u32,
+    ) -> Option<Self> {
+        let forward = (target - eye).try_normalize(1e-12)?;
+        let right = down.cross(&forward).try_normalize(1e-9)?;
+        let image_down = forward.cross(&right);
+        let rotation = Rotation3::from_basis_unchecked(&[right, image_down, forward]);
+        let f = width as f64 * (target - eye).norm() / view_m;
+        Some(Self {
+            intrinsics: Intrinsics {
+                width,
+                height,
+                fx: f,
+                fy: f,
+                cx: 0.5 * width as f64,
+                cy: 0.5 * height as f64,
+            },
+            pose: Isometry3::from_parts(
+                Translation3::from(eye),
+                UnitQuaternion::from_rotation_matrix(&rotation),
+            ),
+        })
+    }
+
     /// A world point in the camera frame.
     pub fn to_camera(&self, world: &Vector3<f64>) -> Vector3<f64> {
         self.pose
@@ -152,5 +183,38 @@ mod tests {
             cam.project(&(target + Vector3::new(0.0, 0.0, 0.2)))
                 .is_none()
         );
+        // The same camera through look_at.
+        let same = CameraModel::look_at(
+            target + Vector3::new(0.0, 0.0, 0.15),
+            target,
+            -Vector3::y(),
+            0.024,
+            300,
+            300,
+        )
+        .unwrap();
+        let p = target + Vector3::new(0.003, -0.002, 0.001);
+        let (a, b) = (cam.project(&p).unwrap(), same.project(&p).unwrap());
+        assert!(
+            (a[0] - b[0]).abs() < 1e-9 && (a[1] - b[1]).abs() < 1e-9,
+            "{a:?} {b:?}"
+        );
+    }
+
+    #[test]
+    fn an_oblique_camera_sees_its_target_at_the_centre() {
+        let target = Vector3::new(0.0, 0.0, 0.0);
+        let cam = CameraModel::look_at(
+            Vector3::new(0.05, 0.0, 0.14),
+            target,
+            -Vector3::y(),
+            0.024,
+            320,
+            240,
+        )
+        .unwrap();
+        let [u, v] = cam.project(&target).unwrap();
+        assert!((u - 160.0).abs() < 1e-9 && (v - 120.0).abs() < 1e-9);
+        assert!(CameraModel::look_at(target, target, -Vector3::y(), 0.024, 320, 240).is_none());
     }
 }

@@ -327,6 +327,9 @@ pub struct CameraConfig {
     pub height_px: u32,
     /// Height of the camera above the drilling frame's origin.
     pub distance_mm: f64,
+    /// Sideways offset of the camera from above the origin, drilling frame x and y; it still
+    /// looks at the origin (0, 0: straight down).
+    pub offset_mm: [f64; 2],
     /// Width of the drilling plane seen across the image.
     pub view_mm: f64,
     /// Standard deviation of the pixel noise, as a fraction of full scale.
@@ -343,6 +346,7 @@ impl Default for CameraConfig {
             width_px: 300,
             height_px: 300,
             distance_mm: 150.0,
+            offset_mm: [0.0, 0.0],
             view_mm: 24.0,
             noise_std: 0.01,
             blur_px: 0,
@@ -706,6 +710,15 @@ impl Scenario {
             }
         }
         v.positive("camera.distance_mm", cam.distance_mm);
+        for (k, o) in cam.offset_mm.iter().enumerate() {
+            let field = format!("camera.offset_mm[{k}]");
+            if v.finite(&field, *o) && cam.distance_mm.is_finite() && o.abs() > cam.distance_mm {
+                v.fail(
+                    &field,
+                    format!("{o} mm is more than the camera's height: it would look sideways"),
+                );
+            }
+        }
         if cam.blur_px > 8 {
             v.fail(
                 "camera.blur_px",

@@ -10,7 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use trepan_core::camera::CameraModel;
 use trepan_core::control::{ControlError, Controller, ToolGoal};
-use trepan_core::kinematics::{CVR038_DRILL_TIP, CVR038_URDF, SerialChain, poses};
+use trepan_core::kinematics::{CVR038_URDF, SerialChain, poses};
 use trepan_core::outcome::{Cause, Outcome};
 use trepan_core::planner::{Planner, PlannerError};
 use trepan_core::scenario::{CameraConfig, Scenario};
@@ -233,7 +233,7 @@ impl Trial {
             .round()
             .max(1.0) as u32;
         let joint_names: Vec<&str> = chain.joints().iter().map(|j| j.name.as_str()).collect();
-        let scene = Scene::new(
+        let mut scene = Scene::new(
             CVR038_URDF,
             &joint_names,
             &q0,
@@ -249,9 +249,8 @@ impl Trial {
                 egg_half_m: [0.5 * egg_params.breadth_m, 0.5 * egg_params.length_m],
             },
         )?;
-        let mut scene = scene;
+        // A real arm has settled before drilling starts.
         scene.settle(2.0);
-        debug_assert_eq!(chain.tip_link(), CVR038_DRILL_TIP);
         let angles = (0..params.n_points)
             .map(|i| planner.circle().angle(i))
             .collect();
@@ -291,13 +290,19 @@ impl Trial {
     /// The look is drawn from the trial seed when the scenario asks for it.
     pub fn attach_camera(&mut self) -> Result<(), RenderError> {
         let c = &self.camera;
-        let model = CameraModel::looking_down(
+        let eye = nalgebra::Vector3::new(c.offset_mm[0], c.offset_mm[1], c.distance_mm) * 1e-3;
+        // Image y along −y of the drilling frame, as seen from straight above.
+        let model = CameraModel::look_at(
+            eye,
             nalgebra::Vector3::zeros(),
-            c.distance_mm * 1e-3,
+            -nalgebra::Vector3::y(),
             c.view_mm * 1e-3,
             c.width_px,
             c.height_px,
-        );
+        )
+        .ok_or_else(|| {
+            RenderError::Device("the camera looks along the image's down direction".into())
+        })?;
         // A stream of its own, so that adding a camera changes nothing else in the trial.
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ 0xCA3E_7A00_5EED_0001);
         let look = if c.random_look {
