@@ -55,8 +55,8 @@ pub fn write_frame(
     let line = serde_json::json!({
         "index": k,
         "time_s": r.frame.time_s,
-        "bbox": bbox,
-        "bbox_coco": bbox.map(|[x0, y0, x1, y1]| [x0, y0, x1 - x0, y1 - y0]),
+        "bbox": bbox.map(|b| [b.x0, b.y0, b.x1, b.y1]),
+        "bbox_coco": bbox.map(|b| b.coco()),
         "mean_pixel_completion": mean(&r.labels),
         "point_completion": points,
         "mean_point_completion": points.iter().sum::<f64>() / points.len().max(1) as f64,

@@ -8,6 +8,7 @@ pub mod camera;
 pub mod control;
 pub mod kinematics;
 pub mod outcome;
+pub mod perception;
 pub mod planner;
 pub mod scenario;
 pub mod session;

@@ -14,6 +14,7 @@ use std::sync::mpsc;
 use nalgebra::{Isometry3, Matrix4, Point3, Vector3};
 use rand::{Rng, RngExt};
 use trepan_core::camera::{CameraModel, Frame};
+use trepan_core::perception::{PixelBox, Target, bbox_of_nonzero, target};
 
 use crate::band::Band;
 
@@ -95,38 +96,16 @@ pub struct Labels {
 }
 
 impl Labels {
-    /// The box (x0, y0, x1, y1; x1, y1 exclusive) around the pixels of non-zero completion.
-    pub fn bbox(&self) -> Option<[u32; 4]> {
-        let mut b: Option<[u32; 4]> = None;
-        for (k, &c) in self.completion.iter().enumerate() {
-            if c > 0.0 {
-                let (x, y) = ((k as u32) % self.width, (k as u32) / self.width);
-                b = Some(match b {
-                    None => [x, y, x + 1, y + 1],
-                    Some([x0, y0, x1, y1]) => [x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1)],
-                });
-            }
-        }
-        b
+    /// The box around the pixels of non-zero completion.
+    pub fn bbox(&self) -> Option<PixelBox> {
+        bbox_of_nonzero(&self.completion, self.width)
     }
 
     /// The training target of DESIGN §3: the drill mask and the completion cropped by the box
-    /// and resized to `size`×`size` (nearest neighbour), channel-major `[2][size²]`.
-    pub fn training_target(&self, size: u32) -> Option<[Vec<f32>; 2]> {
-        let [x0, y0, x1, y1] = self.bbox()?;
-        let (w, h) = ((x1 - x0) as f64, (y1 - y0) as f64);
-        let mut drill = Vec::with_capacity((size * size) as usize);
-        let mut completion = Vec::with_capacity((size * size) as usize);
-        for j in 0..size {
-            for i in 0..size {
-                let x = x0 + ((i as f64 + 0.5) / size as f64 * w) as u32;
-                let y = y0 + ((j as f64 + 0.5) / size as f64 * h) as u32;
-                let k = (y * self.width + x) as usize;
-                drill.push(self.drill[k] as f32);
-                completion.push(self.completion[k]);
-            }
-        }
-        Some([drill, completion])
+    /// and resized to `size`×`size`.
+    pub fn training_target(&self, size: u32) -> Option<Target> {
+        let drill: Vec<f32> = self.drill.iter().map(|&d| d as f32).collect();
+        target(&drill, &self.completion, self.width, size)
     }
 }
 
@@ -189,7 +168,7 @@ impl DrillShape {
 }
 
 /// A color or label target with its padded readback buffer.
-struct Target {
+struct RenderTarget {
     texture: wgpu::Texture,
     view: wgpu::TextureView,
     readback: wgpu::Buffer,
@@ -197,7 +176,7 @@ struct Target {
     padded_row: u32,
 }
 
-impl Target {
+impl RenderTarget {
     fn new(
         device: &wgpu::Device,
         format: wgpu::TextureFormat,
@@ -279,8 +258,8 @@ pub struct Renderer {
     completion_texture: wgpu::Texture,
     completion_side: u32,
     completion_cpu: Vec<f32>,
-    color: Target,
-    labels: Target,
+    color: RenderTarget,
+    labels: RenderTarget,
     depth: wgpu::TextureView,
     camera: CameraModel,
     look: Look,
@@ -510,8 +489,8 @@ impl Renderer {
             })
             .create_view(&wgpu::TextureViewDescriptor::default());
         Ok(Self {
-            color: Target::new(&device, COLOR_FORMAT, 4, w, h),
-            labels: Target::new(&device, LABEL_FORMAT, 8, w, h),
+            color: RenderTarget::new(&device, COLOR_FORMAT, 4, w, h),
+            labels: RenderTarget::new(&device, LABEL_FORMAT, 8, w, h),
             device,
             queue,
             pipeline,
@@ -1011,7 +990,8 @@ mod tests {
         );
         assert!(out.labels.bbox().is_some());
         let target = out.labels.training_target(128).unwrap();
-        assert_eq!(target[0].len(), 128 * 128);
+        assert_eq!(target.drill.len(), 128 * 128);
+        assert!(target.completion.iter().any(|&c| c > 0.0));
     }
 
     /// Where the ray through pixel (u, v) meets the shell's outer surface.
