@@ -24,6 +24,8 @@ pub enum Command {
     Trial(TrialArgs),
     /// Run an oracle trial and write camera frames with their labels every few seconds.
     Render(RenderArgs),
+    /// Make a training set: frames of oracle trials over random eggs, with targets and boxes.
+    Dataset(DatasetArgs),
     /// Draw the paper's Fig. 4: constrained and periodic cubic splines through random depths.
     Spline(SplineArgs),
 }
@@ -126,4 +128,24 @@ pub struct RenderArgs {
     /// Seconds of sim time between frames.
     #[arg(long, default_value_t = 10.0)]
     pub every: f64,
+}
+
+/// `trepan dataset`.
+#[derive(Debug, Args)]
+pub struct DatasetArgs {
+    /// The scenario file (its [egg] distributions, [camera] and [trials] seed are used).
+    pub scenario: PathBuf,
+    /// Directory to write (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Frames to write.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    pub frames: u32,
+    /// Seconds of sim time between frames of one trial.
+    #[arg(long, default_value_t = 8.0)]
+    pub every: f64,
+    /// First trial index (trial k uses the k-th seed derived from the scenario seed); use
+    /// disjoint ranges for training and test sets.
+    #[arg(long, default_value_t = 0)]
+    pub first_trial: u64,
 }

@@ -2,6 +2,7 @@
 
 mod check;
 mod cli;
+mod dataset;
 mod files;
 mod kinematics;
 mod render;
@@ -21,6 +22,7 @@ fn main() -> ExitCode {
         Command::Kinematics(args) => kinematics::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Trial(args) => trial::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Render(args) => render::run(&args).map(|()| ExitCode::SUCCESS),
+        Command::Dataset(args) => dataset::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Spline(args) => spline_figure::run(&args).map(|()| ExitCode::SUCCESS),
     };
     outcome.unwrap_or_else(|error| {

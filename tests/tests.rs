@@ -1,6 +1,7 @@
 //! Whole-system tests of the `trepan` binary.
 
 mod check;
+mod dataset;
 mod kinematics;
 mod render;
 mod spline;

@@ -24,6 +24,17 @@ use crate::platform::{MembraneLimits, Rupture, SimCamera, SimPlatform};
 use crate::render::{DrillShape, Look, RenderError, Renderer};
 use crate::scene::{Fixtures, Scene, SceneError, ServoParams};
 
+/// The seed of trial `k` of a batch whose scenario seed is `scenario_seed` (SplitMix64 of the
+/// pair: neighbouring k give unrelated streams, and the map never changes between versions).
+pub fn trial_seed(scenario_seed: u64, k: u64) -> u64 {
+    let mut z = scenario_seed
+        ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(0x6A09_E667_F3BC_C909);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
 /// Where the clamp holds the egg: under the drill at the arm's home pose, world frame.
 pub const CLAMP_XY_M: [f64; 2] = [0.2262, -0.0445];
 /// Height of the egg's centre in the clamp: a nominal 57 mm egg tops out at 58 mm.

@@ -1,0 +1,176 @@
+//! `trepan dataset`: frames of simulated oracle trials over random eggs and looks, with the
+//! network's targets and the drilling area's box. Format: docs/dataset.md.
+
+use std::cell::RefCell;
+use std::path::Path;
+use std::rc::Rc;
+
+use anyhow::{Context, ensure};
+use image::{ImageBuffer, Luma, RgbImage};
+use trepan_core::perception::Target;
+use trepan_core::scenario::Scenario;
+use trepan_core::session::OracleEstimator;
+use trepan_sim::render::Rendered;
+use trepan_sim::trial::{Trial, trial_seed};
+
+use crate::cli::DatasetArgs;
+use crate::files::write_atomically;
+
+/// Side of the training targets (DESIGN §3).
+pub const TARGET_SIZE: u32 = 128;
+
+struct Collected {
+    images: Vec<serde_json::Value>,
+    annotations: Vec<serde_json::Value>,
+    wanted: usize,
+    error: Option<String>,
+}
+
+fn grey16(path: &Path, map: &[f32], size: u32) -> anyhow::Result<()> {
+    let img: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(
+        size,
+        size,
+        map.iter()
+            .map(|v| (v.clamp(0.0, 1.0) * 65535.0).round() as u16)
+            .collect(),
+    )
+    .context("target size")?;
+    write_atomically(path, |tmp| Ok(img.save(tmp)?))
+}
+
+fn write_sample(
+    dir: &Path,
+    id: usize,
+    trial: u64,
+    seed: u64,
+    r: &Rendered,
+    points: &[f64],
+    c: &mut Collected,
+) -> anyhow::Result<()> {
+    let file = format!("images/{id:06}.png");
+    let rgb = RgbImage::from_raw(r.frame.width, r.frame.height, r.frame.rgb.clone())
+        .context("frame size")?;
+    write_atomically(&dir.join(&file), |tmp| Ok(rgb.save(tmp)?))?;
+    let target: Option<Target> = r.labels.training_target(TARGET_SIZE);
+    if let Some(t) = &target {
+        grey16(
+            &dir.join(format!("targets/{id:06}_drill.png")),
+            &t.drill,
+            TARGET_SIZE,
+        )?;
+        grey16(
+            &dir.join(format!("targets/{id:06}_completion.png")),
+            &t.completion,
+            TARGET_SIZE,
+        )?;
+        let [x, y, w, h] = t.bbox.coco();
+        c.annotations.push(serde_json::json!({
+            "id": c.annotations.len() + 1,
+            "image_id": id,
+            "category_id": 1,
+            "bbox": [x, y, w, h],
+            "area": w * h,
+            "iscrowd": 0,
+        }));
+    }
+    c.images.push(serde_json::json!({
+        "id": id,
+        "file_name": file,
+        "width": r.frame.width,
+        "height": r.frame.height,
+        "trepan": {
+            "trial": trial,
+            "trial_seed": seed,
+            "time_s": r.frame.time_s,
+            "point_completion": points,
+            "target": target.as_ref().map(|_| serde_json::json!({
+                "drill": format!("targets/{id:06}_drill.png"),
+                "completion": format!("targets/{id:06}_completion.png"),
+                "size": TARGET_SIZE,
+            })),
+        },
+    }));
+    Ok(())
+}
+
+pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
+    ensure!(
+        args.every.is_finite() && args.every > 0.0,
+        "--every must be > 0 seconds"
+    );
+    let scenario = Scenario::load(&args.scenario)?;
+    for sub in ["images", "targets"] {
+        let d = args.out.join(sub);
+        std::fs::create_dir_all(&d).with_context(|| format!("cannot create {}", d.display()))?;
+    }
+    let collected = Rc::new(RefCell::new(Collected {
+        images: Vec::new(),
+        annotations: Vec::new(),
+        wanted: args.frames as usize,
+        error: None,
+    }));
+    let mut trial_index = args.first_trial;
+    let mut adapter = String::new();
+    while collected.borrow().images.len() < args.frames as usize {
+        let seed = trial_seed(scenario.trials.seed, trial_index);
+        let mut trial = Trial::new(&scenario, seed)
+            .with_context(|| format!("cannot set up trial {trial_index}"))?;
+        trial.attach_camera().context("cannot start the camera")?;
+        if adapter.is_empty() {
+            adapter = trial
+                .platform()
+                .camera()
+                .map(|c| c.adapter().to_owned())
+                .unwrap_or_default();
+            eprintln!("camera: rendering with {adapter}");
+        }
+        let sink = collected.clone();
+        let dir = args.out.clone();
+        let k = trial_index;
+        trial.platform_mut().record_every(
+            args.every,
+            Box::new(move |rendered, points| {
+                let mut c = sink.borrow_mut();
+                if c.images.len() >= c.wanted || c.error.is_some() {
+                    return Ok(());
+                }
+                let id = c.images.len();
+                if let Err(e) = write_sample(&dir, id, k, seed, &rendered, points, &mut c) {
+                    c.error = Some(format!("{e:#}"));
+                }
+                Ok(())
+            }),
+        );
+        trial.run("oracle", &mut OracleEstimator, Vec::new());
+        if let Some(e) = collected.borrow_mut().error.take() {
+            anyhow::bail!("writing the dataset: {e}");
+        }
+        trial_index += 1;
+    }
+    let c = collected.borrow();
+    let coco = serde_json::json!({
+        "info": {
+            "description": "trepan synthetic drilling frames with exact labels",
+            "scenario": args.scenario.display().to_string(),
+            "scenario_seed": scenario.trials.seed,
+            "trials": [args.first_trial, trial_index],
+            "renderer": adapter,
+        },
+        "images": c.images,
+        "annotations": c.annotations,
+        "categories": [{"id": 1, "name": "drilling_area"}],
+    });
+    let path = args.out.join("annotations.json");
+    write_atomically(&path, |tmp| {
+        Ok(std::fs::write(tmp, serde_json::to_vec_pretty(&coco)?)?)
+    })?;
+    println!(
+        "{} frames ({} with a drilling area) from trials {}..{} in {}",
+        c.images.len(),
+        c.annotations.len(),
+        args.first_trial,
+        trial_index,
+        args.out.display()
+    );
+    Ok(())
+}
