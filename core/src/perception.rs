@@ -482,3 +482,206 @@ mod tests {
         assert_eq!(crop.completion[3 * 6 + 3], 0.75);
     }
 }
+
+/// One predicted drilling-area box with its confidence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detection {
+    /// The box.
+    pub bbox: PixelBox,
+    /// Confidence in [0, 1].
+    pub score: f64,
+}
+
+/// Average precision at IoU ≥ `iou` for one class (VOC-style all-point interpolation):
+/// `detections[i]` and `truths[i]` belong to image i; a detection is a true positive when it
+/// overlaps a not yet matched truth of its image by at least `iou`, taken in descending score.
+/// Returns a fraction in [0, 1]; with no truth at all, 1 when there is no detection either.
+pub fn average_precision(
+    detections: &[Vec<Detection>],
+    truths: &[Option<PixelBox>],
+    iou: f64,
+) -> f64 {
+    let positives = truths.iter().filter(|t| t.is_some()).count();
+    let mut ranked: Vec<(f64, usize, PixelBox)> = detections
+        .iter()
+        .enumerate()
+        .flat_map(|(image, ds)| ds.iter().map(move |d| (d.score, image, d.bbox)))
+        .collect();
+    if positives == 0 {
+        return if ranked.is_empty() { 1.0 } else { 0.0 };
+    }
+    ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let mut matched = vec![false; truths.len()];
+    let (mut tp, mut fp) = (0usize, 0usize);
+    let mut curve = Vec::with_capacity(ranked.len());
+    for (_, image, bbox) in ranked {
+        match truths.get(image).copied().flatten() {
+            Some(truth) if !matched[image] && bbox.iou(&truth) >= iou => {
+                matched[image] = true;
+                tp += 1;
+            }
+            _ => fp += 1,
+        }
+        curve.push((tp as f64 / positives as f64, tp as f64 / (tp + fp) as f64));
+    }
+    // Area under the precision envelope (precision made non-increasing in recall).
+    let mut ap = 0.0;
+    let mut previous_recall = 0.0;
+    for k in 0..curve.len() {
+        let (recall, _) = curve[k];
+        if recall > previous_recall {
+            let envelope = curve[k..].iter().map(|c| c.1).fold(0.0, f64::max);
+            ap += (recall - previous_recall) * envelope;
+            previous_recall = recall;
+        }
+    }
+    ap
+}
+
+/// Mean absolute percentage error of a predicted completion map against the truth, over the
+/// pixels whose true completion is at least 5 % (smaller values make percentages meaningless):
+/// 100 · mean(|pred − truth| / truth). `None` when no pixel qualifies.
+pub fn mape_percent(predicted: &[f32], truth: &[f32]) -> Option<f64> {
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for (&p, &t) in predicted.iter().zip(truth) {
+        if t >= 0.05 {
+            sum += ((p - t) as f64).abs() / t as f64;
+            n += 1;
+        }
+    }
+    (n > 0).then(|| 100.0 * sum / n as f64)
+}
+
+/// The progress bar of DESIGN §3: for each of `bins` angles around the circle (centre
+/// `centre_px`, radius `radius_px` in the image), the deepest completion within `half_width_px`
+/// of the circle along that angle — the same reading the oracle makes of the ground truth. The
+/// map is `width` wide; angles run counter-clockwise in the drilling frame, which is clockwise
+/// in the image (image y points down).
+pub fn progress_bar(
+    completion: &[f32],
+    width: u32,
+    centre_px: [f64; 2],
+    radius_px: f64,
+    half_width_px: f64,
+    bins: usize,
+) -> Vec<f64> {
+    let height = completion.len() as u32 / width.max(1);
+    let mut bar = vec![0.0f64; bins];
+    let (lo, hi) = (
+        (radius_px - half_width_px).max(0.0),
+        radius_px + half_width_px,
+    );
+    let x0 = (centre_px[0] - hi).floor().max(0.0) as u32;
+    let x1 = ((centre_px[0] + hi).ceil() as u32).min(width);
+    let y0 = (centre_px[1] - hi).floor().max(0.0) as u32;
+    let y1 = ((centre_px[1] + hi).ceil() as u32).min(height);
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let (dx, dy) = (
+                x as f64 + 0.5 - centre_px[0],
+                centre_px[1] - (y as f64 + 0.5),
+            );
+            let r = dx.hypot(dy);
+            if r < lo || r > hi {
+                continue;
+            }
+            let angle = dy.atan2(dx).rem_euclid(std::f64::consts::TAU);
+            let bin = ((angle / std::f64::consts::TAU * bins as f64) as usize).min(bins - 1);
+            bar[bin] = bar[bin].max(completion[(y * width + x) as usize] as f64);
+        }
+    }
+    bar
+}
+
+/// c_i at the `n` planner angles 2πi/n, read from a progress bar of any number of bins (the
+/// bin holding each angle).
+pub fn point_completion(bar: &[f64], n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|i| {
+            let bin = (i as f64 / n as f64 * bar.len() as f64).round() as usize % bar.len().max(1);
+            bar.get(bin).copied().unwrap_or(0.0).clamp(0.0, 1.0)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod metric_tests {
+    use super::*;
+
+    fn b(x0: u32, y0: u32, x1: u32, y1: u32) -> PixelBox {
+        PixelBox { x0, y0, x1, y1 }
+    }
+
+    #[test]
+    fn average_precision_by_hand() {
+        let truths = vec![Some(b(0, 0, 10, 10)), Some(b(0, 0, 10, 10)), None];
+        // Perfect: one good box per image with a truth.
+        let perfect = vec![
+            vec![Detection {
+                bbox: b(0, 0, 10, 10),
+                score: 0.9,
+            }],
+            vec![Detection {
+                bbox: b(1, 0, 10, 10),
+                score: 0.8,
+            }],
+            vec![],
+        ];
+        assert_eq!(average_precision(&perfect, &truths, 0.5), 1.0);
+        // A confident false positive first: precision 0, 1/2, 2/3 at recall 0, 0.5, 1 →
+        // envelope 2/3 over both halves: AP = 2/3.
+        let mut with_fp = perfect.clone();
+        with_fp[2].push(Detection {
+            bbox: b(50, 50, 60, 60),
+            score: 0.95,
+        });
+        assert!((average_precision(&with_fp, &truths, 0.5) - 2.0 / 3.0).abs() < 1e-12);
+        // A box overlapping too little (IoU 0.25) misses: recall 1/2, AP = 1/2.
+        let mut poor = perfect.clone();
+        poor[1] = vec![Detection {
+            bbox: b(5, 0, 15, 10),
+            score: 0.8,
+        }];
+        assert!((b(5, 0, 15, 10).iou(&b(0, 0, 10, 10)) - 1.0 / 3.0).abs() < 1e-12);
+        assert!((average_precision(&poor, &truths, 0.5) - 0.5).abs() < 1e-12);
+        // Two detections on one truth: the second is a false positive.
+        let mut double = perfect.clone();
+        double[0].push(Detection {
+            bbox: b(0, 0, 10, 10),
+            score: 0.1,
+        });
+        assert_eq!(average_precision(&double, &truths, 0.5), 1.0);
+    }
+
+    #[test]
+    fn mape_by_hand() {
+        let truth = [0.0, 0.04, 0.5, 1.0];
+        let predicted = [0.3, 0.9, 0.4, 0.9];
+        // Only 0.5 and 1.0 count: (0.1/0.5 + 0.1/1.0) / 2 = 0.15.
+        assert!((mape_percent(&predicted, &truth).unwrap() - 15.0).abs() < 1e-4);
+        assert_eq!(mape_percent(&[0.0; 3], &[0.0, 0.01, 0.049]), None);
+    }
+
+    #[test]
+    fn progress_bar_reads_the_groove_per_angle() {
+        // 41×41 map, circle of radius 15 px about the centre; cut 0.8 on the right (angle 0)
+        // and 0.3 at the top (angle 90°, image row above the centre).
+        let w = 41u32;
+        let mut map = vec![0.0f32; (w * w) as usize];
+        let c = 20.5;
+        map[(20 * w + 35) as usize] = 0.8;
+        map[(5 * w + 20) as usize] = 0.3;
+        let bar = progress_bar(&map, w, [c, c], 15.0, 2.0, 36);
+        assert!(
+            (bar[0] - 0.8).abs() < 1e-6 || (bar[35] - 0.8).abs() < 1e-6,
+            "{bar:?}"
+        );
+        assert!(
+            (bar[9] - 0.3).abs() < 1e-6 || (bar[8] - 0.3).abs() < 1e-6,
+            "{bar:?}"
+        );
+        assert_eq!(bar[18], 0.0);
+        let points = point_completion(&bar, 4);
+        assert!(points[0] > 0.7 && points[2] == 0.0);
+    }
+}
