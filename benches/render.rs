@@ -5,11 +5,10 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use trepan_core::control::ToolGoal;
 use trepan_core::scenario::Scenario;
-use trepan_core::session::{CompletionEstimator, OracleEstimator, Platform};
+use trepan_core::session::{OracleEstimator, Platform};
 use trepan_sim::render::RenderError;
-use trepan_sim::trial::Trial;
+use trepan_sim::trial::{Trial, step_once};
 
 fn bench(c: &mut Criterion) {
     let scenario = Scenario::load(concat!(
@@ -32,19 +31,9 @@ fn bench(c: &mut Criterion) {
         platform.camera().map(|c| c.adapter()).unwrap_or("none")
     );
     // Drill for 90 s so the groove is there to see.
-    let frame = platform.drilling_frame();
-    let period = planner.params().period_s;
     let mut oracle = OracleEstimator;
     while platform.time_s() < 90.0 {
-        let observation = platform.observe().unwrap();
-        planner
-            .observe(&oracle.estimate(&observation).unwrap())
-            .unwrap();
-        let goal = ToolGoal::from_target(&frame, &planner.target());
-        let out = controller.step(&platform.arm().joint_positions(), &goal, None);
-        platform.arm_mut().command(&out.u).unwrap();
-        platform.tick(period).unwrap();
-        planner.tick();
+        step_once(&mut planner, &controller, &mut platform, &mut oracle).unwrap();
     }
     let mut group = c.benchmark_group("render");
     group.throughput(Throughput::Elements(1));

@@ -6,10 +6,9 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use trepan_core::control::ToolGoal;
 use trepan_core::scenario::Scenario;
-use trepan_core::session::{CompletionEstimator, OracleEstimator, Platform};
-use trepan_sim::trial::Trial;
+use trepan_core::session::{OracleEstimator, Platform};
+use trepan_sim::trial::{Trial, step_once};
 
 fn paper() -> Scenario {
     Scenario::load(concat!(
@@ -24,30 +23,24 @@ fn bench(c: &mut Criterion) {
 
     // Drill for 60 s of sim time so the burr is in its groove, cutting; then time ticks.
     let (mut planner, controller, mut platform, _) = Trial::new(&scenario, 1).unwrap().into_parts();
-    let frame = platform.drilling_frame();
-    let period = planner.params().period_s;
     let mut oracle = OracleEstimator;
-    let mut tick = |planner: &mut trepan_core::planner::Planner,
-                    platform: &mut trepan_sim::platform::SimPlatform| {
-        let observation = platform.observe().unwrap();
-        planner
-            .observe(&oracle.estimate(&observation).unwrap())
-            .unwrap();
-        let goal = ToolGoal::from_target(&frame, &planner.target());
-        let out = controller.step(&platform.arm().joint_positions(), &goal, None);
-        platform.arm_mut().command(&out.u).unwrap();
-        platform.tick(period).unwrap();
-        planner.tick();
-    };
     while platform.time_s() < 60.0 {
-        tick(&mut planner, &mut platform);
+        step_once(&mut planner, &controller, &mut platform, &mut oracle).unwrap();
     }
     assert!(
         platform.stats().last.interference_m3 > 0.0,
         "the burr is cutting"
     );
     c.bench_function("sim/control_tick_in_contact", |b| {
-        b.iter(|| tick(black_box(&mut planner), &mut platform))
+        b.iter(|| {
+            step_once(
+                black_box(&mut planner),
+                &controller,
+                &mut platform,
+                &mut oracle,
+            )
+            .unwrap()
+        })
     });
 
     let mut group = c.benchmark_group("sim/whole_trial");

@@ -17,18 +17,8 @@ fn paper() -> Scenario {
 /// The nominal egg: the distributions' centres, untilted, centred, uniform thickness.
 fn nominal_egg(tilt_deg: f64) -> EggParams {
     EggParams {
-        length_m: 57e-3,
-        breadth_m: 43e-3,
-        asymmetry: 0.1,
-        offset_x_m: 0.0,
-        offset_y_m: 0.0,
-        tilt_x_rad: 0.0,
         tilt_y_rad: tilt_deg.to_radians(),
-        shell_thickness_m: 0.33e-3,
-        shell_thickness_variation_m: 0.0,
-        shell_correlation_length_m: 5e-3,
-        membrane_thickness_m: 0.085e-3,
-        field_seed: 1,
+        ..EggParams::nominal()
     }
 }
 

@@ -4,7 +4,7 @@
 //! along the optical axis, out of the lens. Pixel (u, v) counts from the top-left corner of the
 //! image; the centre of the top-left pixel is (0.5, 0.5).
 
-use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 /// Focal lengths and principal point, in pixels, and the image size.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,27 +43,9 @@ impl CameraModel {
         width: u32,
         height: u32,
     ) -> Self {
-        let f = width as f64 * distance_m / view_m;
-        // Columns: camera x → world +x, camera y → world −y, camera z (optical axis) → world −z.
-        let rotation = Rotation3::from_matrix_unchecked(Matrix3::new(
-            1.0, 0.0, 0.0, //
-            0.0, -1.0, 0.0, //
-            0.0, 0.0, -1.0,
-        ));
-        Self {
-            intrinsics: Intrinsics {
-                width,
-                height,
-                fx: f,
-                fy: f,
-                cx: 0.5 * width as f64,
-                cy: 0.5 * height as f64,
-            },
-            pose: Isometry3::from_parts(
-                Translation3::from(target + Vector3::new(0.0, 0.0, distance_m)),
-                UnitQuaternion::from_rotation_matrix(&rotation),
-            ),
-        }
+        let eye = target + Vector3::new(0.0, 0.0, distance_m);
+        Self::look_at(eye, target, -Vector3::y(), view_m, width, height)
+            .expect("straight down is never along −y")
     }
 
     /// A camera at `eye` looking at `target`, image y pointing as close to `down` as the view

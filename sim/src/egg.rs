@@ -98,6 +98,25 @@ impl EggParams {
         }
     }
 
+    /// The nominal egg of the facts file: L 57 mm, B 43 mm, asymmetry 0.1, centred, untilted,
+    /// a uniform 0.33 mm shell and a 0.085 mm membrane.
+    pub fn nominal() -> Self {
+        Self {
+            length_m: 57e-3,
+            breadth_m: 43e-3,
+            asymmetry: 0.1,
+            offset_x_m: 0.0,
+            offset_y_m: 0.0,
+            tilt_x_rad: 0.0,
+            tilt_y_rad: 0.0,
+            shell_thickness_m: 0.33e-3,
+            shell_thickness_variation_m: 0.0,
+            shell_correlation_length_m: 5e-3,
+            membrane_thickness_m: 0.085e-3,
+            field_seed: 1,
+        }
+    }
+
     /// The tilt magnitude: angle between the egg axis and the vertical, radians.
     pub fn tilt_rad(&self) -> f64 {
         self.tilt_x_rad.hypot(self.tilt_y_rad)
@@ -303,20 +322,11 @@ impl Egg {
 mod tests {
     use super::*;
 
+    /// An ellipsoid (no asymmetry), whose surface is known exactly.
     fn nominal() -> EggParams {
         EggParams {
-            length_m: 57e-3,
-            breadth_m: 43e-3,
             asymmetry: 0.0,
-            offset_x_m: 0.0,
-            offset_y_m: 0.0,
-            tilt_x_rad: 0.0,
-            tilt_y_rad: 0.0,
-            shell_thickness_m: 0.33e-3,
-            shell_thickness_variation_m: 0.0,
-            shell_correlation_length_m: 5e-3,
-            membrane_thickness_m: 0.08e-3,
-            field_seed: 1,
+            ..EggParams::nominal()
         }
     }
 

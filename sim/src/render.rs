@@ -850,20 +850,7 @@ mod tests {
     }
 
     fn scene() -> Scene {
-        let mut egg = Egg::new(EggParams {
-            length_m: 57e-3,
-            breadth_m: 43e-3,
-            asymmetry: 0.1,
-            offset_x_m: 0.0,
-            offset_y_m: 0.0,
-            tilt_x_rad: 0.0,
-            tilt_y_rad: 0.0,
-            shell_thickness_m: 0.33e-3,
-            shell_thickness_variation_m: 0.0,
-            shell_correlation_length_m: 5e-3,
-            membrane_thickness_m: 0.085e-3,
-            field_seed: 1,
-        });
+        let mut egg = Egg::new(EggParams::nominal());
         let top = egg.surface(8e-3, 0.0).unwrap().0;
         egg.lift(-top);
         let band = Band::new(
@@ -1008,21 +995,31 @@ mod tests {
         p
     }
 
-    #[test]
-    fn completion_labels_equal_the_ground_truth() {
+    /// `count` dimples around the circle, `first` deep and each 12 µm deeper than the last,
+    /// rendered with the drill out of view; `None` without an adapter.
+    fn dimples(count: usize, first: f64) -> Option<(Scene, Rendered)> {
         let mut s = scene();
-        for k in 0..24 {
-            let a = TAU * k as f64 / 24.0;
+        for k in 0..count {
+            let a = TAU * k as f64 / count as f64;
             cut(
                 &mut s,
                 8e-3 * a.cos(),
                 8e-3 * a.sin(),
-                0.05e-3 + 0.012e-3 * k as f64,
+                first + 0.012e-3 * k as f64,
             );
         }
-        let Some(mut r) = renderer(&s) else { return };
-        let out_of_view = Vector3::new(0.1, 0.1, 0.0);
-        let out = r.render(&s.band, &tip_at(out_of_view), 0.0).unwrap();
+        let mut r = renderer(&s)?;
+        let out = r
+            .render(&s.band, &tip_at(Vector3::new(0.1, 0.1, 0.0)), 0.0)
+            .unwrap();
+        Some((s, out))
+    }
+
+    #[test]
+    fn completion_labels_equal_the_ground_truth() {
+        let Some((s, out)) = dimples(24, 0.05e-3) else {
+            return;
+        };
         let (w, h) = (out.labels.width as usize, out.labels.height as usize);
         let (mut checked, mut cut_pixels) = (0, 0);
         for y in 1..h - 1 {
@@ -1062,20 +1059,9 @@ mod tests {
 
     #[test]
     fn groove_darkens_monotonically_with_completion() {
-        let mut s = scene();
-        for k in 0..36 {
-            let a = TAU * k as f64 / 36.0;
-            cut(
-                &mut s,
-                8e-3 * a.cos(),
-                8e-3 * a.sin(),
-                0.02e-3 + 0.012e-3 * k as f64,
-            );
-        }
-        let Some(mut r) = renderer(&s) else { return };
-        let out = r
-            .render(&s.band, &tip_at(Vector3::new(0.1, 0.1, 0.0)), 0.0)
-            .unwrap();
+        let Some((_, out)) = dimples(36, 0.02e-3) else {
+            return;
+        };
         // Mean luminance of the pixels in each completion decile.
         let mut sums = [(0.0f64, 0usize); 10];
         for (k, &c) in out.labels.completion.iter().enumerate() {
