@@ -342,8 +342,13 @@ impl Traversal {
     }
 
     /// The target on `spline` (z) over `circle` (x, y) at the current angle, with the drill
-    /// straight down.
-    pub fn target(&self, circle: &Circle, spline: &ClosedSpline) -> ToolTarget {
+    /// along `axis`.
+    pub fn target(
+        &self,
+        circle: &Circle,
+        spline: &ClosedSpline,
+        axis: Unit<Vector3<f64>>,
+    ) -> ToolTarget {
         let angle = self.angle_rad;
         let [x, y] = circle.xy(angle);
         let (z, dz_dangle) = spline.eval_with_slope(angle);
@@ -356,7 +361,7 @@ impl Traversal {
             velocity_m_per_s: d_dangle * self.angular_speed_rad_per_s,
             angle_rad: angle,
             lap: self.lap,
-            axis: -Vector3::z_axis(),
+            axis,
         }
     }
 }
@@ -433,10 +438,8 @@ impl Planner {
 
     /// The current target, without advancing.
     pub fn target(&self) -> ToolTarget {
-        ToolTarget {
-            axis: self.params.tool_axis,
-            ..self.traversal.target(&self.circle, &self.spline)
-        }
+        self.traversal
+            .target(&self.circle, &self.spline, self.params.tool_axis)
     }
 
     /// Whether the stop rule holds.
@@ -636,7 +639,7 @@ mod tests {
         let mut t = Traversal::new(8e-3, 2e-3).unwrap();
         for _ in 0..500 {
             t.advance(T);
-            let target = t.target(&circle, &spline);
+            let target = t.target(&circle, &spline, -Vector3::z_axis());
             let p = target.position_m;
             assert!((p.x.hypot(p.y) - 8e-3).abs() < 1e-15);
             assert!((target.tangent.norm() - 1.0).abs() < 1e-12);
