@@ -146,6 +146,8 @@ pub struct Band {
     shell_voxels: u64,
     removed_shell: u64,
     removed_membrane: u64,
+    /// Scratch: the columns under the burr in the current step.
+    touched: Vec<usize>,
 }
 
 impl Band {
@@ -210,6 +212,7 @@ impl Band {
             shell_voxels,
             removed_shell: 0,
             removed_membrane: 0,
+            touched: Vec::new(),
         })
     }
 
@@ -287,11 +290,13 @@ impl Band {
         let damage = (self.params.removal_rate_per_s * dt_s * INTACT as f64).round() as u32;
         let mut out = BurrContact::default();
         let mut worst_rub: f64 = 0.0;
-        let mut touched = Vec::new();
+        // Reuse one list of columns across calls: this runs every physics substep.
+        let mut touched = std::mem::take(&mut self.touched);
+        touched.clear();
         self.for_columns_in(c.x - r, c.x + r, c.y - r, c.y + r, |index| {
             touched.push(index)
         });
-        for index in touched {
+        for &index in &touched {
             let [x, y] = self.centres[index];
             let rho2 = (x - c.x).powi(2) + (y - c.y).powi(2);
             if rho2 >= r * r {
@@ -366,6 +371,7 @@ impl Band {
                 }
             }
         }
+        self.touched = touched;
         // Force: stiffness × interference along the mean outward direction.
         let count = out.interference_m3 / voxel_volume;
         if count > 0.0 {

@@ -161,7 +161,7 @@ impl SimPlatform {
         substeps: u32,
         limits: MembraneLimits,
     ) -> Self {
-        let q = scene.joint_positions();
+        let q = scene.joint_positions().to_vec();
         Self {
             arm: SimArm {
                 q,
@@ -344,7 +344,7 @@ impl Platform for SimPlatform {
         for _ in 0..self.substeps {
             self.scene.step(&u);
             self.time_s += dt;
-            let q = self.scene.joint_positions();
+            let q = self.scene.joint_positions().to_vec();
             if q.iter().any(|x| !x.is_finite()) {
                 return Err(PlatformError::Other(
                     "physics produced non-finite joint positions".into(),

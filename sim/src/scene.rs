@@ -64,6 +64,8 @@ pub struct Scene {
     ccd: CCDSolver,
     /// The multibody joint of each chain joint, in chain order.
     joints: Vec<MultibodyJointHandle>,
+    /// Joint positions after the last step, chain order.
+    q: Vec<f64>,
     /// Integrated position targets of the joint servos.
     targets: Vec<f64>,
     /// The servos' integral terms, radians.
@@ -165,6 +167,7 @@ impl Scene {
             soft_bodies: SoftBodySet::new(),
             ccd: CCDSolver::new(),
             joints,
+            q: q0.to_vec(),
             targets: q0.to_vec(),
             integral: vec![0.0; q0.len()],
             servo,
@@ -206,6 +209,7 @@ impl Scene {
         multibody.forward_kinematics(&self.bodies, true);
         multibody.update_rigid_bodies(&mut self.bodies, true);
         self.targets = q.to_vec();
+        self.q = self.read_joint_positions();
     }
 
     /// Sets every servo to the current target (plus its integral term) with velocity `u` fed
@@ -241,14 +245,13 @@ impl Scene {
     /// One physics step of `dt` (the substep) with joint velocity command `u`.
     pub fn step(&mut self, u: &[f64]) {
         let dt = self.params.dt as f64;
-        let q = self.joint_positions();
         let ki = self.servo.integral_per_s;
         for (((target, integral), &velocity), &qi) in self
             .targets
             .iter_mut()
             .zip(&mut self.integral)
             .zip(u)
-            .zip(&q)
+            .zip(&self.q)
         {
             *integral += ki * (*target - qi) * dt;
             *target += velocity * dt;
@@ -269,10 +272,16 @@ impl Scene {
             &(),
             &(),
         );
+        self.q = self.read_joint_positions();
     }
 
-    /// The joint positions, radians, chain order.
-    pub fn joint_positions(&self) -> Vec<f64> {
+    /// The joint positions after the last step, radians, chain order.
+    pub fn joint_positions(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// Reads the joint positions back from the multibody.
+    fn read_joint_positions(&self) -> Vec<f64> {
         self.joints
             .iter()
             .map(|&handle| {
