@@ -347,7 +347,7 @@ mod tests {
             for _ in 0..480 {
                 s.step(&[0.0; 6]);
                 let tip = chain
-                    .forward(&s.joint_positions())
+                    .forward(s.joint_positions())
                     .unwrap()
                     .translation
                     .vector;
