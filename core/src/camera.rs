@@ -95,14 +95,6 @@ impl CameraModel {
         let k = &self.intrinsics;
         Some([k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy])
     }
-
-    /// Whether a pixel position lies inside the image.
-    pub fn in_image(&self, [u, v]: [f64; 2]) -> bool {
-        u >= 0.0
-            && v >= 0.0
-            && u < self.intrinsics.width as f64
-            && v < self.intrinsics.height as f64
-    }
 }
 
 /// One image from a camera.

@@ -186,16 +186,6 @@ impl Egg {
         self.centre.z += dz;
     }
 
-    /// The egg centre.
-    pub fn centre(&self) -> Vector3<f64> {
-        self.centre
-    }
-
-    /// The unit axis toward the top.
-    pub fn axis(&self) -> Vector3<f64> {
-        self.axis
-    }
-
     /// ρ(u)² and its derivative in u.
     fn profile_sq(&self, u: f64) -> (f64, f64) {
         let (l, b, w) = (self.params.length_m, self.params.breadth_m, self.w);

@@ -521,11 +521,6 @@ impl Renderer {
         &self.adapter
     }
 
-    /// The camera, drilling frame.
-    pub fn camera(&self) -> &CameraModel {
-        &self.camera
-    }
-
     /// Renders the scene: the band's current completion and the drill with its tip frame at
     /// `tip` (drilling frame; the drill extends along the frame's −z).
     pub fn render(

@@ -8,7 +8,6 @@
 
 use std::path::Path;
 
-use nalgebra::Vector3;
 use rapier3d::prelude::*;
 use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
 
@@ -296,18 +295,6 @@ impl Scene {
     /// The integrated servo targets (what an ideal arm would be at).
     pub fn servo_targets(&self) -> &[f64] {
         &self.targets
-    }
-
-    /// World pose of every arm link body, for drawing.
-    pub fn link_positions(&self) -> Vec<Vector3<f64>> {
-        self.bodies
-            .iter()
-            .filter(|(_, b)| b.is_dynamic())
-            .map(|(_, b)| {
-                let t = b.translation();
-                Vector3::new(t.x as f64, t.y as f64, t.z as f64)
-            })
-            .collect()
     }
 }
 
