@@ -1,13 +1,13 @@
 //! `trepan dataset`: frames, targets and COCO boxes.
 
-use crate::{root, stderr, trepan};
+use crate::{root, stderr, trepan_with_camera};
 
 #[test]
 fn dataset_writes_frames_targets_and_coco_boxes() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("data");
     let scenario = root().join("scenarios/paper-egg.toml");
-    let run = trepan(&[
+    let Some(run) = trepan_with_camera(&[
         "dataset",
         scenario.to_str().unwrap(),
         "--out",
@@ -16,11 +16,9 @@ fn dataset_writes_frames_targets_and_coco_boxes() {
         "12",
         "--every",
         "20",
-    ]);
-    if stderr(&run).contains("no graphics adapter") {
-        println!("skipped: {}", stderr(&run));
+    ]) else {
         return;
-    }
+    };
     assert!(run.status.success(), "{}", stderr(&run));
     let coco: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("annotations.json")).unwrap()).unwrap();

@@ -1,13 +1,13 @@
 //! `trepan render`: frames and labels of an oracle trial, on the software driver here.
 
-use crate::{root, stderr, stdout, trepan};
+use crate::{root, stderr, stdout, trepan_with_camera};
 
 #[test]
 fn render_writes_frames_and_labels() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("frames");
     let scenario = root().join("scenarios/paper-egg.toml");
-    let run = trepan(&[
+    let Some(run) = trepan_with_camera(&[
         "render",
         scenario.to_str().unwrap(),
         "--seed",
@@ -16,11 +16,9 @@ fn render_writes_frames_and_labels() {
         out.to_str().unwrap(),
         "--every",
         "60",
-    ]);
-    if stderr(&run).contains("no graphics adapter") {
-        println!("skipped: {}", stderr(&run));
+    ]) else {
         return;
-    }
+    };
     assert!(run.status.success(), "{}", stderr(&run));
     assert!(
         stderr(&run).contains("camera: rendering with"),

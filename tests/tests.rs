@@ -31,3 +31,14 @@ fn stderr(output: &Output) -> String {
 fn stdout(output: &Output) -> String {
     String::from_utf8_lossy(&output.stdout).into_owned()
 }
+
+/// Runs a `trepan` command that needs the camera; `None` (with the reason printed) where the
+/// machine has no graphics adapter at all.
+fn trepan_with_camera(args: &[&str]) -> Option<Output> {
+    let out = trepan(args);
+    if stderr(&out).contains("no graphics adapter") {
+        println!("skipped: {}", stderr(&out));
+        return None;
+    }
+    Some(out)
+}
