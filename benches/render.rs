@@ -6,9 +6,9 @@ use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use trepan_core::scenario::Scenario;
-use trepan_core::session::{OracleEstimator, Platform};
+use trepan_core::session::{DrillingSession, OracleEstimator, Platform};
 use trepan_sim::render::RenderError;
-use trepan_sim::trial::{Trial, step_once};
+use trepan_sim::trial::Trial;
 
 fn bench(c: &mut Criterion) {
     let scenario = Scenario::load(concat!(
@@ -25,15 +25,16 @@ fn bench(c: &mut Criterion) {
         }
         Err(e) => panic!("{e}"),
     }
-    let (mut planner, controller, mut platform, _) = trial.into_parts();
+    let (planner, controller, mut platform, timing) = trial.into_parts();
     println!(
         "adapter: {}",
         platform.camera().map(|c| c.adapter()).unwrap_or("none")
     );
     // Drill for 90 s so the groove is there to see.
     let mut oracle = OracleEstimator;
+    let mut session = DrillingSession::new(planner, &controller, &mut oracle, timing);
     while platform.time_s() < 90.0 {
-        step_once(&mut planner, &controller, &mut platform, &mut oracle).unwrap();
+        assert!(session.step(&mut platform).is_none());
     }
     let mut group = c.benchmark_group("render");
     group.throughput(Throughput::Elements(1));

@@ -7,8 +7,8 @@ use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use trepan_core::scenario::Scenario;
-use trepan_core::session::{OracleEstimator, Platform};
-use trepan_sim::trial::{Trial, step_once};
+use trepan_core::session::{DrillingSession, OracleEstimator, Platform};
+use trepan_sim::trial::Trial;
 
 fn paper() -> Scenario {
     Scenario::load(concat!(
@@ -22,25 +22,19 @@ fn bench(c: &mut Criterion) {
     let scenario = paper();
 
     // Drill for 60 s of sim time so the burr is in its groove, cutting; then time ticks.
-    let (mut planner, controller, mut platform, _) = Trial::new(&scenario, 1).unwrap().into_parts();
+    let (planner, controller, mut platform, timing) =
+        Trial::new(&scenario, 1).unwrap().into_parts();
     let mut oracle = OracleEstimator;
+    let mut session = DrillingSession::new(planner, &controller, &mut oracle, timing);
     while platform.time_s() < 60.0 {
-        step_once(&mut planner, &controller, &mut platform, &mut oracle).unwrap();
+        assert!(session.step(&mut platform).is_none());
     }
     assert!(
         platform.stats().last.interference_m3 > 0.0,
         "the burr is cutting"
     );
     c.bench_function("sim/control_tick_in_contact", |b| {
-        b.iter(|| {
-            step_once(
-                black_box(&mut planner),
-                &controller,
-                &mut platform,
-                &mut oracle,
-            )
-            .unwrap()
-        })
+        b.iter(|| black_box(session.step(&mut platform)))
     });
 
     let mut group = c.benchmark_group("sim/whole_trial");

@@ -162,6 +162,8 @@ pub struct DrillingSession<'a> {
     estimator: &'a mut dyn CompletionEstimator,
     timing: SessionTiming,
     observers: Vec<&'a mut dyn Observer>,
+    /// Largest position error after the first lap so far.
+    max_tracking_m: f64,
 }
 
 impl<'a> DrillingSession<'a> {
@@ -178,6 +180,7 @@ impl<'a> DrillingSession<'a> {
             estimator,
             timing,
             observers: Vec::new(),
+            max_tracking_m: 0.0,
         }
     }
 
@@ -194,69 +197,10 @@ impl<'a> DrillingSession<'a> {
 
     /// Runs until the stop rule, the time limit, a halt or an error.
     pub fn run(&mut self, platform: &mut dyn Platform) -> SessionReport {
-        let frame = platform.drilling_frame();
-        let period = self.planner.params().period_s;
-        // Estimate every k-th tick: the largest k with k·T ≤ 1/perception_hz.
-        let every = ((1.0 / self.timing.perception_hz) / period + 1e-9)
-            .floor()
-            .max(1.0) as u64;
-        let mut max_tracking: f64 = 0.0;
         let end = loop {
-            let tick = self.planner.ticks();
-            if let Some(reason) = platform.halted() {
-                break SessionEnd::Halted(reason);
+            if let Some(end) = self.step(platform) {
+                break end;
             }
-            if self.planner.is_done() {
-                break SessionEnd::StopRule;
-            }
-            if platform.time_s() >= self.timing.max_time_s {
-                break SessionEnd::Timeout;
-            }
-            if tick.is_multiple_of(every) {
-                let estimate = platform
-                    .observe()
-                    .map_err(|e| e.to_string())
-                    .and_then(|o| self.estimator.estimate(&o).map_err(|e| e.to_string()))
-                    .and_then(|c| {
-                        self.planner
-                            .observe(&c)
-                            .map_err(|e: PlannerError| e.to_string())
-                    });
-                if let Err(e) = estimate {
-                    break SessionEnd::Error(format!("estimation: {e}"));
-                }
-            }
-            let target = self.planner.target();
-            let goal = ToolGoal::from_target(&frame, &target);
-            let q = platform.arm().joint_positions();
-            let control = self.controller.step(&q, &goal, None);
-            if target.lap >= 1 {
-                max_tracking = max_tracking.max(control.position_error_m);
-            }
-            let time_s = platform.time_s();
-            for observer in &mut self.observers {
-                observer.on_tick(&TickRecord {
-                    tick,
-                    time_s,
-                    completion: self.planner.completion(),
-                    depths: self.planner.depths(),
-                    goal: &goal,
-                    control: &control,
-                });
-            }
-            let commanded = platform.arm_mut().command(&control.u);
-            if let Some(fault) = control.fault {
-                // u = 0 was sent; a controller fault ends the trial.
-                let _ = platform.arm_mut().command(&vec![0.0; control.u.len()]);
-                break SessionEnd::Error(format!("controller: {fault}"));
-            }
-            if let Err(e) = commanded {
-                break SessionEnd::Error(format!("arm: {e}"));
-            }
-            if let Err(e) = platform.tick(period) {
-                break SessionEnd::Error(format!("platform: {e}"));
-            }
-            self.planner.tick();
         };
         let stop = vec![0.0; platform.arm().dof()];
         let _ = platform.arm_mut().command(&stop);
@@ -264,9 +208,75 @@ impl<'a> DrillingSession<'a> {
             end,
             drilling_time_s: platform.time_s(),
             ticks: self.planner.ticks(),
-            max_tracking_error_m: max_tracking,
+            max_tracking_error_m: self.max_tracking_m,
             completion: self.planner.completion().to_vec(),
         }
+    }
+
+    /// One control tick: estimate (every k-th tick, k·T ≤ 1/perception_hz), plan, control,
+    /// command, let the period pass. Returns how the session ends when it does, having then
+    /// done nothing; [`run`](Self::run) loops this and stops the arm.
+    pub fn step(&mut self, platform: &mut dyn Platform) -> Option<SessionEnd> {
+        let tick = self.planner.ticks();
+        if let Some(reason) = platform.halted() {
+            return Some(SessionEnd::Halted(reason));
+        }
+        if self.planner.is_done() {
+            return Some(SessionEnd::StopRule);
+        }
+        if platform.time_s() >= self.timing.max_time_s {
+            return Some(SessionEnd::Timeout);
+        }
+        let period = self.planner.params().period_s;
+        let every = ((1.0 / self.timing.perception_hz) / period + 1e-9)
+            .floor()
+            .max(1.0) as u64;
+        if tick.is_multiple_of(every) {
+            let estimate = platform
+                .observe()
+                .map_err(|e| e.to_string())
+                .and_then(|o| self.estimator.estimate(&o).map_err(|e| e.to_string()))
+                .and_then(|c| {
+                    self.planner
+                        .observe(&c)
+                        .map_err(|e: PlannerError| e.to_string())
+                });
+            if let Err(e) = estimate {
+                return Some(SessionEnd::Error(format!("estimation: {e}")));
+            }
+        }
+        let target = self.planner.target();
+        let goal = ToolGoal::from_target(&platform.drilling_frame(), &target);
+        let q = platform.arm().joint_positions();
+        let control = self.controller.step(&q, &goal, None);
+        if target.lap >= 1 {
+            self.max_tracking_m = self.max_tracking_m.max(control.position_error_m);
+        }
+        let time_s = platform.time_s();
+        for observer in &mut self.observers {
+            observer.on_tick(&TickRecord {
+                tick,
+                time_s,
+                completion: self.planner.completion(),
+                depths: self.planner.depths(),
+                goal: &goal,
+                control: &control,
+            });
+        }
+        let commanded = platform.arm_mut().command(&control.u);
+        if let Some(fault) = control.fault {
+            // u = 0 was sent; a controller fault ends the trial.
+            let _ = platform.arm_mut().command(&vec![0.0; control.u.len()]);
+            return Some(SessionEnd::Error(format!("controller: {fault}")));
+        }
+        if let Err(e) = commanded {
+            return Some(SessionEnd::Error(format!("arm: {e}")));
+        }
+        if let Err(e) = platform.tick(period) {
+            return Some(SessionEnd::Error(format!("platform: {e}")));
+        }
+        self.planner.tick();
+        None
     }
 }
 

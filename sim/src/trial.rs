@@ -15,7 +15,7 @@ use trepan_core::outcome::{Cause, Outcome};
 use trepan_core::planner::{Planner, PlannerError};
 use trepan_core::scenario::{CameraConfig, Scenario};
 use trepan_core::session::{
-    CompletionEstimator, DrillingSession, Observer, Platform, SessionEnd, SessionTiming, reach,
+    CompletionEstimator, DrillingSession, Observer, SessionEnd, SessionTiming, reach,
 };
 
 use crate::band::{Band, BandError, BandParams};
@@ -23,35 +23,6 @@ use crate::egg::{Egg, EggParams};
 use crate::platform::{MembraneLimits, Rupture, SimCamera, SimPlatform};
 use crate::render::{DrillShape, Look, RenderError, Renderer};
 use crate::scene::{Fixtures, Scene, SceneError, ServoParams};
-
-/// One control tick of a trial's loop driven by hand rather than by a `DrillingSession`
-/// (benches, tools): observe, estimate, plan, control, command, let the period pass.
-pub fn step_once(
-    planner: &mut Planner,
-    controller: &Controller,
-    platform: &mut SimPlatform,
-    estimator: &mut dyn CompletionEstimator,
-) -> Result<(), String> {
-    let observation = platform.observe().map_err(|e| e.to_string())?;
-    let estimate = estimator
-        .estimate(&observation)
-        .map_err(|e| e.to_string())?;
-    planner.observe(&estimate).map_err(|e| e.to_string())?;
-    let goal = ToolGoal::from_target(&platform.drilling_frame(), &planner.target());
-    let out = controller.step(&platform.arm().joint_positions(), &goal, None);
-    if let Some(fault) = out.fault {
-        return Err(fault.to_string());
-    }
-    platform
-        .arm_mut()
-        .command(&out.u)
-        .map_err(|e| e.to_string())?;
-    platform
-        .tick(planner.params().period_s)
-        .map_err(|e| e.to_string())?;
-    planner.tick();
-    Ok(())
-}
 
 /// The seed of trial `k` of a batch whose scenario seed is `scenario_seed` (SplitMix64 of the
 /// pair: neighbouring k give unrelated streams, and the map never changes between versions).
