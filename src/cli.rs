@@ -26,6 +26,10 @@ pub enum Command {
     Render(RenderArgs),
     /// Make a training set: frames of oracle trials over random eggs, with targets and boxes.
     Dataset(DatasetArgs),
+    /// Train the completion network on a dataset (checkpoints every epoch; --resume goes on).
+    Train(TrainArgs),
+    /// Evaluate a trained network on a dataset: mAP at IoU 0.5, MAPE, frames per second.
+    Eval(EvalArgs),
     /// Draw the paper's Fig. 4: constrained and periodic cubic splines through random depths.
     Spline(SplineArgs),
 }
@@ -109,6 +113,9 @@ pub struct TrialArgs {
     /// Override the scenario's estimator.
     #[arg(long, value_enum)]
     pub perception: Option<PerceptionChoice>,
+    /// The network's model directory, instead of the scenario's `[perception] model`.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
@@ -148,4 +155,77 @@ pub struct DatasetArgs {
     /// disjoint ranges for training and test sets.
     #[arg(long, default_value_t = 0)]
     pub first_trial: u64,
+}
+
+/// `trepan train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Dataset written by `trepan dataset`.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Output model directory (model.json, model.bpk, train.json, optimizer.bin, state.json).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Go on from the last checkpoint in --out.
+    #[arg(long)]
+    pub resume: bool,
+    /// Epochs in all.
+    #[arg(long, default_value_t = 60)]
+    pub epochs: usize,
+    /// Frames per step.
+    #[arg(long, default_value_t = 16)]
+    pub batch_size: usize,
+    /// Adam's learning rate at epoch 0 (it decays by 0.9995 per epoch).
+    #[arg(long, default_value_t = 0.01)]
+    pub learning_rate: f64,
+    /// ResNet depth: 18, 34 or 50.
+    #[arg(long, default_value_t = 18)]
+    pub depth: usize,
+    /// Channels of the first ResNet stage (ResNet's own: 64).
+    #[arg(long, default_value_t = 8)]
+    pub width: usize,
+    /// Side of the network input, pixels (a multiple of 64).
+    #[arg(long, default_value_t = 192)]
+    pub input_px: usize,
+    /// Channels of the deconvolution stream.
+    #[arg(long, default_value_t = 16)]
+    pub decoder_channels: usize,
+    /// Seed of the weights, shuffling and augmentation.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Use only the first N frames.
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// Train without augmentation.
+    #[arg(long)]
+    pub no_augment: bool,
+    /// Where to train: `cpu` (burn flex) or `wgpu` (a GPU; needs the `gpu` feature).
+    #[arg(long, value_enum, default_value_t = BackendChoice::Cpu)]
+    pub backend: BackendChoice,
+}
+
+/// `trepan train --backend`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BackendChoice {
+    /// burn `flex` on the CPU.
+    Cpu,
+    /// burn's wgpu backend on the first GPU.
+    Wgpu,
+}
+
+/// `trepan eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Model directory (model.json + model.bpk).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Dataset written by `trepan dataset`.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Use only the first N frames.
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// Print `{"map50":…, "mape_percent":…, "fps":…}` only.
+    #[arg(long)]
+    pub json: bool,
 }

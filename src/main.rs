@@ -3,10 +3,12 @@
 mod check;
 mod cli;
 mod dataset;
+mod eval;
 mod files;
 mod kinematics;
 mod render;
 mod spline_figure;
+mod train;
 mod trial;
 
 use std::process::ExitCode;
@@ -23,6 +25,8 @@ fn main() -> ExitCode {
         Command::Trial(args) => trial::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Render(args) => render::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Dataset(args) => dataset::run(&args).map(|()| ExitCode::SUCCESS),
+        Command::Train(args) => train::run(&args).map(|()| ExitCode::SUCCESS),
+        Command::Eval(args) => eval::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Spline(args) => spline_figure::run(&args).map(|()| ExitCode::SUCCESS),
     };
     outcome.unwrap_or_else(|error| {

@@ -1,31 +1,73 @@
 //! `trepan trial`: one simulated trial.
 
 use anyhow::{Context, bail};
+use std::path::Path;
 use trepan_core::scenario::{BackendKind, PerceptionKind, Scenario};
-use trepan_core::session::OracleEstimator;
+
+use trepan_core::session::{Agreement, OracleEstimator};
+use trepan_net::estimator::NetworkEstimator;
 use trepan_sim::trial::{Trial, TrialReport};
 
 use crate::cli::{PerceptionChoice, TrialArgs};
 
-/// Runs a trial of `scenario` with `seed` and the chosen estimator.
+/// How the network estimator did over a trial.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct NetworkReading {
+    /// Mean |c_i − truth_i| of the planner's monotone completion, over points and frames.
+    pub mean_abs_error: f64,
+    /// Frames read.
+    pub frames: usize,
+    /// Frames in which the network found no drilling area (the last estimate was kept).
+    pub frames_without_area: usize,
+}
+
+/// Runs a trial of `scenario` with `seed` and the chosen estimator; `model` overrides the
+/// scenario's network.
 pub fn run_trial(
     scenario: &Scenario,
     seed: u64,
     perception: PerceptionKind,
-) -> anyhow::Result<TrialReport> {
+    model: Option<&Path>,
+) -> anyhow::Result<(TrialReport, Option<NetworkReading>)> {
     if scenario.backend.kind != BackendKind::Sim {
         bail!(
             "trepan trial runs the simulator; the scenario's backend is \"{}\"",
             scenario.backend.kind.name()
         );
     }
-    let trial =
+    let mut trial =
         Trial::new(scenario, seed).with_context(|| format!("cannot set up trial {seed}"))?;
     match perception {
-        PerceptionKind::Oracle => Ok(trial.run("oracle", &mut OracleEstimator, Vec::new()).0),
-        PerceptionKind::Network => bail!(
-            "the network estimator is not available yet (no trained model in this build); run with --perception oracle"
-        ),
+        PerceptionKind::Oracle => Ok((
+            trial.run("oracle", &mut OracleEstimator, Vec::new()).0,
+            None,
+        )),
+        PerceptionKind::Network => {
+            let dir = model
+                .or(scenario.perception.model.as_deref())
+                .context("the scenario's [perception] names no model")?;
+            let p = &scenario.planner;
+            let mut network = NetworkEstimator::open(dir, p.radius_mm * 1e-3, p.n_points)
+                .with_context(|| format!("cannot open the network in {}", dir.display()))?;
+            trial
+                .attach_camera()
+                .context("the network estimator needs the camera")?;
+            trial.platform_mut().observe_frames(true);
+            let (report, error) = {
+                let mut agreement = Agreement::new(&mut network);
+                let report = trial.run("network", &mut agreement, Vec::new()).0;
+                (report, agreement.mean_abs_error())
+            };
+            let (frames, frames_without_area) = network.frames();
+            Ok((
+                report,
+                Some(NetworkReading {
+                    mean_abs_error: error.map_or(f64::NAN, |e| e.0),
+                    frames,
+                    frames_without_area,
+                }),
+            ))
+        }
     }
 }
 
@@ -36,9 +78,13 @@ pub fn run(args: &TrialArgs) -> anyhow::Result<()> {
         Some(PerceptionChoice::Network) => PerceptionKind::Network,
         None => scenario.perception.kind,
     };
-    let report = run_trial(&scenario, args.seed, perception)?;
+    let (report, reading) = run_trial(&scenario, args.seed, perception, args.model.as_deref())?;
     if args.json {
-        println!("{}", serde_json::to_string(&report)?);
+        let mut json = serde_json::to_value(&report)?;
+        if let Some(r) = &reading {
+            json["network"] = serde_json::to_value(r)?;
+        }
+        println!("{json}");
     } else {
         println!(
             "trial {} ({}): {}{} after {:.1} s of drilling ({:.1} min); {}",
@@ -66,6 +112,12 @@ pub fn run(args: &TrialArgs) -> anyhow::Result<()> {
             report.max_membrane_penetration_um,
             report.wall_time_s
         );
+        if let Some(r) = reading {
+            println!(
+                "  network: per-point completion {:.3} from the truth on average over {} frames ({} without a drilling area)",
+                r.mean_abs_error, r.frames, r.frames_without_area
+            );
+        }
     }
     Ok(())
 }

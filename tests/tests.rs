@@ -3,6 +3,7 @@
 mod check;
 mod dataset;
 mod kinematics;
+mod network;
 mod render;
 mod spline;
 mod tracking;

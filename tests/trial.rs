@@ -208,9 +208,20 @@ fn trial_cli_names_bad_input() {
         stderr(&out)
     );
     let paper = root().join("scenarios/paper-egg.toml");
-    let out = trepan(&["trial", paper.to_str().unwrap(), "--perception", "network"]);
+    let out = trepan(&[
+        "trial",
+        paper.to_str().unwrap(),
+        "--perception",
+        "network",
+        "--model",
+        "/no/such/model",
+    ]);
     assert!(!out.status.success());
-    assert!(stderr(&out).contains("network"), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("/no/such/model/model.json"),
+        "{}",
+        stderr(&out)
+    );
     let out = trepan(&[
         "trial",
         paper.to_str().unwrap(),

@@ -6,6 +6,7 @@
 use nalgebra::{Isometry3, Vector3};
 
 use crate::arm::{Arm, ArmError};
+use crate::camera::Frame;
 use crate::control::{ControlOutput, Controller, ToolGoal};
 use crate::planner::{Planner, PlannerError};
 
@@ -16,6 +17,11 @@ pub struct Observation {
     pub time_s: f64,
     /// The simulator's exact completion at the planner's point angles; `None` on real hardware.
     pub true_completion: Option<Vec<f64>>,
+    /// The camera image, when the platform has a camera feeding the estimator (its camera
+    /// model is in the arm's base frame).
+    pub frame: Option<Frame>,
+    /// The drilling frame in the arm's base frame (as [`Platform::drilling_frame`]).
+    pub drilling_frame: Isometry3<f64>,
 }
 
 /// Why a platform could not go on.
@@ -92,6 +98,55 @@ impl CompletionEstimator for OracleEstimator {
             .true_completion
             .clone()
             .ok_or(EstimatorError::Missing("the simulator's ground truth"))
+    }
+}
+
+/// Wraps an estimator and measures how far what the planner would keep from it (the running
+/// maximum per point) is from the simulator's truth, observation by observation.
+pub struct Agreement<'a> {
+    inner: &'a mut dyn CompletionEstimator,
+    running: Vec<f64>,
+    sum_abs: f64,
+    values: usize,
+    observations: usize,
+}
+
+impl<'a> Agreement<'a> {
+    /// Measures `inner`.
+    pub fn new(inner: &'a mut dyn CompletionEstimator) -> Self {
+        Self {
+            inner,
+            running: Vec::new(),
+            sum_abs: 0.0,
+            values: 0,
+            observations: 0,
+        }
+    }
+
+    /// Mean |c_i − truth_i| over every point of every observation that had a truth, and the
+    /// number of those observations; `None` before the first.
+    pub fn mean_abs_error(&self) -> Option<(f64, usize)> {
+        (self.values > 0).then(|| (self.sum_abs / self.values as f64, self.observations))
+    }
+}
+
+impl CompletionEstimator for Agreement<'_> {
+    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
+        let c = self.inner.estimate(observation)?;
+        if self.running.len() != c.len() {
+            self.running = vec![0.0; c.len()];
+        }
+        for (r, v) in self.running.iter_mut().zip(&c) {
+            *r = r.max(*v);
+        }
+        if let Some(truth) = &observation.true_completion {
+            for (r, t) in self.running.iter().zip(truth) {
+                self.sum_abs += (r - t).abs();
+                self.values += 1;
+            }
+            self.observations += 1;
+        }
+        Ok(c)
     }
 }
 
@@ -350,6 +405,8 @@ mod tests {
                         .map(|d| (d / self.thickness).clamp(0.0, 1.0))
                         .collect(),
                 ),
+                frame: None,
+                drilling_frame: self.frame,
             })
         }
         fn tick(&mut self, period_s: f64) -> Result<(), PlatformError> {
@@ -423,6 +480,8 @@ mod tests {
             .estimate(&Observation {
                 time_s: 0.0,
                 true_completion: None,
+                frame: None,
+                drilling_frame: Isometry3::identity(),
             })
             .unwrap_err();
         assert!(err.to_string().contains("ground truth"));

@@ -142,6 +142,7 @@ pub struct SimPlatform {
     rupture: Option<Rupture>,
     stats: ContactStats,
     camera: Option<SimCamera>,
+    frames_in_observations: bool,
     recording: Option<Recording>,
 }
 
@@ -183,6 +184,7 @@ impl SimPlatform {
             rupture: None,
             stats: ContactStats::default(),
             camera: None,
+            frames_in_observations: false,
             recording: None,
         }
     }
@@ -220,6 +222,12 @@ impl SimPlatform {
         add_noise(&mut out.frame.rgb, camera.noise_std, &mut camera.rng);
         out.frame.camera.pose = self.frame * out.frame.camera.pose;
         Ok(out)
+    }
+
+    /// Puts a rendered camera image into every observation (for estimators that read images);
+    /// needs a camera ([`attach_camera`](Self::attach_camera)).
+    pub fn observe_frames(&mut self, on: bool) {
+        self.frames_in_observations = on;
     }
 
     /// Renders a frame every `every_s` seconds of sim time, from now on, into `sink`.
@@ -332,9 +340,19 @@ impl Platform for SimPlatform {
 
     fn observe(&mut self) -> Result<Observation, PlatformError> {
         self.record_if_due()?;
+        let frame = if self.frames_in_observations {
+            let rendered = self
+                .render()
+                .map_err(|e| PlatformError::Other(format!("camera: {e}")))?;
+            Some(rendered.frame)
+        } else {
+            None
+        };
         Ok(Observation {
             time_s: self.time_s,
             true_completion: Some(self.true_completion()),
+            frame,
+            drilling_frame: self.frame,
         })
     }
 

@@ -1,0 +1,15 @@
+//! The completion network of the paper (§IV-B, `../shared/DESIGN.md` §3) in burn: the model,
+//! its default boxes, the losses, datasets and augmentation, training with checkpoints,
+//! evaluation, and the estimator that drives the drill from camera images.
+//!
+//! The CPU backend is burn's `flex`; nothing here needs a GPU.
+
+pub mod boxes;
+pub mod data;
+pub mod estimator;
+pub mod eval;
+pub mod loss;
+pub mod model;
+pub mod predict;
+pub mod store;
+pub mod train;

@@ -1,0 +1,512 @@
+//! The DSSD-inspired completion network (paper §IV-B, DESIGN §3): a ResNet backbone, extra
+//! layers, a deconvolution stream with convolutional skip connections, SSD box heads on four
+//! decoder scales, and the completion branch (decoder maps upsampled to one size, concatenated,
+//! mapped to 2 channels: drill mask and completion) that is cropped by a box and resized.
+
+use burn::config::Config;
+use burn::module::Module;
+use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
+use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
+use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
+use burn::tensor::activation::{relu, sigmoid};
+use burn::tensor::module::interpolate;
+use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
+use burn::tensor::{Device, Tensor, TensorData};
+
+use crate::boxes::{BOXES_PER_CELL, NormBox, default_boxes};
+
+/// The network's shape. Saved beside the weights as `model.json`.
+#[derive(Config, Debug, PartialEq)]
+pub struct CompletionNetConfig {
+    /// ResNet depth: 18 or 34 (basic blocks) or 50 (bottlenecks).
+    #[config(default = 18)]
+    pub depth: usize,
+    /// Channels of the first stage (ResNet's 64); later stages double it.
+    #[config(default = 16)]
+    pub width: usize,
+    /// Side of the square network input, pixels; a multiple of 64 (the extra layer's stride).
+    #[config(default = 192)]
+    pub input_px: usize,
+    /// Channels of the deconvolution stream (half of it at stride 2).
+    #[config(default = 32)]
+    pub decoder_channels: usize,
+    /// Side of the cropped 2-channel output.
+    #[config(default = 128)]
+    pub target_px: usize,
+    /// Stride of the completion branch's full map: 2, or 1 (one more deconvolution step, with
+    /// the input image as its skip, so the groove's edges are drawn at the input's resolution).
+    #[config(default = 1)]
+    pub map_stride: usize,
+}
+
+/// Why a configuration cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// A field is out of range.
+    #[error("model config: {field} = {value}: {why}")]
+    Field {
+        /// Field name.
+        field: &'static str,
+        /// Its value.
+        value: usize,
+        /// What it must be.
+        why: &'static str,
+    },
+}
+
+impl CompletionNetConfig {
+    /// Checks the fields.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |field, value, why| Err(ConfigError::Field { field, value, why });
+        if ![18, 34, 50].contains(&self.depth) {
+            return bad("depth", self.depth, "must be 18, 34 or 50");
+        }
+        if self.width == 0 || self.width > 256 {
+            return bad("width", self.width, "must be in 1..=256");
+        }
+        if self.input_px < 64 || !self.input_px.is_multiple_of(64) || self.input_px > 1024 {
+            return bad(
+                "input_px",
+                self.input_px,
+                "must be a multiple of 64 in 64..=1024",
+            );
+        }
+        if self.decoder_channels < 2 || !self.decoder_channels.is_multiple_of(2) {
+            return bad(
+                "decoder_channels",
+                self.decoder_channels,
+                "must be even, ≥ 2",
+            );
+        }
+        if self.map_stride != 1 && self.map_stride != 2 {
+            return bad("map_stride", self.map_stride, "must be 1 or 2");
+        }
+        if self.map_stride == 1 && !self.decoder_channels.is_multiple_of(4) {
+            return bad(
+                "decoder_channels",
+                self.decoder_channels,
+                "must be a multiple of 4 with map_stride 1",
+            );
+        }
+        if self.target_px == 0 || self.target_px > 512 {
+            return bad("target_px", self.target_px, "must be in 1..=512");
+        }
+        Ok(())
+    }
+
+    /// Sides of the four feature maps the box heads read (strides 8, 16, 32, 64).
+    pub fn head_sides(&self) -> [usize; 4] {
+        [8, 16, 32, 64].map(|s| self.input_px / s)
+    }
+
+    /// SSD's scales s_k = 0.2 + 0.7 k / 3 of the image side, one per head.
+    pub fn head_scales(&self) -> [f32; 4] {
+        [0, 1, 2, 3].map(|k| 0.2 + 0.7 * k as f32 / 3.0)
+    }
+
+    /// The default boxes, in the order of the heads' outputs.
+    pub fn default_boxes(&self) -> Vec<NormBox> {
+        default_boxes(&self.head_sides(), &self.head_scales())
+    }
+
+    /// Side of the completion branch's full map.
+    pub fn map_px(&self) -> usize {
+        self.input_px / self.map_stride
+    }
+
+    /// The network, freshly initialised on `device`.
+    pub fn init(&self, device: &Device) -> Result<CompletionNet, ConfigError> {
+        self.validate()?;
+        let w = self.width;
+        let bottleneck = self.depth == 50;
+        let counts = match self.depth {
+            18 => [2, 2, 2, 2],
+            _ => [3, 4, 6, 3],
+        };
+        let expansion = if bottleneck { 4 } else { 1 };
+        let mut stages = Vec::new();
+        let mut channels = w;
+        let mut stage_out = [0usize; 4];
+        for (s, &count) in counts.iter().enumerate() {
+            let mid = w << s;
+            let out = mid * expansion;
+            let mut blocks = Vec::new();
+            for b in 0..count {
+                let stride = if b == 0 && s > 0 { 2 } else { 1 };
+                blocks.push(Block::new(channels, mid, out, stride, bottleneck, device));
+                channels = out;
+            }
+            stage_out[s] = out;
+            stages.push(blocks);
+        }
+        let d = self.decoder_channels;
+        let c5 = stage_out[3];
+        let extra_mid = 2 * w;
+        let extra_out = 4 * w;
+        let lateral: [usize; 4] = [stage_out[3], stage_out[2], stage_out[1], stage_out[0]];
+        let mut up = Vec::new();
+        for &c in &lateral {
+            up.push(UpStep::new(d, d, c, device));
+        }
+        up.push(UpStep::new(d, d / 2, w, device));
+        let fused = if self.map_stride == 1 {
+            up.push(UpStep::new(d / 2, d / 4, 3, device));
+            d + d / 2 + d / 4
+        } else {
+            d + d + d / 2
+        };
+        Ok(CompletionNet {
+            stem: conv(3, w, 7, 2, false, device),
+            stem_bn: bn(w, device),
+            pool: MaxPool2dConfig::new([3, 3])
+                .with_strides([2, 2])
+                .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+                .init(),
+            stages,
+            extra_a: conv(c5, extra_mid, 1, 1, true, device),
+            extra_b: conv(extra_mid, extra_out, 3, 2, true, device),
+            top: conv(extra_out, d, 1, 1, false, device),
+            top_bn: bn(d, device),
+            up,
+            heads: (0..4)
+                .map(|_| conv(d, BOXES_PER_CELL * 6, 3, 1, true, device))
+                .collect(),
+            fuse: conv(fused, d / 2, 1, 1, false, device),
+            fuse_bn: bn(d / 2, device),
+            to_maps: conv(d / 2, 2, 1, 1, true, device),
+        })
+    }
+}
+
+fn conv(c_in: usize, c_out: usize, k: usize, stride: usize, bias: bool, device: &Device) -> Conv2d {
+    let p = k / 2;
+    Conv2dConfig::new([c_in, c_out], [k, k])
+        .with_stride([stride, stride])
+        .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
+        .with_bias(bias)
+        .init(device)
+}
+
+fn bn(c: usize, device: &Device) -> BatchNorm {
+    BatchNormConfig::new(c).init(device)
+}
+
+/// A residual block: basic (two 3×3) or bottleneck (1×1, 3×3, 1×1), with a projection when
+/// the shape changes.
+#[derive(Module, Debug)]
+pub struct Block {
+    conv_a: Conv2d,
+    bn_a: BatchNorm,
+    conv_b: Conv2d,
+    bn_b: BatchNorm,
+    conv_c: Option<Conv2d>,
+    bn_c: Option<BatchNorm>,
+    project: Option<Conv2d>,
+    project_bn: Option<BatchNorm>,
+}
+
+impl Block {
+    fn new(
+        c_in: usize,
+        mid: usize,
+        out: usize,
+        stride: usize,
+        bottleneck: bool,
+        device: &Device,
+    ) -> Self {
+        let needs_projection = stride != 1 || c_in != out;
+        let (conv_a, conv_b, conv_c) = if bottleneck {
+            (
+                conv(c_in, mid, 1, 1, false, device),
+                conv(mid, mid, 3, stride, false, device),
+                Some(conv(mid, out, 1, 1, false, device)),
+            )
+        } else {
+            (
+                conv(c_in, mid, 3, stride, false, device),
+                conv(mid, out, 3, 1, false, device),
+                None,
+            )
+        };
+        Self {
+            bn_a: bn(mid, device),
+            bn_b: bn(if bottleneck { mid } else { out }, device),
+            bn_c: conv_c.as_ref().map(|_| bn(out, device)),
+            conv_a,
+            conv_b,
+            conv_c,
+            project: needs_projection.then(|| {
+                Conv2dConfig::new([c_in, out], [1, 1])
+                    .with_stride([stride, stride])
+                    .with_bias(false)
+                    .init(device)
+            }),
+            project_bn: needs_projection.then(|| bn(out, device)),
+        }
+    }
+
+    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let shortcut = match (&self.project, &self.project_bn) {
+            (Some(p), Some(b)) => b.forward(p.forward(x.clone())),
+            _ => x.clone(),
+        };
+        let y = relu(self.bn_a.forward(self.conv_a.forward(x)));
+        let y = self.bn_b.forward(self.conv_b.forward(y));
+        let y = match (&self.conv_c, &self.bn_c) {
+            (Some(c), Some(b)) => b.forward(c.forward(relu(y))),
+            _ => y,
+        };
+        relu(y + shortcut)
+    }
+}
+
+/// One step of the deconvolution stream: upsample ×2 by a transposed convolution, refine by a
+/// 3×3 convolution, and add the backbone's map of that stride through a 3×3 conv skip.
+#[derive(Module, Debug)]
+pub struct UpStep {
+    deconv: ConvTranspose2d,
+    refine: Conv2d,
+    refine_bn: BatchNorm,
+    skip: Conv2d,
+    skip_bn: BatchNorm,
+}
+
+impl UpStep {
+    fn new(c_in: usize, c_out: usize, c_skip: usize, device: &Device) -> Self {
+        Self {
+            deconv: ConvTranspose2dConfig::new([c_in, c_out], [2, 2])
+                .with_stride([2, 2])
+                .init(device),
+            refine: conv(c_out, c_out, 3, 1, false, device),
+            refine_bn: bn(c_out, device),
+            skip: conv(c_skip, c_out, 3, 1, false, device),
+            skip_bn: bn(c_out, device),
+        }
+    }
+
+    fn forward(&self, x: Tensor<4>, skip: Tensor<4>) -> Tensor<4> {
+        let up = self
+            .refine_bn
+            .forward(self.refine.forward(self.deconv.forward(x)));
+        relu(up + self.skip_bn.forward(self.skip.forward(skip)))
+    }
+}
+
+/// The network. Build it with [`CompletionNetConfig::init`].
+#[derive(Module, Debug)]
+pub struct CompletionNet {
+    stem: Conv2d,
+    stem_bn: BatchNorm,
+    pool: MaxPool2d,
+    stages: Vec<Vec<Block>>,
+    extra_a: Conv2d,
+    extra_b: Conv2d,
+    top: Conv2d,
+    top_bn: BatchNorm,
+    up: Vec<UpStep>,
+    heads: Vec<Conv2d>,
+    fuse: Conv2d,
+    fuse_bn: BatchNorm,
+    to_maps: Conv2d,
+}
+
+/// What the network says about a batch.
+#[derive(Debug, Clone)]
+pub struct NetOutput {
+    /// Box regression against each default box, `[batch, boxes, 4]`.
+    pub loc: Tensor<3>,
+    /// Class logits (background, drilling area) per default box, `[batch, boxes, 2]`.
+    pub conf: Tensor<3>,
+    /// Drill mask and completion over the whole input, 0..1, `[batch, 2, input/2, input/2]`.
+    pub maps: Tensor<4>,
+}
+
+impl CompletionNet {
+    /// Runs the network on images `[batch, 3, input_px, input_px]` (normalised by
+    /// [`crate::data::normalise`]).
+    pub fn forward(&self, images: Tensor<4>) -> NetOutput {
+        let stem = relu(self.stem_bn.forward(self.stem.forward(images.clone())));
+        let mut x = self.pool.forward(stem.clone());
+        let mut features = Vec::with_capacity(4);
+        for stage in &self.stages {
+            for block in stage {
+                x = block.forward(x);
+            }
+            features.push(x.clone());
+        }
+        let extra = relu(self.extra_b.forward(relu(self.extra_a.forward(x))));
+        // Decoder, coarse to fine: strides 64, 32, 16, 8, 4, 2 (and 1).
+        let mut decoder = vec![relu(self.top_bn.forward(self.top.forward(extra)))];
+        let skips = [
+            &features[3],
+            &features[2],
+            &features[1],
+            &features[0],
+            &stem,
+            &images,
+        ];
+        for (step, skip) in self.up.iter().zip(skips) {
+            let last = decoder.last().expect("decoder starts with the top").clone();
+            decoder.push(step.forward(last, skip.clone()));
+        }
+        // Heads on strides 8, 16, 32, 64 (decoder[3], [2], [1], [0]).
+        let mut locs = Vec::new();
+        let mut confs = Vec::new();
+        for (head, map) in
+            self.heads
+                .iter()
+                .zip([&decoder[3], &decoder[2], &decoder[1], &decoder[0]])
+        {
+            let out = head.forward(map.clone());
+            let [b, _, h, w] = out.dims();
+            let out = out
+                .permute([0, 2, 3, 1])
+                .reshape([b, h * w * BOXES_PER_CELL, 6]);
+            locs.push(out.clone().narrow(2, 0, 4));
+            confs.push(out.narrow(2, 4, 2));
+        }
+        // Completion branch: the three finest decoder maps at the finest one's size.
+        let n = decoder.len();
+        let fine = decoder[n - 1].clone();
+        let [_, _, mh, mw] = fine.dims();
+        let up = |t: &Tensor<4>| {
+            interpolate(
+                t.clone(),
+                InterpolateOptions::new(InterpolateMode::Bilinear)
+                    .with_align_corners(false)
+                    .with_output_size([mh, mw]),
+            )
+        };
+        let fused = Tensor::cat(vec![fine, up(&decoder[n - 2]), up(&decoder[n - 3])], 1);
+        let hidden = relu(self.fuse_bn.forward(self.fuse.forward(fused)));
+        NetOutput {
+            loc: Tensor::cat(locs, 1),
+            conf: Tensor::cat(confs, 1),
+            maps: sigmoid(self.to_maps.forward(hidden)),
+        }
+    }
+}
+
+/// Bilinear resampling matrix: `size` rows, one per output pixel, over `n` source pixels,
+/// for the span `[a, b]` (normalised 0..1 across the source) — pixel-centre sampling with
+/// clamped edges, the convention of `trepan_core::perception::crop_resize`.
+fn resample_rows(a: f32, b: f32, n: usize, size: usize) -> Vec<f32> {
+    let mut m = vec![0.0f32; size * n];
+    // Edges clamp to the source pixels inside the span, as the reference crop does.
+    let last = n as f32 - 1.0;
+    let lo = (a * n as f32).clamp(0.0, last);
+    let hi = (b * n as f32 - 1.0).clamp(lo, last);
+    for j in 0..size {
+        let u = a + (j as f32 + 0.5) / size as f32 * (b - a);
+        let s = (u * n as f32 - 0.5).clamp(lo, hi);
+        let i0 = s.floor();
+        let f = s - i0;
+        let i0 = i0 as usize;
+        let i1 = (i0 + 1).min(n - 1);
+        m[j * n + i0] += 1.0 - f;
+        m[j * n + i1] += f;
+    }
+    m
+}
+
+/// Crops each map of `maps` `[batch, c, h, w]` by its box (normalised) and resizes the crop to
+/// `size`×`size` bilinearly: `[batch, c, size, size]`. Differentiable (two matrix products).
+pub fn crop_resize(maps: Tensor<4>, boxes: &[NormBox], size: usize) -> Tensor<4> {
+    let [batch, c, h, w] = maps.dims();
+    assert_eq!(batch, boxes.len(), "one box per map");
+    let device = maps.device();
+    let mut rows = Vec::with_capacity(batch * size * h);
+    let mut cols = Vec::with_capacity(batch * w * size);
+    for bx in boxes {
+        rows.extend(resample_rows(bx.y0, bx.y1, h, size));
+        // Transposed: [w, size].
+        let r = resample_rows(bx.x0, bx.x1, w, size);
+        for i in 0..w {
+            for j in 0..size {
+                cols.push(r[j * w + i]);
+            }
+        }
+    }
+    let rows = Tensor::<4>::from_data(TensorData::new(rows, [batch, 1, size, h]), &device)
+        .repeat_dim(1, c);
+    let cols = Tensor::<4>::from_data(TensorData::new(cols, [batch, 1, w, size]), &device)
+        .repeat_dim(1, c);
+    rows.matmul(maps).matmul(cols)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trepan_core::perception::{PixelBox, crop_resize as reference_crop};
+
+    fn tiny() -> CompletionNetConfig {
+        CompletionNetConfig::new()
+            .with_width(4)
+            .with_input_px(64)
+            .with_decoder_channels(4)
+            .with_target_px(16)
+    }
+
+    #[test]
+    fn shapes_match_the_default_boxes() {
+        let device = Device::flex();
+        let config = tiny();
+        let net = config.init(&device).unwrap();
+        let out = net.forward(Tensor::zeros([2, 3, 64, 64], &device));
+        let boxes = config.default_boxes().len();
+        assert_eq!(out.loc.dims(), [2, boxes, 4]);
+        assert_eq!(out.conf.dims(), [2, boxes, 2]);
+        assert_eq!(out.maps.dims(), [2, 2, 64, 64]);
+        let coarse = config.clone().with_map_stride(2).init(&device).unwrap();
+        let out2 = coarse.forward(Tensor::zeros([1, 3, 64, 64], &device));
+        assert_eq!(out2.maps.dims(), [1, 2, 32, 32]);
+        // Heads at strides 8, 16, 32, 64 of 64 px: 8² + 4² + 2² + 1 cells, 4 boxes each.
+        assert_eq!(boxes, (64 + 16 + 4 + 1) * 4);
+    }
+
+    #[test]
+    fn deeper_backbones_build() {
+        let device = Device::flex();
+        for depth in [34, 50] {
+            let net = tiny().with_depth(depth).init(&device).unwrap();
+            let out = net.forward(Tensor::zeros([1, 3, 64, 64], &device));
+            assert_eq!(out.maps.dims(), [1, 2, 64, 64]);
+        }
+    }
+
+    #[test]
+    fn bad_configs_are_named() {
+        let e = tiny().with_depth(20).validate().unwrap_err();
+        assert!(e.to_string().contains("depth = 20"));
+        assert!(tiny().with_input_px(100).validate().is_err());
+    }
+
+    #[test]
+    fn crop_matches_core_crop_resize() {
+        let device = Device::flex();
+        let (w, h) = (20usize, 20usize);
+        let map: Vec<f32> = (0..w * h).map(|k| ((k * 37) % 11) as f32 / 10.0).collect();
+        let bbox = PixelBox {
+            x0: 3,
+            y0: 5,
+            x1: 17,
+            y1: 14,
+        };
+        let expected = reference_crop(&map, w as u32, &bbox, 8);
+        let t = Tensor::<4>::from_data(TensorData::new(map, [1, 1, h, w]), &device);
+        let nb = NormBox {
+            x0: 3.0 / 20.0,
+            y0: 5.0 / 20.0,
+            x1: 17.0 / 20.0,
+            y1: 14.0 / 20.0,
+        };
+        let got = crop_resize(t, &[nb], 8)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        for (g, e) in got.iter().zip(&expected) {
+            assert!((g - e).abs() < 1e-5, "{g} vs {e}");
+        }
+    }
+}

@@ -1,0 +1,36 @@
+//! `trepan eval`: the trained network on a dataset — mAP at IoU 0.5, MAPE of the completion
+//! map, frames per second (definitions: `trepan_net::eval`, docs/network.md).
+
+use anyhow::Context;
+use trepan_net::data::Dataset;
+use trepan_net::eval::evaluate;
+use trepan_net::predict::Predictor;
+
+use crate::cli::EvalArgs;
+
+/// Frames timed one by one for the fps figure.
+const FPS_FRAMES: usize = 50;
+
+/// Runs the command.
+pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
+    let predictor = Predictor::open(&args.model)?;
+    let c = predictor.config();
+    let data = Dataset::load(&args.data, c.input_px, c.target_px, args.limit)
+        .with_context(|| format!("reading the dataset {}", args.data.display()))?;
+    let m = evaluate(&predictor, &data, FPS_FRAMES);
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({"map50": m.map50, "mape_percent": m.mape_percent, "fps": m.fps})
+        );
+    } else {
+        println!(
+            "{} frames ({} with a drilling area), ResNet-{} width {} at {} px",
+            m.frames, m.frames_with_area, c.depth, c.width, c.input_px
+        );
+        println!("mAP@0.5      {:.1}", m.map50);
+        println!("MAPE         {:.2} %", m.mape_percent);
+        println!("throughput   {:.1} frames/s (one at a time, CPU)", m.fps);
+    }
+    Ok(())
+}

@@ -1,0 +1,94 @@
+//! `trepan train`: trains the completion network on a dataset written by `trepan dataset`,
+//! checkpointing every epoch (`--resume` goes on from the last one).
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use trepan_net::data::Dataset;
+use trepan_net::model::CompletionNetConfig;
+use trepan_net::train::{Backend, Progress, TrainConfig, train};
+
+use crate::cli::BackendChoice;
+
+use crate::cli::TrainArgs;
+
+/// Runs the command.
+pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
+    let model = CompletionNetConfig::new()
+        .with_depth(args.depth)
+        .with_width(args.width)
+        .with_input_px(args.input_px)
+        .with_decoder_channels(args.decoder_channels);
+    model.validate()?;
+    let config = TrainConfig::new(model.clone())
+        .with_epochs(args.epochs)
+        .with_batch_size(args.batch_size)
+        .with_learning_rate(args.learning_rate)
+        .with_seed(args.seed)
+        .with_augment(!args.no_augment);
+    let data = Dataset::load(&args.data, model.input_px, model.target_px, args.limit)
+        .with_context(|| format!("reading the dataset {}", args.data.display()))?;
+    eprintln!(
+        "training ResNet-{} width {} at {} px on {} frames from {} into {}",
+        model.depth,
+        model.width,
+        model.input_px,
+        data.examples.len(),
+        args.data.display(),
+        args.out.display()
+    );
+    let steps = data.examples.len().div_ceil(config.batch_size) as u64;
+    let bar = if std::io::stderr().is_terminal() {
+        ProgressBar::new(steps)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("epoch {prefix} [{bar:30}] {pos}/{len} {msg} ({eta})")
+            .expect("template")
+            .progress_chars("=> "),
+    );
+    let mut last_epoch = usize::MAX;
+    let mut report = |p: &Progress| {
+        if p.epoch != last_epoch {
+            last_epoch = p.epoch;
+            bar.reset();
+            bar.set_prefix(format!("{}/{}", p.epoch + 1, config.epochs));
+        }
+        bar.set_position(p.step as u64);
+        bar.set_message(format!(
+            "loss {:.4} (box {:.4}, drill {:.4}, completion {:.4})",
+            p.loss.total(),
+            p.loss.boxes,
+            p.loss.drill,
+            p.loss.completion
+        ));
+        if bar.is_hidden() && (p.step == p.steps || p.step.is_multiple_of(50)) {
+            eprintln!(
+                "epoch {} step {}/{}: loss {:.4} (box {:.4}, drill {:.4}, completion {:.4})",
+                p.epoch + 1,
+                p.step,
+                p.steps,
+                p.loss.total(),
+                p.loss.boxes,
+                p.loss.drill,
+                p.loss.completion
+            );
+        }
+    };
+    let backend = match args.backend {
+        BackendChoice::Cpu => Backend::Cpu,
+        BackendChoice::Wgpu => Backend::Wgpu,
+    };
+    let state = train(&config, &data, &args.out, args.resume, backend, &mut report)?;
+    bar.finish_and_clear();
+    if let Some(last) = state.history.last() {
+        eprintln!(
+            "{} epochs done; last epoch's mean loss {:.4}; model in {}",
+            state.epochs_done,
+            last.loss.total(),
+            args.out.display()
+        );
+    }
+    Ok(())
+}

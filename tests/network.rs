@@ -1,0 +1,197 @@
+//! `trepan train`, `trepan eval` and the network estimator in `trepan trial`.
+
+use std::path::Path;
+
+use crate::{root, stderr, stdout, trepan, trepan_with_camera};
+
+/// The shipped model.
+fn shipped() -> std::path::PathBuf {
+    root().join("assets/models/completion-net")
+}
+
+#[test]
+fn train_checkpoints_resumes_and_evaluates() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let scenario = root().join("scenarios/paper-egg.toml");
+    let Some(made) = trepan_with_camera(&[
+        "dataset",
+        scenario.to_str().unwrap(),
+        "--out",
+        data.to_str().unwrap(),
+        "--frames",
+        "6",
+        "--every",
+        "30",
+    ]) else {
+        return;
+    };
+    assert!(made.status.success(), "{}", stderr(&made));
+    let model = dir.path().join("model");
+    let train = |extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--data",
+            data.to_str().unwrap(),
+            "--out",
+            model.to_str().unwrap(),
+            "--width",
+            "2",
+            "--input-px",
+            "64",
+            "--decoder-channels",
+            "4",
+            "--batch-size",
+            "4",
+        ];
+        args.extend_from_slice(extra);
+        trepan(&args)
+    };
+    let state = |dir: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(dir.join("state.json")).unwrap()).unwrap()
+    };
+    let first = train(&["--epochs", "1"]);
+    assert!(first.status.success(), "{}", stderr(&first));
+    assert_eq!(state(&model)["epochs_done"], 1);
+    for file in ["model.json", "model.bpk", "train.json", "optimizer.bin"] {
+        assert!(model.join(file).exists(), "{file}");
+    }
+    // A second run into the same directory must not overwrite it by accident.
+    let again = train(&["--epochs", "2"]);
+    assert!(!again.status.success());
+    assert!(
+        stderr(&again).contains("holds a training run"),
+        "{}",
+        stderr(&again)
+    );
+    assert_eq!(state(&model)["epochs_done"], 1);
+    // Resuming goes on from epoch 1 and keeps the history.
+    let resumed = train(&["--epochs", "2", "--resume"]);
+    assert!(resumed.status.success(), "{}", stderr(&resumed));
+    let s = state(&model);
+    assert_eq!(s["epochs_done"], 2);
+    assert_eq!(s["history"].as_array().unwrap().len(), 2);
+    assert_eq!(s["history"][1]["epoch"], 1);
+    // Another model shape cannot resume this run.
+    let other = train(&["--epochs", "3", "--resume", "--width", "4"]);
+    assert!(!other.status.success());
+
+    let eval = trepan(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(eval.status.success(), "{}", stderr(&eval));
+    let m: serde_json::Value = serde_json::from_str(stdout(&eval).trim()).unwrap();
+    let map50 = m["map50"].as_f64().unwrap();
+    assert!((0.0..=100.0).contains(&map50), "{m}");
+    assert!(m["fps"].as_f64().unwrap() > 0.0, "{m}");
+    assert!(m.get("mape_percent").is_some(), "{m}");
+}
+
+#[test]
+fn corrupt_truncated_and_mismatched_weights_name_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("net");
+    std::fs::create_dir(&model).unwrap();
+    std::fs::copy(shipped().join("model.json"), model.join("model.json")).unwrap();
+    let good = std::fs::read(shipped().join("model.bpk")).unwrap();
+    let scenario = root().join("scenarios/paper-egg.toml");
+    let weights = model.join("model.bpk");
+    let mut mismatched: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(shipped().join("model.json")).unwrap()).unwrap();
+    mismatched["width"] = serde_json::json!(mismatched["width"].as_u64().unwrap() * 2);
+    for (case, bytes) in [
+        ("truncated", good[..good.len() / 3].to_vec()),
+        ("corrupt", vec![0xA5u8; 2048]),
+        ("empty", Vec::new()),
+    ] {
+        std::fs::write(&weights, &bytes).unwrap();
+        let out = trepan(&[
+            "trial",
+            scenario.to_str().unwrap(),
+            "--perception",
+            "network",
+            "--model",
+            model.to_str().unwrap(),
+        ]);
+        assert!(!out.status.success(), "{case}");
+        let e = stderr(&out);
+        assert!(
+            e.contains("model.bpk") && e.contains("unusable weights"),
+            "{case}: {e}"
+        );
+        assert!(!e.contains("panicked"), "{case}: {e}");
+    }
+    std::fs::write(&weights, &good).unwrap();
+    std::fs::write(model.join("model.json"), mismatched.to_string()).unwrap();
+    let out = trepan(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--data",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let e = stderr(&out);
+    assert!(
+        e.contains("model.bpk") && e.contains("unusable weights"),
+        "{e}"
+    );
+    assert!(!e.contains("panicked"), "{e}");
+}
+
+/// A few seconds of a network-driven trial: the camera renders, the network reads every frame.
+#[test]
+fn network_trial_reads_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(root().join("scenarios/paper-egg.toml"))
+        .unwrap()
+        .replace("max_time_min = 60.0", "max_time_min = 0.05");
+    assert!(text.contains("max_time_min = 0.05"));
+    let scenario = dir.path().join("short.toml");
+    std::fs::write(&scenario, text).unwrap();
+    let Some(out) = trepan_with_camera(&[
+        "trial",
+        scenario.to_str().unwrap(),
+        "--perception",
+        "network",
+        "--model",
+        shipped().to_str().unwrap(),
+        "--json",
+    ]) else {
+        return;
+    };
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
+    assert_eq!(report["estimator"], "network");
+    assert_eq!(report["cause"], "timeout");
+    // 3 s at 30 Hz.
+    let frames = report["network"]["frames"].as_u64().unwrap();
+    assert!((85..=95).contains(&frames), "{report}");
+    assert!(
+        report["network"]["mean_abs_error"].as_f64().unwrap() < 0.15,
+        "{report}"
+    );
+}
+
+/// The whole paper trial with the network (minutes): `cargo test --release -- --ignored network_drives`.
+#[test]
+#[ignore = "a whole network trial takes minutes; run with --ignored"]
+fn network_drives_a_whole_trial_close_to_the_oracle() {
+    let out = trepan(&[
+        "trial",
+        root().join("scenarios/paper-egg.toml").to_str().unwrap(),
+        "--seed",
+        "1",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
+    assert_eq!(report["estimator"], "network");
+    let error = report["network"]["mean_abs_error"].as_f64().unwrap();
+    assert!(error <= 0.15, "{report}");
+}
