@@ -60,7 +60,8 @@ fn bench(c: &mut Criterion) {
         .with_depth(50)
         .with_width(64)
         .with_input_px(320)
-        .with_decoder_channels(256);
+        .with_decoder_channels(128)
+        .with_map_stride(2);
     let device = Device::flex();
     let net = paper.init(&device).expect("paper-size config");
     let x = Tensor::<4>::zeros([1, 3, 320, 320], &device);
