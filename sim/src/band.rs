@@ -86,9 +86,10 @@ pub struct BurrContact {
     pub force_n: Vector3<f64>,
     /// Deepest reach below the membrane's top in this step, metres (0 when none).
     pub max_penetration_m: f64,
-    /// The column where the burr reached deepest or rubbed longest, when it touched the
-    /// membrane.
-    pub worst_membrane: Option<MembraneContact>,
+    /// The column where the burr reached deepest, when it touched the membrane.
+    pub deepest_membrane: Option<MembraneContact>,
+    /// The touched membrane column with the longest accumulated rubbing.
+    pub longest_rub: Option<MembraneContact>,
 }
 
 /// Parameters of the band and the burr's material law.
@@ -313,15 +314,21 @@ impl Band {
                     col.rub_s += dt_s as f32;
                     col.rub_s as f64
                 };
-                if penetration > out.max_penetration_m || rub > worst_rub {
-                    out.max_penetration_m = out.max_penetration_m.max(penetration);
-                    worst_rub = worst_rub.max(rub);
-                    out.worst_membrane = Some(MembraneContact {
-                        x_m: x,
-                        y_m: y,
-                        penetration_m: penetration,
-                        rub_s: rub,
-                    });
+                // Deepest and longest-rubbed are tracked apart: one column must not hide the
+                // other's limit from the judge.
+                let here = MembraneContact {
+                    x_m: x,
+                    y_m: y,
+                    penetration_m: penetration,
+                    rub_s: rub,
+                };
+                if penetration > out.max_penetration_m {
+                    out.max_penetration_m = penetration;
+                    out.deepest_membrane = Some(here);
+                }
+                if rub > worst_rub {
+                    worst_rub = rub;
+                    out.longest_rub = Some(here);
                 }
             }
             if column.filled == 0 {
@@ -649,6 +656,24 @@ mod tests {
     }
 
     #[test]
+    fn deepest_and_longest_rubbed_columns_are_reported_apart() {
+        let mut band = Band::new(params(1e9), flat(0.32e-3, 0.08e-3)).unwrap();
+        let z = -0.32e-3 - 30e-6 + 0.25e-3;
+        band.apply_burr(Vector3::new(8e-3, 0.0, z), 0.25e-3, 0.1);
+        // 0.15 mm on (the burr reaches the membrane within 0.12 mm of its centre): the lens
+        // both passes reached has rubbed 0.2 s but is shallow; the new centre is deepest but
+        // has rubbed 0.1 s.
+        let contact = band.apply_burr(Vector3::new(8.15e-3, 0.0, z), 0.25e-3, 0.1);
+        let deepest = contact.deepest_membrane.unwrap();
+        let rubbed = contact.longest_rub.unwrap();
+        assert_eq!(deepest.penetration_m, contact.max_penetration_m);
+        assert!((deepest.x_m - 8.15e-3).abs() < 20e-6, "{deepest:?}");
+        assert!(deepest.rub_s < 0.1 + 1e-6);
+        assert!(rubbed.rub_s > 0.2 - 1e-6, "{rubbed:?}");
+        assert!(rubbed.penetration_m < deepest.penetration_m);
+    }
+
+    #[test]
     fn membrane_contact_is_measured() {
         let mut band = Band::new(params(1e9), flat(0.32e-3, 0.08e-3)).unwrap();
         // Burr bottom 30 µm below the interface.
@@ -663,7 +688,7 @@ mod tests {
             "{}",
             contact.max_penetration_m
         );
-        let worst = contact.worst_membrane.unwrap();
+        let worst = contact.deepest_membrane.unwrap();
         assert!((worst.x_m - 8e-3).abs() < 20e-6 && worst.y_m.abs() < 20e-6);
         assert!(band.removed_voxels().1 > 0);
         assert!(band.worst_rubbing().unwrap().rub_s >= 0.1 - 1e-6);

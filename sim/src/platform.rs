@@ -299,15 +299,12 @@ impl SimPlatform {
         if self.rupture.is_some() {
             return;
         }
-        let Some(worst) = contact.worst_membrane else {
-            return;
-        };
-        let kind = if worst.penetration_m > self.limits.tolerance_m {
-            RuptureKind::Penetration
-        } else if worst.rub_s > self.limits.rub_limit_s {
-            RuptureKind::Rubbing
-        } else {
-            return;
+        let (kind, worst) = match (contact.deepest_membrane, contact.longest_rub) {
+            (Some(d), _) if d.penetration_m > self.limits.tolerance_m => {
+                (RuptureKind::Penetration, d)
+            }
+            (_, Some(r)) if r.rub_s > self.limits.rub_limit_s => (RuptureKind::Rubbing, r),
+            _ => return,
         };
         self.rupture = Some(Rupture {
             kind,
