@@ -15,6 +15,14 @@ pub struct NormBox {
 }
 
 impl NormBox {
+    /// The whole image.
+    pub const WHOLE: NormBox = NormBox {
+        x0: 0.0,
+        y0: 0.0,
+        x1: 1.0,
+        y1: 1.0,
+    };
+
     /// From centre and size.
     pub fn from_centre(cx: f32, cy: f32, w: f32, h: f32) -> Self {
         Self {

@@ -56,13 +56,10 @@ pub fn evaluate(predictor: &Predictor, data: &Dataset, fps_frames: usize) -> Met
     for chunk in data.examples.chunks(16) {
         let rgbs: Vec<&[u8]> = chunk.iter().map(|e| e.rgb.as_slice()).collect();
         let (dets, maps) = predictor.run(&rgbs);
-        let whole = NormBox {
-            x0: 0.0,
-            y0: 0.0,
-            x1: 1.0,
-            y1: 1.0,
-        };
-        let boxes: Vec<NormBox> = chunk.iter().map(|e| e.bbox.unwrap_or(whole)).collect();
+        let boxes: Vec<NormBox> = chunk
+            .iter()
+            .map(|e| e.bbox.unwrap_or(NormBox::WHOLE))
+            .collect();
         let crops = predictor.crops(maps, &boxes);
         for ((e, d), (_, completion)) in chunk.iter().zip(dets).zip(crops) {
             let [w, h] = e.original_size;

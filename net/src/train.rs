@@ -176,13 +176,11 @@ pub fn batch_loss(
     );
     // The completion branch is cropped by the true box during training (frames without one
     // are cropped by the whole image and weighted 0).
-    let whole = NormBox {
-        x0: 0.0,
-        y0: 0.0,
-        x1: 1.0,
-        y1: 1.0,
-    };
-    let boxes: Vec<NormBox> = batch.boxes.iter().map(|b| b.unwrap_or(whole)).collect();
+    let boxes: Vec<NormBox> = batch
+        .boxes
+        .iter()
+        .map(|b| b.unwrap_or(NormBox::WHOLE))
+        .collect();
     let t = config.model.target_px;
     let crops = crop_resize(out.maps, &boxes, t);
     let [b, _, _, _] = crops.dims();
