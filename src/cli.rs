@@ -22,6 +22,10 @@ pub enum Command {
     Kinematics(KinematicsArgs),
     /// Run one simulated trial and print its outcome.
     Trial(TrialArgs),
+    /// Run many trials over random eggs in parallel: results.jsonl, summary.json, report.md.
+    Batch(BatchArgs),
+    /// Combine the results of batch shards (or of interrupted runs) into one summary.
+    Merge(MergeArgs),
     /// Run an oracle trial and write camera frames with their labels every few seconds.
     Render(RenderArgs),
     /// Make a training set: frames of oracle trials over random eggs, with targets and boxes.
@@ -119,6 +123,48 @@ pub struct TrialArgs {
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `trepan batch`.
+#[derive(Debug, Args)]
+pub struct BatchArgs {
+    /// The scenario file.
+    pub scenario: PathBuf,
+    /// Trials in the whole batch (all shards), instead of the scenario's `[trials] count`.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub trials: Option<u64>,
+    /// Trials run at once (default: one per CPU).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    pub jobs: Option<u16>,
+    /// The batch directory (results.jsonl, summary.json, report.md).
+    #[arg(long, default_value = "out/batch")]
+    pub out: PathBuf,
+    /// Go on with the batch in --out: finished trials are skipped.
+    #[arg(long)]
+    pub resume: bool,
+    /// Run only part i of N (0 ≤ i < N): trial k when k mod N = i. `trepan merge` joins parts.
+    #[arg(long)]
+    pub shard: Option<trepan_core::batch::Shard>,
+    /// Override the scenario's estimator.
+    #[arg(long, value_enum)]
+    pub perception: Option<PerceptionChoice>,
+    /// The network's model directory, instead of the scenario's `[perception] model`.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+}
+
+/// `trepan merge`.
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// Batch directories of one experiment (shards of it, or runs of different trial counts).
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Where to write the merged results, summary and report.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace results already in --out.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `trepan render`.

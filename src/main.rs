@@ -1,5 +1,6 @@
 //! `trepan`: the command line of the drilling testbed.
 
+mod batch;
 mod check;
 mod cli;
 mod dataset;
@@ -7,6 +8,7 @@ mod eval;
 mod files;
 mod kinematics;
 mod render;
+mod report;
 mod spline_figure;
 mod train;
 mod trial;
@@ -23,6 +25,8 @@ fn main() -> ExitCode {
         Command::Check(args) => check::run(&args),
         Command::Kinematics(args) => kinematics::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Trial(args) => trial::run(&args).map(|()| ExitCode::SUCCESS),
+        Command::Batch(args) => batch::run(&args).map(|()| ExitCode::SUCCESS),
+        Command::Merge(args) => batch::merge(&args).map(|()| ExitCode::SUCCESS),
         Command::Render(args) => render::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Dataset(args) => dataset::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Train(args) => train::run(&args).map(|()| ExitCode::SUCCESS),

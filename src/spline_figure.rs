@@ -207,7 +207,7 @@ const FONT_CANDIDATES: &[&str] = &[
 ];
 
 /// Registers a font for plot text once per process. `TREPAN_FONT` overrides the search.
-fn register_font() -> anyhow::Result<()> {
+pub(crate) fn register_font() -> anyhow::Result<()> {
     static REGISTERED: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     REGISTERED
         .get_or_init(|| {

@@ -122,7 +122,7 @@ const CASES: &[Case] = &[
     },
     Case {
         name: "perception faster than control",
-        make: Make::Replace("perception_hz = 30.0", "perception_hz = 120.0"),
+        make: Make::Replace("perception_hz = 5.0", "perception_hz = 120.0"),
         field: "perception.perception_hz",
     },
     Case {

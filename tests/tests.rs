@@ -1,5 +1,6 @@
 //! Whole-system tests of the `trepan` binary.
 
+mod batch;
 mod check;
 mod dataset;
 mod kinematics;

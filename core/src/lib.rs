@@ -4,6 +4,7 @@
 //! splines ([`spline`]). See `../shared/DESIGN.md` §3 for the method made precise.
 
 pub mod arm;
+pub mod batch;
 pub mod camera;
 pub mod control;
 pub mod kinematics;

@@ -1134,7 +1134,7 @@ mod tests {
     fn relations_between_fields_are_checked() {
         let p = problem(&edited("radius_mm = 8.0", "radius_mm = 30.0"));
         assert_eq!(p.field, "planner.radius_mm", "{p:?}");
-        let p = problem(&edited("perception_hz = 30.0", "perception_hz = 60.0"));
+        let p = problem(&edited("perception_hz = 5.0", "perception_hz = 60.0"));
         assert_eq!(p.field, "perception.perception_hz", "{p:?}");
         let text: String = DEFAULT_SCENARIO_TOML
             .lines()

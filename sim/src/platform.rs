@@ -202,26 +202,39 @@ impl SimPlatform {
     /// Renders what the camera sees now, with its labels. The frame's camera model is in the
     /// arm's base frame.
     pub fn render(&mut self) -> Result<Rendered, RenderError> {
-        let tip = self.frame.inverse()
+        let tip = self.tip_in_frame()?;
+        let camera = self.camera.as_mut().ok_or_else(no_camera)?;
+        let mut out = camera.renderer.render(&self.band, &tip, self.time_s)?;
+        self.finish_frame(&mut out.frame);
+        Ok(out)
+    }
+
+    /// What the camera sees now, without the labels (cheaper; the same image as
+    /// [`render`](Self::render) gives).
+    pub fn render_image(&mut self) -> Result<Frame, RenderError> {
+        let tip = self.tip_in_frame()?;
+        let camera = self.camera.as_mut().ok_or_else(no_camera)?;
+        let mut frame = camera
+            .renderer
+            .render_image(&self.band, &tip, self.time_s)?;
+        self.finish_frame(&mut frame);
+        Ok(frame)
+    }
+
+    fn tip_in_frame(&self) -> Result<Isometry3<f64>, RenderError> {
+        Ok(self.frame.inverse()
             * self
                 .chain
                 .forward(&self.arm.q)
-                .map_err(|e| RenderError::Readback(e.to_string()))?;
-        let Some(camera) = self.camera.as_mut() else {
-            return Err(RenderError::NoAdapter(
-                "no camera attached to this platform".into(),
-            ));
-        };
-        let mut out = camera.renderer.render(&self.band, &tip, self.time_s)?;
-        box_blur(
-            &mut out.frame.rgb,
-            out.frame.width,
-            out.frame.height,
-            camera.blur_px,
-        );
-        add_noise(&mut out.frame.rgb, camera.noise_std, &mut camera.rng);
-        out.frame.camera.pose = self.frame * out.frame.camera.pose;
-        Ok(out)
+                .map_err(|e| RenderError::Readback(e.to_string()))?)
+    }
+
+    /// The camera's defocus and noise, and the pose in the arm's base frame.
+    fn finish_frame(&mut self, frame: &mut Frame) {
+        let camera = self.camera.as_mut().expect("rendered with a camera");
+        box_blur(&mut frame.rgb, frame.width, frame.height, camera.blur_px);
+        add_noise(&mut frame.rgb, camera.noise_std, &mut camera.rng);
+        frame.camera.pose = self.frame * frame.camera.pose;
     }
 
     /// Puts a rendered camera image into every observation (for estimators that read images);
@@ -338,10 +351,10 @@ impl Platform for SimPlatform {
     fn observe(&mut self) -> Result<Observation, PlatformError> {
         self.record_if_due()?;
         let frame = if self.frames_in_observations {
-            let rendered = self
-                .render()
+            let frame = self
+                .render_image()
                 .map_err(|e| PlatformError::Other(format!("camera: {e}")))?;
-            Some(rendered.frame)
+            Some(frame)
         } else {
             None
         };
@@ -388,9 +401,13 @@ impl Platform for SimPlatform {
     }
 }
 
+fn no_camera() -> RenderError {
+    RenderError::NoAdapter("no camera attached to this platform".into())
+}
+
 impl Camera for SimPlatform {
     fn capture(&mut self) -> Result<Frame, CameraError> {
-        self.render().map(|r| r.frame).map_err(|e| match e {
+        self.render_image().map_err(|e| match e {
             RenderError::NoAdapter(m) => CameraError::Unavailable(m),
             other => CameraError::Capture(other.to_string()),
         })

@@ -522,13 +522,73 @@ impl Renderer {
     }
 
     /// Renders the scene: the band's current completion and the drill with its tip frame at
-    /// `tip` (drilling frame; the drill extends along the frame's −z).
+    /// `tip` (drilling frame; the drill extends along the frame's −z), with its labels.
     pub fn render(
         &mut self,
         band: &Band,
         tip: &Isometry3<f64>,
         time_s: f64,
     ) -> Result<Rendered, RenderError> {
+        let (color, labels) = self.draw(band, tip, true)?;
+        let (w, h) = (self.camera.intrinsics.width, self.camera.intrinsics.height);
+        let n = (w * h) as usize;
+        let mut completion = Vec::with_capacity(n);
+        let mut drill = Vec::with_capacity(n);
+        let mut part = Vec::with_capacity(n);
+        for px in labels.chunks_exact(8) {
+            let words: [u32; 2] = bytemuck::pod_read_unaligned(px);
+            completion.push(f32::from_bits(words[0]));
+            drill.push((words[1] & 0xff) as u8);
+            part.push((words[1] >> 8) as u8);
+        }
+        Ok(Rendered {
+            frame: self.frame(&color, time_s),
+            labels: Labels {
+                width: w,
+                height: h,
+                completion,
+                drill,
+                part,
+            },
+        })
+    }
+
+    /// The same image as [`render`](Self::render) without the labels, which are then neither
+    /// copied nor read back (what an estimator that reads images needs, at a third of the
+    /// readback).
+    pub fn render_image(
+        &mut self,
+        band: &Band,
+        tip: &Isometry3<f64>,
+        time_s: f64,
+    ) -> Result<Frame, RenderError> {
+        let (color, _) = self.draw(band, tip, false)?;
+        Ok(self.frame(&color, time_s))
+    }
+
+    fn frame(&self, color: &[u8], time_s: f64) -> Frame {
+        let (w, h) = (self.camera.intrinsics.width, self.camera.intrinsics.height);
+        let mut rgb = Vec::with_capacity((w * h * 3) as usize);
+        for px in color.chunks_exact(4) {
+            rgb.extend_from_slice(&px[..3]);
+        }
+        Frame {
+            width: w,
+            height: h,
+            rgb,
+            time_s,
+            camera: self.camera,
+        }
+    }
+
+    /// Draws the scene and reads back the colour target and, when asked, the label target
+    /// (empty otherwise).
+    fn draw(
+        &mut self,
+        band: &Band,
+        tip: &Isometry3<f64>,
+        with_labels: bool,
+    ) -> Result<(Vec<u8>, Vec<u8>), RenderError> {
         let (w, h) = (self.camera.intrinsics.width, self.camera.intrinsics.height);
         band.completion_grid(&mut self.completion_cpu);
         let side = self.completion_side;
@@ -634,45 +694,26 @@ impl Renderer {
             pass.draw_indexed(0..self.drill_index_count, 0, 0..1);
         }
         self.color.copy(&mut encoder, w, h);
-        self.labels.copy(&mut encoder, w, h);
+        if with_labels {
+            self.labels.copy(&mut encoder, w, h);
+        }
         self.queue.submit([encoder.finish()]);
-        let (color, labels) = self.read_back(w, h)?;
-
-        let n = (w * h) as usize;
-        let mut rgb = Vec::with_capacity(n * 3);
-        for px in color.chunks_exact(4) {
-            rgb.extend_from_slice(&px[..3]);
-        }
-        let mut completion = Vec::with_capacity(n);
-        let mut drill = Vec::with_capacity(n);
-        let mut part = Vec::with_capacity(n);
-        for px in labels.chunks_exact(8) {
-            let words: [u32; 2] = bytemuck::pod_read_unaligned(px);
-            completion.push(f32::from_bits(words[0]));
-            drill.push((words[1] & 0xff) as u8);
-            part.push((words[1] >> 8) as u8);
-        }
-        Ok(Rendered {
-            frame: Frame {
-                width: w,
-                height: h,
-                rgb,
-                time_s,
-                camera: self.camera,
-            },
-            labels: Labels {
-                width: w,
-                height: h,
-                completion,
-                drill,
-                part,
-            },
-        })
+        self.read_back(w, h, with_labels)
     }
 
-    fn read_back(&self, w: u32, h: u32) -> Result<(Vec<u8>, Vec<u8>), RenderError> {
+    fn read_back(
+        &self,
+        w: u32,
+        h: u32,
+        with_labels: bool,
+    ) -> Result<(Vec<u8>, Vec<u8>), RenderError> {
+        let targets: &[&RenderTarget] = if with_labels {
+            &[&self.color, &self.labels]
+        } else {
+            &[&self.color]
+        };
         let (tx, rx) = mpsc::channel();
-        for (k, target) in [&self.color, &self.labels].into_iter().enumerate() {
+        for (k, target) in targets.iter().enumerate() {
             let tx = tx.clone();
             target
                 .readback
@@ -688,7 +729,7 @@ impl Renderer {
             r.map_err(|e| RenderError::Readback(e.to_string()))?;
         }
         let mut out = [Vec::new(), Vec::new()];
-        for (target, out) in [&self.color, &self.labels].into_iter().zip(&mut out) {
+        for (target, out) in targets.iter().zip(&mut out) {
             let row = (w * target.bytes_per_pixel) as usize;
             out.reserve(row * h as usize);
             {

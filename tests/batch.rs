@@ -1,0 +1,327 @@
+//! `trepan batch` and `trepan merge`: determinism across runs and job counts, interruption and
+//! resume, shards, and trials that fail to run.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use trepan_sim::trial::trial_seed;
+
+use crate::{root, stderr, stdout, trepan, trepan_with_camera};
+
+/// The paper scenario with the oracle (or, with `network`, the shipped network at a low
+/// perception rate), cut to `max_time_min` of drilling, written into `dir`.
+fn scenario(dir: &Path, name: &str, max_time_min: f64, network: bool) -> PathBuf {
+    let base = if network {
+        "scenarios/paper-egg.toml"
+    } else {
+        "scenarios/paper-egg-oracle.toml"
+    };
+    let mut text = std::fs::read_to_string(root().join(base)).unwrap();
+    text = text.replace(
+        "max_time_min = 60.0",
+        &format!("max_time_min = {max_time_min}"),
+    );
+    if network {
+        let model = root().join("assets/models/completion-net");
+        text = text.replace(
+            "model = \"../assets/models/completion-net\"",
+            &format!("model = {:?}", model.to_str().unwrap()),
+        );
+    }
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn batch(scenario: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "batch",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    trepan(&args)
+}
+
+/// The results lines without their wall times.
+fn results(dir: &Path) -> Vec<Value> {
+    std::fs::read_to_string(dir.join("results.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut().unwrap().remove("wall_time_s");
+            v
+        })
+        .collect()
+}
+
+fn summary(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn batches_are_identical_across_runs_and_job_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    // Long enough for whole oracle trials: successes and their drilling times.
+    let s = scenario(dir.path(), "s.toml", 60.0, false);
+    let outs: Vec<PathBuf> = ["a", "b", "c"].iter().map(|n| dir.path().join(n)).collect();
+    for (out, jobs) in outs.iter().zip(["1", "2", "2"]) {
+        let o = batch(&s, out, &["--trials", "4", "--jobs", jobs]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(
+            stdout(&o).contains("95 % Wilson interval"),
+            "{}",
+            stdout(&o)
+        );
+    }
+    let first = results(&outs[0]);
+    assert_eq!(first.len(), 4);
+    for (k, line) in first.iter().enumerate() {
+        assert_eq!(line["trial"], k as u64);
+        assert_eq!(line["seed"], trial_seed(2023, k as u64));
+        for field in [
+            "outcome",
+            "drilling_time_s",
+            "max_membrane_penetration_um",
+            "egg",
+        ] {
+            assert!(
+                !line[field].is_null() || line["outcome"] == "failure",
+                "{field}"
+            );
+        }
+    }
+    assert!(first.iter().any(|l| l["outcome"] == "success"));
+    assert_eq!(results(&outs[1]), first, "--jobs 2 differs from --jobs 1");
+    assert_eq!(results(&outs[2]), first, "a second run differs");
+    let sum = summary(&outs[0]);
+    assert_eq!(sum["trials"], 4);
+    let rate = sum["success_rate"].as_f64().unwrap();
+    assert!(sum["wilson95_low"].as_f64().unwrap() <= rate);
+    assert!(rate <= sum["wilson95_high"].as_f64().unwrap());
+    assert!(sum["drilling_time_s"]["median"].as_f64().unwrap() > 60.0);
+    for file in [
+        "report.md",
+        "drilling_time.png",
+        "outcome_tilt.png",
+        "outcome_thickness.png",
+    ] {
+        let bytes = std::fs::read(outs[0].join(file)).unwrap();
+        assert!(bytes.len() > 300, "{file}: {} bytes", bytes.len());
+    }
+    let report = std::fs::read_to_string(outs[0].join("report.md")).unwrap();
+    assert!(report.contains("![outcome against tilt](outcome_tilt.png)"));
+}
+
+#[test]
+fn network_batches_are_identical_across_job_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scenario(dir.path(), "n.toml", 0.2, true);
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let Some(o) = trepan_with_camera(&[
+        "batch",
+        s.to_str().unwrap(),
+        "--out",
+        a.to_str().unwrap(),
+        "--trials",
+        "2",
+        "--jobs",
+        "1",
+    ]) else {
+        return;
+    };
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = batch(&s, &b, &["--trials", "2", "--jobs", "2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines = results(&a);
+    assert_eq!(lines.len(), 2);
+    for line in &lines {
+        assert_eq!(line["estimator"], "network");
+        assert!(line["network"]["frames"].as_u64().unwrap() >= 50, "{line}");
+    }
+    assert_eq!(results(&b), lines);
+    assert!(summary(&a)["network_mean_abs_error"].as_f64().is_some());
+}
+
+/// Starts a batch of `trials` trials with one job and waits until `lines` are written.
+fn start_and_wait(s: &Path, out: &Path, trials: &str, lines: usize) -> std::process::Child {
+    let child = Command::new(env!("CARGO_BIN_EXE_trepan"))
+        .args(["batch", s.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args(["--trials", trials, "--jobs", "1"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    let results = out.join("results.jsonl");
+    loop {
+        let written = std::fs::read_to_string(&results)
+            .map(|t| t.lines().count())
+            .unwrap_or(0);
+        if written >= lines {
+            return child;
+        }
+        assert!(started.elapsed() < Duration::from_secs(300), "no results");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_killed_batch_resumes_with_every_trial_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scenario(dir.path(), "s.toml", 60.0, false);
+    let out = dir.path().join("killed");
+    let mut child = start_and_wait(&s, &out, "5", 1);
+    child.kill().unwrap(); // SIGKILL: no handler runs
+    child.wait().unwrap();
+    let written = std::fs::read_to_string(out.join("results.jsonl")).unwrap();
+    assert!(
+        written.lines().count() < 5,
+        "the batch finished before it was killed"
+    );
+    // Going on without --resume would mix two batches: refused.
+    let o = batch(&s, &out, &["--trials", "5"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--resume"), "{}", stderr(&o));
+    let o = batch(&s, &out, &["--trials", "5", "--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("already done"), "{}", stderr(&o));
+    let lines = results(&out);
+    let trials: Vec<u64> = lines.iter().map(|l| l["trial"].as_u64().unwrap()).collect();
+    assert_eq!(trials, vec![0, 1, 2, 3, 4], "each trial once, in order");
+    let seeds: Vec<u64> = lines.iter().map(|l| l["seed"].as_u64().unwrap()).collect();
+    let expected: Vec<u64> = (0..5).map(|k| trial_seed(2023, k)).collect();
+    assert_eq!(seeds, expected);
+    assert_eq!(summary(&out)["trials"], 5);
+}
+
+#[test]
+fn ctrl_c_stops_starting_trials_and_leaves_whole_lines() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scenario(dir.path(), "s.toml", 60.0, false);
+    let out = dir.path().join("interrupted");
+    let child = start_and_wait(&s, &out, "8", 1);
+    let sent = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let o = child.wait_with_output().unwrap();
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("interrupted"), "{}", stderr(&o));
+    let lines = results(&out);
+    assert!(
+        !lines.is_empty() && lines.len() < 8,
+        "{} lines",
+        lines.len()
+    );
+    let trials: Vec<u64> = lines.iter().map(|l| l["trial"].as_u64().unwrap()).collect();
+    let mut sorted = trials.clone();
+    sorted.sort();
+    assert_eq!(
+        trials, sorted,
+        "the results are sorted when the batch stops"
+    );
+    assert!(
+        !out.join("summary.json").exists(),
+        "no summary of an unfinished batch"
+    );
+}
+
+#[test]
+fn shards_merge_into_the_whole_batch() {
+    let dir = tempfile::tempdir().unwrap();
+    // Short trials (timeouts): this is about bookkeeping.
+    let s = scenario(dir.path(), "s.toml", 0.3, false);
+    let whole = dir.path().join("whole");
+    let o = batch(&s, &whole, &["--trials", "5"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let shards: Vec<PathBuf> = (0..2)
+        .map(|i| {
+            let out = dir.path().join(format!("shard{i}"));
+            let o = batch(&s, &out, &["--trials", "5", "--shard", &format!("{i}/2")]);
+            assert!(o.status.success(), "{}", stderr(&o));
+            out
+        })
+        .collect();
+    assert_eq!(results(&shards[0]).len(), 3); // trials 0, 2, 4
+    let merged = dir.path().join("merged");
+    let mut args = vec!["merge"];
+    args.extend(shards.iter().map(|p| p.to_str().unwrap()));
+    args.extend(["--out", merged.to_str().unwrap()]);
+    let o = trepan(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(results(&merged), results(&whole));
+    assert_eq!(summary(&merged)["causes"], summary(&whole)["causes"]);
+    // One shard alone merges with a warning about the missing trials.
+    let partial = dir.path().join("partial");
+    let o = trepan(&[
+        "merge",
+        shards[1].to_str().unwrap(),
+        "--out",
+        partial.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("3 of 5 trial(s) missing"),
+        "{}",
+        stderr(&o)
+    );
+    // Another scenario's results do not merge.
+    let other = scenario(dir.path(), "other.toml", 0.4, false);
+    let o = batch(&other, &dir.path().join("other"), &["--trials", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = trepan(&[
+        "merge",
+        shards[0].to_str().unwrap(),
+        dir.path().join("other").to_str().unwrap(),
+        "--out",
+        dir.path().join("bad").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("another batch"), "{}", stderr(&o));
+    // Nor does a resume of another scenario into a batch directory.
+    let o = batch(&other, &whole, &["--trials", "5", "--resume"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("holds another batch"), "{}", stderr(&o));
+}
+
+#[test]
+fn trials_that_cannot_run_are_recorded_as_errors_and_the_batch_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("broken-model");
+    std::fs::create_dir(&model).unwrap();
+    let shipped = root().join("assets/models/completion-net");
+    std::fs::copy(shipped.join("model.json"), model.join("model.json")).unwrap();
+    std::fs::write(model.join("model.bpk"), b"not weights").unwrap();
+    let s = scenario(dir.path(), "n.toml", 0.2, true);
+    let out = dir.path().join("out");
+    let o = batch(
+        &s,
+        &out,
+        &["--trials", "2", "--model", model.to_str().unwrap()],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines = results(&out);
+    assert_eq!(lines.len(), 2);
+    for line in &lines {
+        assert_eq!(line["cause"], "error");
+        assert!(
+            line["detail"].as_str().unwrap().contains("model.bpk"),
+            "{line}"
+        );
+    }
+    assert_eq!(summary(&out)["causes"]["error"], 2);
+    // A missing model directory is named before any trial runs.
+    let o = batch(&s, &dir.path().join("none"), &["--model", "/no/such/model"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("/no/such/model"), "{}", stderr(&o));
+    // So is a bad shard.
+    let o = batch(&s, &dir.path().join("none"), &["--shard", "2/2"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("2/2"), "{}", stderr(&o));
+}
