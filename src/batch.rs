@@ -30,7 +30,7 @@ use trepan_sim::trial::trial_seed;
 use crate::cli::{BatchArgs, MergeArgs, PerceptionChoice};
 use crate::files::write_atomically;
 use crate::report;
-use crate::trial::run_trial;
+use crate::trial::{perception_name, run_trial};
 
 const IDENTITY: &str = "batch.json";
 const RESULTS: &str = "results.jsonl";
@@ -216,13 +216,6 @@ fn error_line(
         "egg": null,
         "wall_time_s": started.elapsed().as_secs_f64(),
     })
-}
-
-fn perception_name(p: PerceptionKind) -> &'static str {
-    match p {
-        PerceptionKind::Oracle => "oracle",
-        PerceptionKind::Network => "network",
-    }
 }
 
 /// Running counts for the progress display.

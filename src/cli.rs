@@ -123,6 +123,12 @@ pub struct TrialArgs {
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
+    /// Record the trial for rerun into this .rrd file (`rerun FILE.rrd` shows it).
+    #[arg(long, conflicts_with = "spawn")]
+    pub save: Option<PathBuf>,
+    /// Record the trial into a rerun viewer started for it (needs `rerun` on PATH).
+    #[arg(long)]
+    pub spawn: bool,
 }
 
 /// `trepan batch`.

@@ -7,6 +7,7 @@ mod dataset;
 mod eval;
 mod files;
 mod kinematics;
+mod record;
 mod render;
 mod report;
 mod spline_figure;

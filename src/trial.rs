@@ -4,7 +4,11 @@ use anyhow::{Context, bail};
 use std::path::Path;
 use trepan_core::scenario::{BackendKind, PerceptionKind, Scenario};
 
-use trepan_core::session::{Agreement, OracleEstimator};
+use trepan_core::kinematics::{CVR038_URDF, SerialChain};
+use trepan_core::session::{Agreement, OracleEstimator, Platform};
+use trepan_sim::platform::SimPlatform;
+
+use crate::record::{Estimator, Recording, Sink};
 use trepan_net::estimator::NetworkEstimator;
 use trepan_sim::trial::{Trial, TrialReport};
 
@@ -29,6 +33,17 @@ pub fn run_trial(
     perception: PerceptionKind,
     model: Option<&Path>,
 ) -> anyhow::Result<(TrialReport, Option<NetworkReading>)> {
+    run_recorded(scenario, seed, perception, model, None)
+}
+
+/// [`run_trial`], logging it into `recording` when given.
+pub fn run_recorded(
+    scenario: &Scenario,
+    seed: u64,
+    perception: PerceptionKind,
+    model: Option<&Path>,
+    recording: Option<&Recording>,
+) -> anyhow::Result<(TrialReport, Option<NetworkReading>)> {
     if scenario.backend.kind != BackendKind::Sim {
         bail!(
             "trepan trial runs the simulator; the scenario's backend is \"{}\"",
@@ -37,37 +52,98 @@ pub fn run_trial(
     }
     let mut trial =
         Trial::new(scenario, seed).with_context(|| format!("cannot set up trial {seed}"))?;
-    match perception {
-        PerceptionKind::Oracle => Ok((
-            trial.run("oracle", &mut OracleEstimator, Vec::new()).0,
-            None,
-        )),
+    let p = &scenario.planner;
+    let mut network = match perception {
+        PerceptionKind::Oracle => None,
         PerceptionKind::Network => {
             let dir = model
                 .or(scenario.perception.model.as_deref())
                 .context("the scenario's [perception] names no model")?;
-            let p = &scenario.planner;
-            let mut network = NetworkEstimator::open(dir, p.radius_mm * 1e-3, p.n_points)
-                .with_context(|| format!("cannot open the network in {}", dir.display()))?;
-            trial
-                .attach_camera()
-                .context("the network estimator needs the camera")?;
-            trial.platform_mut().observe_frames(true);
-            let (report, error) = {
-                let mut agreement = Agreement::new(&mut network);
-                let report = trial.run("network", &mut agreement, Vec::new()).0;
-                (report, agreement.mean_abs_error())
-            };
-            let (frames, frames_without_area) = network.frames();
-            Ok((
-                report,
-                Some(NetworkReading {
-                    mean_abs_error: error.map_or(f64::NAN, |e| e.0),
-                    frames,
-                    frames_without_area,
-                }),
-            ))
+            Some(
+                NetworkEstimator::open(dir, p.radius_mm * 1e-3, p.n_points)
+                    .with_context(|| format!("cannot open the network in {}", dir.display()))?,
+            )
         }
+    };
+    if network.is_some() || recording.is_some() {
+        trial.attach_camera().with_context(|| {
+            if network.is_some() {
+                "the network estimator needs the camera"
+            } else {
+                "the recording needs the camera"
+            }
+        })?;
+        trial.platform_mut().observe_frames(true);
+    }
+    let name = perception_name(perception);
+    let Some(recording) = recording else {
+        return Ok(match network.as_mut() {
+            None => (trial.run(name, &mut OracleEstimator, Vec::new()).0, None),
+            Some(net) => {
+                let (report, error) = {
+                    let mut agreement = Agreement::new(net);
+                    let report = trial.run(name, &mut agreement, Vec::new()).0;
+                    (report, agreement.mean_abs_error())
+                };
+                (report, Some(reading(net, error)))
+            }
+        });
+    };
+    recording.log_setup(
+        CVR038_URDF,
+        &trial.platform().drilling_frame(),
+        p.radius_mm * 1e-3,
+    )?;
+    let mut ticks = recording.observer(p.radius_mm * 1e-3, p.interpolation, SerialChain::cvr038());
+    // The band every 5 s of sim time (every 4th voxel: the groove's shape, a small file).
+    let mut next_band_s = 0.0;
+    let watch = |platform: &SimPlatform| {
+        let t = platform.time_s();
+        if t >= next_band_s {
+            next_band_s = t + 5.0;
+            if let Err(e) = recording.log_band(platform, 4) {
+                eprintln!("warning: recording the band: {e:#}");
+            }
+        }
+    };
+    let (report, platform, error) = match network.as_mut() {
+        None => {
+            let mut estimator = recording.estimator(Estimator::Oracle(OracleEstimator));
+            let (report, platform) =
+                trial.run_watching(name, &mut estimator, vec![&mut ticks], watch);
+            (report, platform, None)
+        }
+        Some(net) => {
+            let mut estimator = recording.estimator(Estimator::Network(net));
+            let mut agreement = Agreement::new(&mut estimator);
+            let (report, platform) =
+                trial.run_watching(name, &mut agreement, vec![&mut ticks], watch);
+            let error = agreement.mean_abs_error();
+            (report, platform, Some(error))
+        }
+    };
+    recording.log_band(&platform, 4)?;
+    recording.log_outcome(&report)?;
+    let reading = match (network.as_ref(), error) {
+        (Some(net), Some(error)) => Some(reading(net, error)),
+        _ => None,
+    };
+    Ok((report, reading))
+}
+
+pub fn perception_name(perception: PerceptionKind) -> &'static str {
+    match perception {
+        PerceptionKind::Oracle => "oracle",
+        PerceptionKind::Network => "network",
+    }
+}
+
+fn reading(net: &NetworkEstimator, error: Option<(f64, usize)>) -> NetworkReading {
+    let (frames, frames_without_area) = net.frames();
+    NetworkReading {
+        mean_abs_error: error.map_or(f64::NAN, |e| e.0),
+        frames,
+        frames_without_area,
     }
 }
 
@@ -78,7 +154,29 @@ pub fn run(args: &TrialArgs) -> anyhow::Result<()> {
         Some(PerceptionChoice::Network) => PerceptionKind::Network,
         None => scenario.perception.kind,
     };
-    let (report, reading) = run_trial(&scenario, args.seed, perception, args.model.as_deref())?;
+    let sink = match (&args.save, args.spawn) {
+        (Some(path), _) => Some(Sink::File(path)),
+        (None, true) => Some(Sink::Spawn),
+        (None, false) => None,
+    };
+    let recording = sink.map(Recording::open).transpose()?;
+    let (report, reading) = run_recorded(
+        &scenario,
+        args.seed,
+        perception,
+        args.model.as_deref(),
+        recording.as_ref(),
+    )?;
+    if let Some(recording) = recording {
+        recording.close()?;
+        if let Some(path) = &args.save {
+            eprintln!(
+                "recorded to {} (view it with `rerun {}`)",
+                path.display(),
+                path.display()
+            );
+        }
+    }
     if args.json {
         let mut json = serde_json::to_value(&report)?;
         if let Some(r) = &reading {

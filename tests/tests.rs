@@ -5,6 +5,7 @@ mod check;
 mod dataset;
 mod kinematics;
 mod network;
+mod record;
 mod render;
 mod spline;
 mod tracking;

@@ -161,6 +161,8 @@ pub struct TickRecord<'a> {
     pub completion: &'a [f64],
     /// The points' z_i, drilling frame.
     pub depths: &'a [f64],
+    /// The arm's joint positions at the start of the tick, radians.
+    pub joint_positions: &'a [f64],
     /// The goal given to the controller, base frame.
     pub goal: &'a ToolGoal,
     /// The controller's output.
@@ -257,6 +259,27 @@ impl<'a> DrillingSession<'a> {
                 break end;
             }
         };
+        self.finish(end, platform)
+    }
+
+    /// [`run`](Self::run), showing `watch` the platform after every tick (to draw what the
+    /// tick records do not hold, such as a simulator's material). `watch` only reads.
+    pub fn run_watching<P: Platform>(
+        &mut self,
+        platform: &mut P,
+        mut watch: impl FnMut(&P),
+    ) -> SessionReport {
+        let end = loop {
+            if let Some(end) = self.step(platform) {
+                break end;
+            }
+            watch(platform);
+        };
+        self.finish(end, platform)
+    }
+
+    /// Stops the arm and reports.
+    fn finish(&self, end: SessionEnd, platform: &mut dyn Platform) -> SessionReport {
         let stop = vec![0.0; platform.arm().dof()];
         let _ = platform.arm_mut().command(&stop);
         SessionReport {
@@ -314,6 +337,7 @@ impl<'a> DrillingSession<'a> {
                 time_s,
                 completion: self.planner.completion(),
                 depths: self.planner.depths(),
+                joint_positions: &q,
                 goal: &goal,
                 control: &control,
             });

@@ -27,6 +27,28 @@ pub struct NetworkEstimator {
     last: Vec<f64>,
     frames: usize,
     frames_without_area: usize,
+    inspection: Option<Inspection>,
+}
+
+/// What the network saw in the last frame it read, for viewers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Inspection {
+    /// The best box and its score (normalised image coordinates).
+    pub bbox: NormBox,
+    /// Its confidence.
+    pub score: f32,
+    /// Side of the crops.
+    pub side: usize,
+    /// Completion crop, `side`² row-major.
+    pub completion: Vec<f32>,
+    /// Drill mask crop, `side`².
+    pub drill: Vec<f32>,
+    /// The progress bar, [`BAR_BINS`] bins counter-clockwise from the drilling frame's +x.
+    pub bar: Vec<f64>,
+    /// c_i read from the bar.
+    pub points: Vec<f64>,
+    /// Whether the box scored high enough for the estimator to use the reading.
+    pub accepted: bool,
 }
 
 impl NetworkEstimator {
@@ -47,6 +69,7 @@ impl NetworkEstimator {
             last: vec![0.0; points],
             frames: 0,
             frames_without_area: 0,
+            inspection: None,
         }
     }
 
@@ -55,29 +78,51 @@ impl NetworkEstimator {
         (self.frames, self.frames_without_area)
     }
 
+    /// What the network saw in the last frame [`estimate`](CompletionEstimator::estimate)
+    /// read (its best box, kept or not).
+    pub fn inspection(&self) -> Option<&Inspection> {
+        self.inspection.as_ref()
+    }
+
     /// c_i for one frame, or `None` when the network finds no drilling area.
     pub fn read(&self, frame: &Frame, drilling_frame: &Isometry3<f64>) -> Option<Vec<f64>> {
+        self.inspect(frame, drilling_frame)
+            .filter(|i| i.accepted)
+            .map(|i| i.points)
+    }
+
+    /// The best box's reading; `None` without a box or with the circle out of view.
+    fn inspect(&self, frame: &Frame, drilling_frame: &Isometry3<f64>) -> Option<Inspection> {
         let reading = self.predictor.read(&frame.rgb, frame.width, frame.height);
         let (bbox, score) = *reading.detections.first()?;
-        if score < self.min_score {
-            return None;
-        }
-        points_from_crop(
+        let side = self.predictor.config().target_px;
+        let (points, bar) = points_from_crop(
             &reading.completion,
-            self.predictor.config().target_px,
+            side,
             &bbox,
             frame,
             drilling_frame,
             self.radius_m,
             self.half_width_m,
             self.points,
-        )
+        )?;
+        Some(Inspection {
+            bbox,
+            score,
+            side,
+            completion: reading.completion,
+            drill: reading.drill,
+            bar,
+            points,
+            accepted: score >= self.min_score,
+        })
     }
 }
 
 /// c_i at `points` points of the circle of `radius_m` (drilling frame, z = 0) from a completion
 /// crop (`side`² by `bbox` of `frame`): the progress bar of the groove within `half_width_m`
-/// of the circle, read at the bin where each point appears. `None` if the circle is not in view.
+/// of the circle, read at the bin where each point appears; and the bar itself. `None` if the
+/// circle is not in view.
 #[allow(clippy::too_many_arguments)]
 pub fn points_from_crop(
     completion: &[f32],
@@ -88,7 +133,7 @@ pub fn points_from_crop(
     radius_m: f64,
     half_width_m: f64,
     points: usize,
-) -> Option<Vec<f64>> {
+) -> Option<(Vec<f64>, Vec<f64>)> {
     let side = side as f64;
     let (w, h) = (frame.width as f64, frame.height as f64);
     let (sx, sy) = (
@@ -130,7 +175,7 @@ pub fn points_from_crop(
         BAR_BINS,
     );
     // Each point's bin, by where it appears in the crop (any camera orientation).
-    (0..points)
+    let points = (0..points)
         .map(|i| {
             let a = TAU * i as f64 / points as f64;
             let p = project(radius_m * a.cos(), radius_m * a.sin())?;
@@ -138,7 +183,8 @@ pub fn points_from_crop(
             let bin = ((angle / TAU * BAR_BINS as f64) as usize).min(BAR_BINS - 1);
             Some(bar[bin].clamp(0.0, 1.0))
         })
-        .collect()
+        .collect::<Option<Vec<f64>>>()?;
+    Some((points, bar))
 }
 
 impl CompletionEstimator for NetworkEstimator {
@@ -148,9 +194,10 @@ impl CompletionEstimator for NetworkEstimator {
             .as_ref()
             .ok_or(EstimatorError::Missing("a camera image"))?;
         self.frames += 1;
-        match self.read(frame, &observation.drilling_frame) {
-            Some(c) => self.last = c,
-            None => self.frames_without_area += 1,
+        self.inspection = self.inspect(frame, &observation.drilling_frame);
+        match &self.inspection {
+            Some(i) if i.accepted => self.last.clone_from(&i.points),
+            _ => self.frames_without_area += 1,
         }
         Ok(self.last.clone())
     }

@@ -358,10 +358,22 @@ impl Trial {
 
     /// Runs the trial to its end and judges it.
     pub fn run(
+        self,
+        estimator_name: &str,
+        estimator: &mut dyn CompletionEstimator,
+        observers: Vec<&mut dyn Observer>,
+    ) -> (TrialReport, SimPlatform) {
+        self.run_watching(estimator_name, estimator, observers, |_| {})
+    }
+
+    /// [`run`](Self::run), showing `watch` the platform after every tick (to record its band,
+    /// say); `watch` only reads, so the trial is the same with or without it.
+    pub fn run_watching(
         mut self,
         estimator_name: &str,
         estimator: &mut dyn CompletionEstimator,
         observers: Vec<&mut dyn Observer>,
+        watch: impl FnMut(&SimPlatform),
     ) -> (TrialReport, SimPlatform) {
         let started = Instant::now();
         let mut session =
@@ -369,7 +381,7 @@ impl Trial {
         for observer in observers {
             session = session.observe_with(observer);
         }
-        let report = session.run(&mut self.platform);
+        let report = session.run_watching(&mut self.platform, watch);
         let platform = self.platform;
         let band = platform.band();
         let worst_residual = (0..720)
