@@ -252,7 +252,7 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     };
     let scenario_bytes = std::fs::read(&args.scenario)
         .with_context(|| format!("cannot read {}", args.scenario.display()))?;
-    let trials = args.trials.unwrap_or(scenario.trials.count as u64);
+    let trials = args.trials.unwrap_or(scenario.trials.count);
     ensure!(trials > 0, "--trials must be at least 1");
     let shard = args.shard.unwrap_or(Shard::WHOLE);
     let identity = Identity {

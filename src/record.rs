@@ -281,7 +281,7 @@ impl TickLogger<'_> {
         rec.set_duration_secs(TIMELINE, r.time_s);
         let tip = self.chain.forward(r.joint_positions)?;
         self.path.push(f32x3(&tip.translation.vector));
-        if r.tick % ARM_EVERY != 0 {
+        if !r.tick.is_multiple_of(ARM_EVERY) {
             return Ok(());
         }
         // One entity per quantity with a series per point: 60 entities would make a chunk
@@ -297,7 +297,7 @@ impl TickLogger<'_> {
         for (link, pose) in self.chain.link_poses(r.joint_positions)? {
             rec.log(format!("world/arm/{link}"), &transform(&pose))?;
         }
-        if r.tick % PATH_EVERY == 0 {
+        if r.tick.is_multiple_of(PATH_EVERY) {
             let spline = ClosedSpline::new(self.kind, r.depths)?;
             let planned: Vec<[f32; 3]> = (0..=720)
                 .map(|k| {

@@ -148,8 +148,10 @@ fn network_batches_are_identical_across_job_counts() {
 }
 
 /// Starts a batch of `trials` trials with one job and waits until `lines` are written.
+// The child is returned for the caller to signal and wait on.
+#[allow(clippy::zombie_processes)]
 fn start_and_wait(s: &Path, out: &Path, trials: &str, lines: usize) -> std::process::Child {
-    let child = Command::new(env!("CARGO_BIN_EXE_trepan"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_trepan"))
         .args(["batch", s.to_str().unwrap(), "--out", out.to_str().unwrap()])
         .args(["--trials", trials, "--jobs", "1"])
         .stdout(Stdio::piped())
@@ -165,7 +167,11 @@ fn start_and_wait(s: &Path, out: &Path, trials: &str, lines: usize) -> std::proc
         if written >= lines {
             return child;
         }
-        assert!(started.elapsed() < Duration::from_secs(300), "no results");
+        if started.elapsed() > Duration::from_secs(300) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("no results after 300 s");
+        }
         std::thread::sleep(Duration::from_millis(20));
     }
 }
