@@ -169,9 +169,9 @@ fn network_trial_reads_frames() {
     let report: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
     assert_eq!(report["estimator"], "network");
     assert_eq!(report["cause"], "timeout");
-    // 3 s at 30 Hz.
+    // 3 s at the scenario's 5 Hz.
     let frames = report["network"]["frames"].as_u64().unwrap();
-    assert!((85..=95).contains(&frames), "{report}");
+    assert!((14..=16).contains(&frames), "{report}");
     assert!(
         report["network"]["mean_abs_error"].as_f64().unwrap() < 0.15,
         "{report}"
