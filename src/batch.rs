@@ -30,7 +30,7 @@ use trepan_sim::trial::trial_seed;
 use crate::cli::{BatchArgs, MergeArgs, PerceptionChoice};
 use crate::files::write_atomically;
 use crate::report;
-use crate::trial::{perception_name, run_trial};
+use crate::trial::run_trial;
 
 const IDENTITY: &str = "batch.json";
 const RESULTS: &str = "results.jsonl";
@@ -207,7 +207,7 @@ fn error_line(
     serde_json::json!({
         "trial": k,
         "seed": seed,
-        "estimator": perception_name(perception),
+        "estimator": perception.name(),
         "outcome": Outcome::Failure,
         "cause": "error",
         "detail": detail,
@@ -226,11 +226,7 @@ struct Tally {
 
 pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
-    let perception = match args.perception {
-        Some(PerceptionChoice::Oracle) => PerceptionKind::Oracle,
-        Some(PerceptionChoice::Network) => PerceptionKind::Network,
-        None => scenario.perception.kind,
-    };
+    let perception = PerceptionChoice::resolve(args.perception, &scenario);
     let model = match perception {
         PerceptionKind::Oracle => None,
         PerceptionKind::Network => Some(
@@ -259,7 +255,7 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         scenario: args.scenario.display().to_string(),
         scenario_fnv1a64: fnv1a64(&scenario_bytes),
         scenario_seed: scenario.trials.seed,
-        perception: perception_name(perception).into(),
+        perception: perception.name().into(),
         model: model.as_ref().map(|m| m.display().to_string()),
         model_fnv1a64: model_fingerprint,
         trials,
@@ -465,16 +461,18 @@ fn brief(line: &str) -> String {
 
 /// Writes the summary and the report of a finished batch and prints the table.
 fn finish(out: &Path, identity: &Identity, finished: &[Finished]) -> anyhow::Result<()> {
-    let lines: Vec<TrialLine> = finished
+    // Each line parsed once; the summary's fields are read from the parsed value.
+    let values: Vec<Value> = finished
         .iter()
         .map(|f| serde_json::from_str(&f.line))
         .collect::<Result<_, _>>()
         .context("a results line")?;
-    let summary = Summary::of(&lines);
-    let values: Vec<Value> = finished
+    let lines: Vec<TrialLine> = values
         .iter()
-        .map(|f| serde_json::from_str(&f.line))
-        .collect::<Result<_, _>>()?;
+        .map(TrialLine::deserialize)
+        .collect::<Result<_, _>>()
+        .context("a results line")?;
+    let summary = Summary::of(&lines);
     let network_error = mean_of(&values, |v| v["network"]["mean_abs_error"].as_f64());
     let mut json = serde_json::to_value(&summary)?;
     json["scenario"] = identity.scenario.clone().into();

@@ -106,6 +106,21 @@ pub enum PerceptionChoice {
     Network,
 }
 
+impl PerceptionChoice {
+    /// The estimator a run uses: the one chosen on the command line, else the scenario's.
+    pub fn resolve(
+        choice: Option<Self>,
+        scenario: &trepan_core::scenario::Scenario,
+    ) -> trepan_core::scenario::PerceptionKind {
+        use trepan_core::scenario::PerceptionKind;
+        match choice {
+            Some(PerceptionChoice::Oracle) => PerceptionKind::Oracle,
+            Some(PerceptionChoice::Network) => PerceptionKind::Network,
+            None => scenario.perception.kind,
+        }
+    }
+}
+
 /// `trepan trial`.
 #[derive(Debug, Args)]
 pub struct TrialArgs {

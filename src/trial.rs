@@ -75,7 +75,7 @@ pub fn run_recorded(
         })?;
         trial.platform_mut().observe_frames(true);
     }
-    let name = perception_name(perception);
+    let name = perception.name();
     let Some(recording) = recording else {
         return Ok(match network.as_mut() {
             None => (trial.run(name, &mut OracleEstimator, Vec::new()).0, None),
@@ -131,13 +131,6 @@ pub fn run_recorded(
     Ok((report, reading))
 }
 
-pub fn perception_name(perception: PerceptionKind) -> &'static str {
-    match perception {
-        PerceptionKind::Oracle => "oracle",
-        PerceptionKind::Network => "network",
-    }
-}
-
 fn reading(net: &NetworkEstimator, error: Option<(f64, usize)>) -> NetworkReading {
     let (frames, frames_without_area) = net.frames();
     NetworkReading {
@@ -149,11 +142,7 @@ fn reading(net: &NetworkEstimator, error: Option<(f64, usize)>) -> NetworkReadin
 
 pub fn run(args: &TrialArgs) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
-    let perception = match args.perception {
-        Some(PerceptionChoice::Oracle) => PerceptionKind::Oracle,
-        Some(PerceptionChoice::Network) => PerceptionKind::Network,
-        None => scenario.perception.kind,
-    };
+    let perception = PerceptionChoice::resolve(args.perception, &scenario);
     let sink = match (&args.save, args.spawn) {
         (Some(path), _) => Some(Sink::File(path)),
         (None, true) => Some(Sink::Spawn),
