@@ -5,9 +5,10 @@
 #   fonts-dejavu-core   TrueType font for the text of plots (plotters draws text with ab_glyph)
 #   libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1
 #                       headless rendering without a GPU: wgpu's GL backend over EGL on llvmpipe
+#   libclang-dev        bindgen, for the V4L2 camera feature (v4l2-sys-mit generates its bindings)
 set -euo pipefail
 
-packages=(fonts-dejavu-core libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1)
+packages=(fonts-dejavu-core libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libclang-dev)
 
 missing=()
 for p in "${packages[@]}"; do

@@ -20,7 +20,8 @@ pub enum Command {
     Check(CheckArgs),
     /// Print the pose of a link of the arm in its base frame, as JSON.
     Kinematics(KinematicsArgs),
-    /// Run one simulated trial and print its outcome.
+    /// Run one trial and print its outcome: simulated, or on the real COBOTTA
+    /// (`[backend] kind = "real"`; no motion without --arm).
     Trial(TrialArgs),
     /// Run many trials over random eggs in parallel: results.jsonl, summary.json, report.md.
     Batch(BatchArgs),
@@ -36,6 +37,8 @@ pub enum Command {
     Eval(EvalArgs),
     /// Draw the paper's Fig. 4: constrained and periodic cubic splines through random depths.
     Spline(SplineArgs),
+    /// Serve a fake DENSO b-CAP controller (TCP and UDP) for dry runs of the real backend.
+    FakeController(FakeControllerArgs),
 }
 
 /// `trepan check`.
@@ -144,6 +147,33 @@ pub struct TrialArgs {
     /// Record the trial into a rerun viewer started for it (needs `rerun` on PATH).
     #[arg(long)]
     pub spawn: bool,
+    /// Real backend: allow motion (without it the run only connects, reads the joints and
+    /// the camera, and sends no motion command).
+    #[arg(long)]
+    pub arm: bool,
+    /// Real backend: the controller's address, confirming --arm without the prompt.
+    #[arg(long, requires = "arm")]
+    pub confirm_address: Option<std::net::IpAddr>,
+}
+
+/// `trepan fake-controller`.
+#[derive(Debug, Args)]
+pub struct FakeControllerArgs {
+    /// Port for both TCP and UDP.
+    #[arg(long, default_value_t = 5007)]
+    pub port: u16,
+    /// Address to listen on (loopback unless told otherwise).
+    #[arg(long, default_value = "127.0.0.1")]
+    pub bind: std::net::IpAddr,
+    /// Start the arm where this scenario's path starts (its [backend.real] circle), as an
+    /// operator would have jogged it; without it the arm starts at HOME_POSE.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Inject a fault: TARGET@N:FAULT[*COUNT], e.g. slvMove@100:drop, slvMove@50:delay=500,
+    /// slvMove@10:error=0x80004005, slvMove@10:executing=50/20, slvMove@5:buf_full*3,
+    /// slvMove@20:garbage, slvMove@20:disconnect. Repeatable.
+    #[arg(long)]
+    pub fault: Vec<trepan_hw::fake::FaultRule>,
 }
 
 /// `trepan batch`.

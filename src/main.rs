@@ -5,8 +5,10 @@ mod check;
 mod cli;
 mod dataset;
 mod eval;
+mod fake;
 mod files;
 mod kinematics;
+mod real;
 mod record;
 mod render;
 mod report;
@@ -33,6 +35,7 @@ fn main() -> ExitCode {
         Command::Train(args) => train::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Eval(args) => eval::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Spline(args) => spline_figure::run(&args).map(|()| ExitCode::SUCCESS),
+        Command::FakeController(args) => fake::run(&args).map(|()| ExitCode::SUCCESS),
     };
     outcome.unwrap_or_else(|error| {
         eprintln!("error: {error:#}");

@@ -110,20 +110,33 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     eprintln!("camera: rendering with {adapter}");
     let dir: PathBuf = args.out.clone();
     let labels_path = dir.join("labels.jsonl");
-    let mut labels = std::io::BufWriter::new(
+    let labels = std::io::BufWriter::new(
         std::fs::File::create(&labels_path)
             .with_context(|| format!("cannot write {}", labels_path.display()))?,
     );
-    let mut k = 0usize;
+    // Shared by the periodic sink and the final frame.
+    let written = std::rc::Rc::new(std::cell::RefCell::new((0usize, labels)));
+    let sink = written.clone();
+    let frames_dir = dir.clone();
     trial.platform_mut().record_every(
         args.every,
         Box::new(move |rendered, points| {
-            write_frame(&dir, k, &rendered, points, &mut labels).map_err(|e| format!("{e:#}"))?;
-            k += 1;
+            let (k, labels) = &mut *sink.borrow_mut();
+            write_frame(&frames_dir, *k, &rendered, points, labels)
+                .map_err(|e| format!("{e:#}"))?;
+            *k += 1;
             Ok(())
         }),
     );
-    let (report, platform) = trial.run("oracle", &mut OracleEstimator, Vec::new());
+    let (report, mut platform) = trial.run("oracle", &mut OracleEstimator, Vec::new());
+    // One more frame as the trial ended: the finished groove, not the last multiple of --every.
+    let rendered = platform.render().context("cannot render the final frame")?;
+    let points = platform.true_completion();
+    {
+        let (k, labels) = &mut *written.borrow_mut();
+        write_frame(&dir, *k, &rendered, &points, labels)?;
+        labels.flush()?;
+    }
     drop(platform);
     println!(
         "trial {} (oracle): {:?} after {:.1} s; frames in {}",

@@ -142,6 +142,12 @@ fn reading(net: &NetworkEstimator, error: Option<(f64, usize)>) -> NetworkReadin
 
 pub fn run(args: &TrialArgs) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
+    if scenario.backend.kind == BackendKind::Real {
+        return crate::real::run(args, &scenario);
+    }
+    if args.arm {
+        bail!("--arm is for the real backend; this scenario's backend is \"sim\"");
+    }
     let perception = PerceptionChoice::resolve(args.perception, &scenario);
     let sink = match (&args.save, args.spawn) {
         (Some(path), _) => Some(Sink::File(path)),

@@ -3,6 +3,7 @@
 mod batch;
 mod check;
 mod dataset;
+mod hw;
 mod kinematics;
 mod network;
 mod record;

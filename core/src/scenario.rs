@@ -36,7 +36,9 @@ pub struct Scenario {
     pub backend: BackendConfig,
     /// The trajectory planner.
     pub planner: PlannerConfig,
-    /// The distributions eggs are drawn from (used by the simulator).
+    /// The distributions eggs are drawn from (used by the simulator; the paper's eggs when
+    /// the section is left out).
+    #[serde(default)]
     pub egg: EggConfig,
     /// The task-space controller (defaults when the section is left out).
     #[serde(default)]
@@ -59,6 +61,143 @@ pub struct Scenario {
 pub struct BackendConfig {
     /// `"sim"` or `"real"`.
     pub kind: BackendKind,
+    /// `[backend.real]`: the COBOTTA and camera, required when `kind = "real"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub real: Option<RealConfig>,
+}
+
+/// The b-CAP transport.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TransportKind {
+    /// Datagrams with retries (SmartArmStack's choice for the COBOTTA).
+    Udp,
+    /// A stream.
+    Tcp,
+}
+
+/// `[backend.real]`: the real COBOTTA over b-CAP and its camera (`docs/hardware.md`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealConfig {
+    /// The controller's IP address (the COBOTTA's factory address is 192.168.0.1).
+    pub address: std::net::IpAddr,
+    /// b-CAP port.
+    #[serde(default = "default_bcap_port")]
+    pub port: u16,
+    /// `"udp"` or `"tcp"`.
+    #[serde(default = "default_transport")]
+    pub protocol: TransportKind,
+    /// Slave-mode cycle: one `slvMove` target per cycle, 4–8 ms.
+    #[serde(default = "default_cycle_ms")]
+    pub cycle_ms: f64,
+    /// Reply timeout of each slave-mode call.
+    #[serde(default = "default_reply_timeout_ms")]
+    pub reply_timeout_ms: f64,
+    /// UDP attempts per call, 1–7.
+    #[serde(default = "default_retries")]
+    pub retries: u32,
+    /// A joint velocity command older than this is dropped and the arm holds.
+    #[serde(default = "default_command_deadline_ms")]
+    pub command_deadline_ms: f64,
+    /// The controller's own watchdog (`ServiceStart` `WDT=`), ≥ 80 ms.
+    #[serde(default = "default_controller_watchdog_ms")]
+    pub controller_watchdog_ms: u64,
+    /// `ExtSpeed`, percent of the controller's limits.
+    #[serde(default = "default_ext_speed_percent")]
+    pub ext_speed_percent: f64,
+    /// Wait after each power-up step (SmartArmStack: 6 s).
+    #[serde(default = "default_settle_ms")]
+    pub settle_ms: u64,
+    /// The drilling frame's origin in the arm's base frame: the circle's centre, at the height
+    /// of the burr centre touching the highest point of the shell along the circle.
+    pub circle_centre_mm: [f64; 3],
+    /// The burr must start this close to the start of the path (the operator jogs it there).
+    #[serde(default = "default_start_tolerance_mm")]
+    pub start_tolerance_mm: f64,
+    /// The workspace box reaches this far beyond the circle in x and y.
+    #[serde(default = "default_workspace_margin_mm")]
+    pub workspace_margin_mm: f64,
+    /// ... and this far above the drilling frame's origin.
+    #[serde(default = "default_clearance_mm")]
+    pub clearance_mm: f64,
+    /// The burr centre never goes deeper than this below the origin.
+    pub depth_limit_mm: f64,
+    /// Consecutive `E_BUF_FULL` replies tolerated.
+    #[serde(default = "default_max_buf_full")]
+    pub max_buf_full: u32,
+    /// A session that has not met the stop rule after this long ends.
+    #[serde(default = "default_real_max_time_min")]
+    pub max_time_min: f64,
+    /// Where frames come from.
+    pub camera: RealCameraConfig,
+}
+
+/// `[backend.real.camera]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum RealCameraConfig {
+    /// Replay the PNG/JPEG files of a folder in name order.
+    Folder {
+        /// The folder (relative to the scenario file).
+        path: PathBuf,
+        /// Frames per second.
+        fps: f64,
+    },
+    /// A V4L2 device (needs the `v4l2` feature).
+    V4l2 {
+        /// `/dev/videoN`.
+        device: PathBuf,
+        /// `"YUYV"` or `"MJPG"`.
+        fourcc: String,
+        /// Capture width (the model's intrinsics are scaled to it).
+        width_px: u32,
+        /// Capture height.
+        height_px: u32,
+    },
+}
+
+fn default_bcap_port() -> u16 {
+    5007
+}
+fn default_transport() -> TransportKind {
+    TransportKind::Udp
+}
+fn default_cycle_ms() -> f64 {
+    8.0
+}
+fn default_reply_timeout_ms() -> f64 {
+    50.0
+}
+fn default_retries() -> u32 {
+    3
+}
+fn default_command_deadline_ms() -> f64 {
+    100.0
+}
+fn default_controller_watchdog_ms() -> u64 {
+    400
+}
+fn default_ext_speed_percent() -> f64 {
+    20.0
+}
+fn default_settle_ms() -> u64 {
+    6000
+}
+fn default_start_tolerance_mm() -> f64 {
+    1.0
+}
+fn default_workspace_margin_mm() -> f64 {
+    3.0
+}
+fn default_clearance_mm() -> f64 {
+    10.0
+}
+fn default_max_buf_full() -> u32 {
+    5
+}
+fn default_real_max_time_min() -> f64 {
+    30.0
 }
 
 /// The platform behind the loop.
@@ -340,6 +479,31 @@ pub struct CameraConfig {
     pub random_look: bool,
 }
 
+impl Default for EggConfig {
+    /// The paper scenario's eggs.
+    fn default() -> Self {
+        Scenario::default_with_base(Path::new("")).egg
+    }
+}
+
+impl CameraConfig {
+    /// The camera in the drilling frame: above its origin (plus the offset), looking at the
+    /// origin, image y along −y as seen from above. `None` if the offset puts the camera in
+    /// the drilling plane.
+    pub fn model_in_drilling_frame(&self) -> Option<crate::camera::CameraModel> {
+        let eye =
+            nalgebra::Vector3::new(self.offset_mm[0], self.offset_mm[1], self.distance_mm) * 1e-3;
+        crate::camera::CameraModel::look_at(
+            eye,
+            nalgebra::Vector3::zeros(),
+            -nalgebra::Vector3::y(),
+            self.view_mm * 1e-3,
+            self.width_px,
+            self.height_px,
+        )
+    }
+}
+
 impl Default for CameraConfig {
     fn default() -> Self {
         Self {
@@ -542,12 +706,119 @@ impl Scenario {
         {
             *model = base_dir.join(&*model);
         }
+        if let Some(RealConfig {
+            camera: RealCameraConfig::Folder { path, .. },
+            ..
+        }) = &mut scenario.backend.real
+            && path.is_relative()
+        {
+            *path = base_dir.join(&*path);
+        }
         Ok(scenario)
+    }
+
+    fn validate_backend(&self, v: &mut Validator) {
+        let Some(r) = &self.backend.real else {
+            if self.backend.kind == BackendKind::Real {
+                v.fail(
+                    "backend.real",
+                    "kind = \"real\" needs a [backend.real] table (address, circle_centre_mm, depth_limit_mm, camera)".into(),
+                );
+            }
+            return;
+        };
+        let f = |name: &str| format!("backend.real.{name}");
+        if v.finite(&f("cycle_ms"), r.cycle_ms) && !(4.0..=8.0).contains(&r.cycle_ms) {
+            v.fail(
+                &f("cycle_ms"),
+                format!(
+                    "must lie in [4, 8] (the COBOTTA needs a target every 8 ms), got {}",
+                    r.cycle_ms
+                ),
+            );
+        }
+        v.positive(&f("reply_timeout_ms"), r.reply_timeout_ms);
+        if !(1..=7).contains(&r.retries) {
+            v.fail(
+                &f("retries"),
+                format!("must lie in 1..=7, got {}", r.retries),
+            );
+        }
+        if v.finite(&f("command_deadline_ms"), r.command_deadline_ms)
+            && r.command_deadline_ms < r.cycle_ms
+        {
+            v.fail(
+                &f("command_deadline_ms"),
+                format!(
+                    "must be ≥ cycle_ms ({}), got {}",
+                    r.cycle_ms, r.command_deadline_ms
+                ),
+            );
+        }
+        if r.controller_watchdog_ms < 80 {
+            v.fail(
+                &f("controller_watchdog_ms"),
+                format!(
+                    "must be ≥ 80 (the controller's minimum), got {}",
+                    r.controller_watchdog_ms
+                ),
+            );
+        }
+        if v.finite(&f("ext_speed_percent"), r.ext_speed_percent)
+            && !(r.ext_speed_percent > 0.0 && r.ext_speed_percent <= 100.0)
+        {
+            v.fail(
+                &f("ext_speed_percent"),
+                format!("must lie in (0, 100], got {}", r.ext_speed_percent),
+            );
+        }
+        for (k, x) in r.circle_centre_mm.iter().enumerate() {
+            v.finite(&format!("backend.real.circle_centre_mm[{k}]"), *x);
+        }
+        v.positive(&f("start_tolerance_mm"), r.start_tolerance_mm);
+        v.positive(&f("workspace_margin_mm"), r.workspace_margin_mm);
+        v.positive(&f("clearance_mm"), r.clearance_mm);
+        v.positive(&f("depth_limit_mm"), r.depth_limit_mm);
+        v.positive(&f("max_time_min"), r.max_time_min);
+        if r.clearance_mm.is_finite() && r.clearance_mm <= self.planner.start_height_mm {
+            v.fail(
+                &f("clearance_mm"),
+                format!(
+                    "must be above planner.start_height_mm ({} mm), got {}",
+                    self.planner.start_height_mm, r.clearance_mm
+                ),
+            );
+        }
+        match &r.camera {
+            RealCameraConfig::Folder { fps, .. } => v.positive("backend.real.camera.fps", *fps),
+            RealCameraConfig::V4l2 {
+                fourcc,
+                width_px,
+                height_px,
+                ..
+            } => {
+                if fourcc != "YUYV" && fourcc != "MJPG" {
+                    v.fail(
+                        "backend.real.camera.fourcc",
+                        format!("must be \"YUYV\" or \"MJPG\", got {fourcc:?}"),
+                    );
+                }
+                if *width_px == 0 || *height_px == 0 || !width_px.is_multiple_of(2) {
+                    v.fail(
+                        "backend.real.camera.width_px",
+                        format!(
+                            "{width_px}x{height_px} is not a capture size (width even, both > 0)"
+                        ),
+                    );
+                }
+            }
+        }
     }
 
     /// Every value and relation check; returns the problems found (empty when valid).
     fn validate(&self) -> Vec<FieldProblem> {
         let mut v = Validator::default();
+        self.validate_backend(&mut v);
         let p = &self.planner;
         if p.n_points < 3 {
             v.fail(

@@ -1,6 +1,10 @@
-//! The real platform of trepan (`../shared/DESIGN.md` §5).
-//!
-//! This package will hold the b-CAP client, the COBOTTA slave-mode driver, the V4L2 and
-//! image-folder cameras, the safety wrappers and the fake b-CAP controller. It depends only on
-//! `trepan-core`. Nothing is implemented yet: the package exists so that the workspace layout
-//! and its one direction of dependency are fixed from the start.
+//! The real platform: the b-CAP protocol, the COBOTTA slave-mode driver, cameras, the safety
+//! envelope, and a fake b-CAP controller for tests and dry runs (`../shared/DESIGN.md` §5,
+//! `docs/hardware.md`).
+
+pub mod bcap;
+pub mod camera;
+pub mod cobotta;
+pub mod fake;
+pub mod real;
+pub mod safety;

@@ -8,7 +8,6 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use trepan_core::camera::CameraModel;
 use trepan_core::control::{ControlError, Controller, ToolGoal};
 use trepan_core::kinematics::{CVR038_URDF, SerialChain, poses};
 use trepan_core::outcome::{Cause, Outcome};
@@ -301,17 +300,7 @@ impl Trial {
     /// The look is drawn from the trial seed when the scenario asks for it.
     pub fn attach_camera(&mut self) -> Result<(), RenderError> {
         let c = &self.camera;
-        let eye = nalgebra::Vector3::new(c.offset_mm[0], c.offset_mm[1], c.distance_mm) * 1e-3;
-        // Image y along −y of the drilling frame, as seen from straight above.
-        let model = CameraModel::look_at(
-            eye,
-            nalgebra::Vector3::zeros(),
-            -nalgebra::Vector3::y(),
-            c.view_mm * 1e-3,
-            c.width_px,
-            c.height_px,
-        )
-        .ok_or_else(|| {
+        let model = c.model_in_drilling_frame().ok_or_else(|| {
             RenderError::Device("the camera looks along the image's down direction".into())
         })?;
         // A stream of its own, so that adding a camera changes nothing else in the trial.

@@ -1,0 +1,248 @@
+//! `trepan trial` on the real backend: the COBOTTA over b-CAP, a real (or replayed) camera
+//! and the network estimator. Nothing moves unless the run is armed (`--arm` and the
+//! controller's address confirmed); Ctrl-C stops the loop, leaves slave mode and switches the
+//! motor off.
+
+use std::io::{BufRead, IsTerminal, Write};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, bail};
+use serde::Serialize;
+use trepan_core::scenario::{PerceptionKind, RealConfig, Scenario};
+use trepan_core::session::{CompletionEstimator, DrillingSession, Observation, SessionEnd};
+use trepan_hw::cobotta::{CobottaArm, CycleStats, ShutdownReport};
+use trepan_hw::real::{
+    RealPlatform, check_at_start, connect, controller_addr, cycle_config, distance_from_start,
+    drilling_frame, envelope, loop_parts, open_camera, real_config,
+};
+use trepan_net::estimator::NetworkEstimator;
+
+use crate::cli::{PerceptionChoice, TrialArgs};
+
+/// What a real run did, as `--json` prints it.
+#[derive(Debug, Serialize)]
+struct RealReport {
+    controller: String,
+    armed: bool,
+    end: String,
+    drilling_time_s: f64,
+    completed_points: usize,
+    points: usize,
+    slv_moves: u64,
+    cycles: u64,
+    watchdog_holds: u64,
+    buf_full: u64,
+    overruns: u64,
+    fault: Option<String>,
+    shutdown: Vec<(String, Result<(), String>)>,
+}
+
+fn print_shutdown(report: &ShutdownReport) {
+    for (step, result) in &report.steps {
+        match result {
+            Ok(()) => eprintln!("  shutdown: {step}: ok"),
+            Err(e) => eprintln!("  shutdown: {step}: FAILED: {e}"),
+        }
+    }
+}
+
+/// Asks for the controller's address unless `--confirm-address` gave it.
+fn confirm(args: &TrialArgs, real: &RealConfig) -> anyhow::Result<()> {
+    let typed = match args.confirm_address {
+        Some(a) => a,
+        None if std::io::stdin().is_terminal() => {
+            eprint!(
+                "ARMING: the arm will move. Type the controller's address ({}) to go on: ",
+                real.address
+            );
+            std::io::stderr().flush()?;
+            let mut line = String::new();
+            std::io::stdin().lock().read_line(&mut line)?;
+            line.trim()
+                .parse()
+                .with_context(|| format!("{:?} is not an IP address; not armed", line.trim()))?
+        }
+        None => bail!(
+            "--arm needs the controller's address confirmed: type it at the prompt or pass --confirm-address {}",
+            real.address
+        ),
+    };
+    if typed != real.address {
+        bail!(
+            "confirmed address {typed} is not the scenario's controller {}; not armed",
+            real.address
+        );
+    }
+    // The MD1200 has no computer interface (facts §4): the operator switches it.
+    if std::io::stdin().is_terminal() && args.confirm_address.is_none() {
+        eprint!("The drill has no computer interface: switch it on now, then press Enter: ");
+        std::io::stderr().flush()?;
+        std::io::stdin().lock().read_line(&mut String::new())?;
+    } else {
+        eprintln!("note: the drill has no computer interface; it must be switched on by hand now");
+    }
+    Ok(())
+}
+
+/// Ctrl-C and SIGTERM set the flag; the loop sees it at the next tick and shuts down in order.
+fn interrupt_flag() -> anyhow::Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    let f = flag.clone();
+    ctrlc::set_handler(move || {
+        f.store(true, Ordering::SeqCst);
+        eprintln!("\nstopping: holding the arm, leaving slave mode, motor off …");
+    })
+    .context("cannot install the Ctrl-C handler")?;
+    Ok(flag)
+}
+
+pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
+    if args.save.is_some() || args.spawn {
+        bail!("--save and --spawn record simulated trials; a real run reports with --json");
+    }
+    let real = real_config(scenario)?;
+    if PerceptionChoice::resolve(args.perception, scenario) != PerceptionKind::Network {
+        bail!(
+            "the oracle reads the simulator's ground truth; the real backend needs the network estimator"
+        );
+    }
+    let p = &scenario.planner;
+    let dir = args
+        .model
+        .as_deref()
+        .or(scenario.perception.model.as_deref())
+        .context("the scenario's [perception] names no model")?;
+    let mut network = NetworkEstimator::open(dir, p.radius_mm * 1e-3, p.n_points)
+        .with_context(|| format!("cannot open the network in {}", dir.display()))?;
+    let mut camera = open_camera(scenario)?;
+    let frame = camera.capture().context("the camera gave no frame")?;
+    let frame_size = (frame.width, frame.height);
+    let first_reading = network
+        .estimate(&Observation {
+            time_s: 0.0,
+            true_completion: None,
+            frame: Some(frame),
+            drilling_frame: drilling_frame(real),
+        })
+        .context("the network cannot read the camera's frame")?;
+    let (planner, controller, timing) = loop_parts(scenario)?;
+    let addr = controller_addr(real);
+    let name = format!(
+        "{}:{addr}",
+        match real.protocol {
+            trepan_core::scenario::TransportKind::Udp => "udp",
+            trepan_core::scenario::TransportKind::Tcp => "tcp",
+        }
+    );
+    let mut link = connect(real).with_context(|| format!("b-CAP session with {name}"))?;
+    eprintln!("connected to the controller at {name}");
+    let q = match link.joints() {
+        Ok(q) => q,
+        Err(e) => {
+            print_shutdown(&link.shutdown());
+            return Err(e).context("cannot read the joints");
+        }
+    };
+    let from_start_mm = distance_from_start(scenario, &q)? * 1e3;
+    eprintln!(
+        "joints {:.2?}°; the burr is {from_start_mm:.2} mm from the start of the path; camera {}x{}; the network reads a mean completion of {:.2}",
+        q.map(f64::to_degrees),
+        frame_size.0,
+        frame_size.1,
+        first_reading.iter().sum::<f64>() / first_reading.len() as f64
+    );
+    if !args.arm {
+        let shutdown = link.shutdown();
+        print_shutdown(&shutdown);
+        println!("not armed: no motion command was sent. Run with --arm to drill.");
+        return Ok(());
+    }
+    if let Err(e) = check_at_start(scenario, &q)
+        .map_err(anyhow::Error::from)
+        .and_then(|()| confirm(args, real))
+    {
+        print_shutdown(&link.shutdown());
+        return Err(e);
+    }
+    let interrupted = interrupt_flag()?;
+    if let Err(e) = link.engage(real.ext_speed_percent as f32) {
+        print_shutdown(&link.shutdown());
+        return Err(e).context("cannot enter slave mode");
+    }
+    let arm = match CobottaArm::start(
+        link,
+        envelope(scenario)?,
+        controller.velocity_bounds(),
+        cycle_config(real),
+    ) {
+        Ok(arm) => arm,
+        Err((e, shutdown)) => {
+            print_shutdown(&shutdown);
+            return Err(e).context("cannot start the slave-mode cycle");
+        }
+    };
+    eprintln!("armed: drilling (Ctrl-C stops)");
+    let mut platform = RealPlatform::new(arm, camera, drilling_frame(real), interrupted);
+    let points = planner.completion().len();
+    let report = {
+        let mut session = DrillingSession::new(planner, &controller, &mut network, timing);
+        session.run(&mut platform)
+    };
+    let (shutdown, stats, fault): (ShutdownReport, CycleStats, _) = platform.into_arm().finish();
+    print_shutdown(&shutdown);
+    let end = match &report.end {
+        SessionEnd::StopRule => "stop rule".to_owned(),
+        SessionEnd::Timeout => "time limit".to_owned(),
+        SessionEnd::Halted(why) => format!("halted: {why}"),
+        SessionEnd::Error(e) => format!("error: {e}"),
+    };
+    let completed = report
+        .completion
+        .iter()
+        .filter(|&&c| c >= p.stop_completion)
+        .count();
+    let out = RealReport {
+        controller: name,
+        armed: true,
+        end,
+        drilling_time_s: report.drilling_time_s,
+        completed_points: completed,
+        points,
+        slv_moves: stats.slv_moves,
+        cycles: stats.cycles,
+        watchdog_holds: stats.watchdog_holds,
+        buf_full: stats.buf_full,
+        overruns: stats.overruns,
+        fault: fault.as_ref().map(|f| f.to_string()),
+        shutdown: shutdown.steps.clone(),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&out)?);
+    } else {
+        println!(
+            "real run on {}: {} after {:.1} s; {}/{} points at ≥ {:.0} % completion; {} slvMove targets in {} cycles ({} watchdog holds, {} E_BUF_FULL, {} overruns)",
+            out.controller,
+            out.end,
+            out.drilling_time_s,
+            completed,
+            points,
+            p.stop_completion * 100.0,
+            stats.slv_moves,
+            stats.cycles,
+            stats.watchdog_holds,
+            stats.buf_full,
+            stats.overruns
+        );
+    }
+    if let Some(fault) = fault {
+        bail!("the arm stopped on a fault: {fault}");
+    }
+    if !shutdown.complete() {
+        bail!("the shutdown sequence did not complete; check the controller");
+    }
+    match report.end {
+        SessionEnd::StopRule => Ok(()),
+        _ => bail!("the run ended before the stop rule ({})", out.end),
+    }
+}
