@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 use trepan_core::scenario::Scenario;
+use trepan_hw::cobotta::SHUTDOWN_CALLS;
 use trepan_hw::fake::{FakeConfig, FakeController, FakeStats};
 
 use crate::{root, stderr, stdout, trepan};
@@ -40,6 +41,13 @@ fn fake(at_start: bool) -> FakeController {
             .map(f64::to_degrees);
     }
     FakeController::start(config).unwrap()
+}
+
+/// The controller's log ends with the whole shutdown, in order, and the arm is off.
+fn assert_shut_down(stats: &FakeStats) {
+    let calls = &stats.sequence[stats.sequence.len() - SHUTDOWN_CALLS.len()..];
+    assert_eq!(calls, SHUTDOWN_CALLS);
+    assert!(!stats.motor_on && stats.mode == 0 && !stats.arm_taken);
 }
 
 fn no_motion(stats: &FakeStats) {
@@ -166,23 +174,7 @@ fn armed_run_drills_to_the_stop_rule_against_the_fake_controller() {
     // About 15 s at 8 ms a target.
     assert!(slv_moves > 800, "{report}");
     assert!(stats.q_deg != q0, "the arm moved");
-    assert!(!stats.motor_on && stats.mode == 0 && !stats.arm_taken);
-    let tail: Vec<&str> = stats.sequence[stats.sequence.len() - 7..]
-        .iter()
-        .map(String::as_str)
-        .collect();
-    assert_eq!(
-        tail,
-        [
-            "slvChangeMode",
-            "ExtSpeed",
-            "Motor",
-            "GiveArm",
-            "Robot_Release",
-            "Controller_Disconnect",
-            "ServiceStop"
-        ]
-    );
+    assert_shut_down(&stats);
 }
 
 #[test]
@@ -221,21 +213,5 @@ fn ctrl_c_holds_the_arm_and_shuts_down_in_order() {
         stderr(&out)
     );
     let stats = fake.stop();
-    assert!(!stats.motor_on && stats.mode == 0 && !stats.arm_taken);
-    let tail: Vec<&str> = stats.sequence[stats.sequence.len() - 7..]
-        .iter()
-        .map(String::as_str)
-        .collect();
-    assert_eq!(
-        tail,
-        [
-            "slvChangeMode",
-            "ExtSpeed",
-            "Motor",
-            "GiveArm",
-            "Robot_Release",
-            "Controller_Disconnect",
-            "ServiceStop"
-        ]
-    );
+    assert_shut_down(&stats);
 }

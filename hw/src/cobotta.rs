@@ -18,6 +18,17 @@ pub const PROVIDER: &str = "caoProv.DENSO.VRC";
 pub const SLAVE_JOINT_ASYNC: i32 = 0x102;
 /// Joints of the COBOTTA.
 pub const DOF: usize = 6;
+/// The calls [`CobottaLink::shutdown`] makes, in order, from slave mode with the motor on
+/// (as a controller logs them: Robot_Execute commands by name).
+pub const SHUTDOWN_CALLS: [&str; 7] = [
+    "slvChangeMode",
+    "ExtSpeed",
+    "Motor",
+    "GiveArm",
+    "Robot_Release",
+    "Controller_Disconnect",
+    "ServiceStop",
+];
 
 /// Why the driver stopped.
 #[derive(Debug, thiserror::Error)]

@@ -62,15 +62,7 @@ fn engaged_arm(s: &Scenario, fake: &FakeController, protocol: Protocol) -> Cobot
     .unwrap()
 }
 
-const SHUTDOWN: [&str; 7] = [
-    "slvChangeMode",
-    "ExtSpeed",
-    "Motor",
-    "GiveArm",
-    "Robot_Release",
-    "Controller_Disconnect",
-    "ServiceStop",
-];
+use trepan_hw::cobotta::SHUTDOWN_CALLS as SHUTDOWN;
 
 fn whole_session(protocol: Protocol) {
     let s = scenario();
