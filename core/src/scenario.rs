@@ -1445,6 +1445,68 @@ mod tests {
         }
     }
 
+    const REAL: &str = include_str!("../../scenarios/real-cobotta.toml");
+
+    fn real_problem(from: &str, to: &str) -> FieldProblem {
+        assert!(REAL.contains(from), "{from:?} not in real-cobotta.toml");
+        problem(&REAL.replacen(from, to, 1))
+    }
+
+    #[test]
+    fn real_backend_is_validated() {
+        let s = parse(REAL).unwrap();
+        assert_eq!(s.backend.kind, BackendKind::Real);
+        let real = s.backend.real.as_ref().unwrap();
+        assert_eq!(real.address.to_string(), "127.0.0.1");
+        assert_eq!(real.protocol, TransportKind::Udp);
+        // The replay folder resolves against the scenario's directory; [egg] defaults.
+        match &real.camera {
+            RealCameraConfig::Folder { path, .. } => assert!(path.starts_with("/base")),
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(s.egg, Scenario::default_with_base(Path::new("")).egg);
+        for (from, to, field) in [
+            ("cycle_ms = 8.0", "cycle_ms = 10.0", "backend.real.cycle_ms"),
+            ("retries = 3", "retries = 9", "backend.real.retries"),
+            (
+                "controller_watchdog_ms = 400",
+                "controller_watchdog_ms = 50",
+                "backend.real.controller_watchdog_ms",
+            ),
+            (
+                "command_deadline_ms = 100.0",
+                "command_deadline_ms = 2.0",
+                "backend.real.command_deadline_ms",
+            ),
+            (
+                "ext_speed_percent = 20.0",
+                "ext_speed_percent = 150.0",
+                "backend.real.ext_speed_percent",
+            ),
+            (
+                "depth_limit_mm = 2.0",
+                "depth_limit_mm = -1.0",
+                "backend.real.depth_limit_mm",
+            ),
+            (
+                "clearance_mm = 10.0",
+                "clearance_mm = 0.05",
+                "backend.real.clearance_mm",
+            ),
+            ("fps = 1.5", "fps = 0.0", "backend.real.camera.fps"),
+        ] {
+            let p = real_problem(from, to);
+            assert_eq!(p.field, field, "{p:?}");
+            assert!(p.location.is_some(), "{p:?}");
+        }
+        let p = real_problem("address = \"127.0.0.1\"", "address = \"cobotta\"");
+        assert!(p.field.contains("address"), "{p:?}");
+        let p = real_problem("kind = \"folder\"", "kind = \"webcam\"");
+        assert!(p.field.starts_with("backend.real.camera"), "{p:?}");
+        let p = problem(&edited("kind = \"sim\"", "kind = \"real\""));
+        assert_eq!(p.field, "backend.real", "{p:?}");
+    }
+
     #[test]
     fn empty_document_is_missing_its_sections() {
         let p = problem("");
