@@ -8,8 +8,8 @@ cd "$(dirname "$0")/.."
 scripts/setup.sh
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
-# The V4L2 camera is behind a feature (bindgen needs libclang): build and lint it too.
-cargo build -p trepan-hw --features v4l2 --locked
-cargo clippy -p trepan-hw --features v4l2 --all-targets --locked -- -D warnings
-cargo test --workspace --all-targets --locked
+# The V4L2 camera is behind a feature (bindgen needs libclang): lint it, and build the tests
+# with it. Naming it across the workspace keeps one feature resolution (no second build).
+cargo clippy --workspace --all-targets --locked --features trepan-hw/v4l2 -- -D warnings
+cargo test --workspace --all-targets --locked --features trepan-hw/v4l2
 cargo test --workspace --doc --locked

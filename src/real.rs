@@ -35,7 +35,14 @@ struct RealReport {
     buf_full: u64,
     overruns: u64,
     fault: Option<String>,
-    shutdown: Vec<(String, Result<(), String>)>,
+    shutdown: Vec<ShutdownStep>,
+}
+
+/// One step of the shutdown sequence: `error` is null when it succeeded.
+#[derive(Debug, Serialize)]
+struct ShutdownStep {
+    step: String,
+    error: Option<String>,
 }
 
 fn print_shutdown(report: &ShutdownReport) {
@@ -215,7 +222,14 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
         buf_full: stats.buf_full,
         overruns: stats.overruns,
         fault: fault.as_ref().map(|f| f.to_string()),
-        shutdown: shutdown.steps.clone(),
+        shutdown: shutdown
+            .steps
+            .iter()
+            .map(|(step, result)| ShutdownStep {
+                step: step.clone(),
+                error: result.clone().err(),
+            })
+            .collect(),
     };
     if args.json {
         println!("{}", serde_json::to_string(&out)?);

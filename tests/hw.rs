@@ -164,6 +164,9 @@ fn armed_run_drills_to_the_stop_rule_against_the_fake_controller() {
     let report: Value = serde_json::from_str(stdout(&out).trim()).unwrap();
     assert_eq!(report["end"], "stop rule", "{report}");
     assert!(report["fault"].is_null());
+    let steps = report["shutdown"].as_array().unwrap();
+    assert_eq!(steps.len(), SHUTDOWN_CALLS.len(), "{report}");
+    assert!(steps.iter().all(|s| s["error"].is_null()), "{report}");
     assert!(
         report["completed_points"].as_u64().unwrap() >= 24,
         "{report}"
