@@ -16,9 +16,9 @@ use trepan_hw::real::{
     RealPlatform, check_at_start, connect, controller_addr, cycle_config, distance_from_start,
     drilling_frame, envelope, loop_parts, open_camera, real_config,
 };
-use trepan_net::estimator::NetworkEstimator;
 
 use crate::cli::{PerceptionChoice, TrialArgs};
+use crate::trial::open_network;
 
 /// What a real run did, as `--json` prints it.
 #[derive(Debug, Serialize)]
@@ -115,13 +115,7 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
         );
     }
     let p = &scenario.planner;
-    let dir = args
-        .model
-        .as_deref()
-        .or(scenario.perception.model.as_deref())
-        .context("the scenario's [perception] names no model")?;
-    let mut network = NetworkEstimator::open(dir, p.radius_mm * 1e-3, p.n_points)
-        .with_context(|| format!("cannot open the network in {}", dir.display()))?;
+    let mut network = open_network(scenario, args.model.as_deref())?;
     let mut camera = open_camera(scenario)?;
     let frame = camera.capture().context("the camera gave no frame")?;
     let frame_size = (frame.width, frame.height);
@@ -135,13 +129,7 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
         .context("the network cannot read the camera's frame")?;
     let (planner, controller, timing) = loop_parts(scenario)?;
     let addr = controller_addr(real);
-    let name = format!(
-        "{}:{addr}",
-        match real.protocol {
-            trepan_core::scenario::TransportKind::Udp => "udp",
-            trepan_core::scenario::TransportKind::Tcp => "tcp",
-        }
-    );
+    let name = format!("{}:{addr}", real.protocol.name());
     let mut link = connect(real).with_context(|| format!("b-CAP session with {name}"))?;
     eprintln!("connected to the controller at {name}");
     let q = match link.joints() {

@@ -25,6 +25,17 @@ pub struct NetworkReading {
     pub frames_without_area: usize,
 }
 
+/// The network estimator for the scenario's circle, from `model` or else the scenario's
+/// `[perception] model`.
+pub fn open_network(scenario: &Scenario, model: Option<&Path>) -> anyhow::Result<NetworkEstimator> {
+    let p = &scenario.planner;
+    let dir = model
+        .or(scenario.perception.model.as_deref())
+        .context("the scenario's [perception] names no model")?;
+    NetworkEstimator::open(dir, p.radius_mm * 1e-3, p.n_points)
+        .with_context(|| format!("cannot open the network in {}", dir.display()))
+}
+
 /// Runs a trial of `scenario` with `seed` and the chosen estimator; `model` overrides the
 /// scenario's network.
 pub fn run_trial(
@@ -55,15 +66,7 @@ pub fn run_recorded(
     let p = &scenario.planner;
     let mut network = match perception {
         PerceptionKind::Oracle => None,
-        PerceptionKind::Network => {
-            let dir = model
-                .or(scenario.perception.model.as_deref())
-                .context("the scenario's [perception] names no model")?;
-            Some(
-                NetworkEstimator::open(dir, p.radius_mm * 1e-3, p.n_points)
-                    .with_context(|| format!("cannot open the network in {}", dir.display()))?,
-            )
-        }
+        PerceptionKind::Network => Some(open_network(scenario, model)?),
     };
     if network.is_some() || recording.is_some() {
         trial.attach_camera().with_context(|| {

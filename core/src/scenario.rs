@@ -76,6 +76,16 @@ pub enum TransportKind {
     Tcp,
 }
 
+impl TransportKind {
+    /// The name of the transport in the scenario file (and in `udp:IP:PORT` addresses).
+    pub fn name(self) -> &'static str {
+        match self {
+            TransportKind::Udp => "udp",
+            TransportKind::Tcp => "tcp",
+        }
+    }
+}
+
 /// `[backend.real]`: the real COBOTTA over b-CAP and its camera (`docs/hardware.md`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

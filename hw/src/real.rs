@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use trepan_core::arm::{Arm, ArmError};
 use trepan_core::camera::{Camera, CameraError};
 use trepan_core::control::{Controller, ToolGoal};
@@ -93,19 +93,19 @@ pub fn loop_parts(scenario: &Scenario) -> Result<(Planner, Controller, SessionTi
 
 /// Where the burr starts: the planner's first target, base frame.
 pub fn start_goal(scenario: &Scenario) -> Result<ToolGoal, SetupError> {
-    let real = real_config(scenario)?;
     let (planner, _, _) = loop_parts(scenario)?;
-    Ok(ToolGoal::from_target(
-        &drilling_frame(real),
-        &planner.target(),
-    ))
+    Ok(first_goal(real_config(scenario)?, &planner))
+}
+
+fn first_goal(real: &RealConfig, planner: &Planner) -> ToolGoal {
+    ToolGoal::from_target(&drilling_frame(real), &planner.target())
 }
 
 /// Joints that put the burr at the start of the path with the drill along its axis (what the
 /// operator jogs the arm to; a fake controller starts there).
 pub fn start_pose(scenario: &Scenario) -> Result<[f64; 6], SetupError> {
-    let goal = start_goal(scenario)?;
-    let (_, controller, _) = loop_parts(scenario)?;
+    let (planner, controller, _) = loop_parts(scenario)?;
+    let goal = first_goal(real_config(scenario)?, &planner);
     let home = poses::radians(poses::HOME_DEG);
     let (q, error) = reach(&controller, &home, goal.position_m, goal.axis, 5000);
     if error > 1e-6 {
@@ -157,7 +157,10 @@ pub fn connect(real: &RealConfig) -> Result<CobottaLink, DriverError> {
 
 /// How far the burr at joints `q` is from the start of the path, metres.
 pub fn distance_from_start(scenario: &Scenario, q: &[f64]) -> Result<f64, SetupError> {
-    let goal = start_goal(scenario)?;
+    distance_to(&start_goal(scenario)?, q)
+}
+
+fn distance_to(goal: &ToolGoal, q: &[f64]) -> Result<f64, SetupError> {
     let tip = SerialChain::cvr038()
         .forward(q)
         .map_err(|e| SetupError::Parameters(e.to_string()))?;
@@ -167,9 +170,10 @@ pub fn distance_from_start(scenario: &Scenario, q: &[f64]) -> Result<f64, SetupE
 /// Refuses to start unless the burr is within the start tolerance.
 pub fn check_at_start(scenario: &Scenario, q: &[f64]) -> Result<(), SetupError> {
     let real = real_config(scenario)?;
-    let d = distance_from_start(scenario, q)?;
+    let goal = start_goal(scenario)?;
+    let d = distance_to(&goal, q)?;
     if d * 1e3 > real.start_tolerance_mm {
-        let p = start_goal(scenario)?.position_m * 1e3;
+        let p = goal.position_m * 1e3;
         return Err(SetupError::NotAtStart {
             distance_mm: d * 1e3,
             tolerance_mm: real.start_tolerance_mm,
@@ -254,25 +258,9 @@ impl RealPlatform {
         }
     }
 
-    /// The arm (its fault and counters).
-    pub fn cobotta(&self) -> &CobottaArm {
-        &self.arm
-    }
-
-    /// Ends the run: stops the cycle and shuts the controller down.
+    /// The arm, to [`finish`](CobottaArm::finish) it: stop the cycle and shut down.
     pub fn into_arm(self) -> CobottaArm {
         self.arm
-    }
-
-    /// The burr in the drilling frame now.
-    pub fn burr_in_frame(&self) -> Option<Point3<f64>> {
-        let tip = SerialChain::cvr038()
-            .forward(&self.arm.joint_positions())
-            .ok()?;
-        Some(
-            self.frame
-                .inverse_transform_point(&Point3::from(tip.translation.vector)),
-        )
     }
 }
 
