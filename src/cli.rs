@@ -275,6 +275,10 @@ pub struct TrainArgs {
     /// Adam's learning rate at epoch 0 (it decays by 0.9995 per epoch).
     #[arg(long, default_value_t = 0.01)]
     pub learning_rate: f64,
+    /// Weight of the relative completion error |p − g| / g over the pixels the MAPE counts
+    /// (truth ≥ 5 %), added to the L2 term; 0 trains on the L2 alone.
+    #[arg(long, default_value_t = 0.0)]
+    pub relative_completion_weight: f32,
     /// ResNet depth: 18, 34 or 50.
     #[arg(long, default_value_t = 18)]
     pub depth: usize,

@@ -21,7 +21,12 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     if args.json {
         println!(
             "{}",
-            serde_json::json!({"map50": m.map50, "mape_percent": m.mape_percent, "fps": m.fps})
+            serde_json::json!({
+                "map50": m.map50,
+                "mape_percent": m.mape_percent,
+                "fps": m.fps,
+                "by_level": m.by_level,
+            })
         );
     } else {
         println!(
@@ -31,6 +36,17 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         println!("mAP@0.5      {:.1}", m.map50);
         println!("MAPE         {:.2} %", m.mape_percent);
         println!("throughput   {:.1} frames/s (one at a time, CPU)", m.fps);
+        println!("\ntrue completion   share   MAPE      mean signed error");
+        for l in &m.by_level {
+            println!(
+                "{:.2}–{:.2}        {:5.1} %  {:6.1} %  {:+.3}",
+                l.from,
+                l.to,
+                100.0 * l.share,
+                l.mape_percent,
+                l.mean_signed_error
+            );
+        }
     }
     Ok(())
 }

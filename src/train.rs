@@ -24,6 +24,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         .with_epochs(args.epochs)
         .with_batch_size(args.batch_size)
         .with_learning_rate(args.learning_rate)
+        .with_relative_completion_weight(args.relative_completion_weight)
         .with_seed(args.seed)
         .with_augment(!args.no_augment);
     let data = Dataset::load(&args.data, model.input_px, model.target_px, args.limit)

@@ -65,13 +65,39 @@ fn train_checkpoints_resumes_and_evaluates() {
         stderr(&again)
     );
     assert_eq!(state(&model)["epochs_done"], 1);
-    // Resuming goes on from epoch 1 and keeps the history.
-    let resumed = train(&["--epochs", "2", "--resume"]);
+    // Resuming goes on from epoch 1 and keeps the history; the loss may change on the way
+    // (here the relative completion term is switched on) and is recorded. A run saved before
+    // that knob existed (no such field in its train.json) still resumes.
+    let train_json = model.join("train.json");
+    let mut saved: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&train_json).unwrap()).unwrap();
+    saved
+        .as_object_mut()
+        .unwrap()
+        .remove("relative_completion_weight")
+        .expect("train.json records the relative completion weight");
+    std::fs::write(&train_json, saved.to_string()).unwrap();
+    let resumed = train(&[
+        "--epochs",
+        "2",
+        "--resume",
+        "--relative-completion-weight",
+        "1",
+    ]);
     assert!(resumed.status.success(), "{}", stderr(&resumed));
     let s = state(&model);
     assert_eq!(s["epochs_done"], 2);
     assert_eq!(s["history"].as_array().unwrap().len(), 2);
     assert_eq!(s["history"][1]["epoch"], 1);
+    assert!(
+        s["history"][1]["loss"]["completion"]
+            .as_f64()
+            .unwrap()
+            .is_finite()
+    );
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&train_json).unwrap()).unwrap();
+    assert_eq!(config["relative_completion_weight"], 1.0);
     // Another model shape cannot resume this run.
     let other = train(&["--epochs", "3", "--resume", "--width", "4"]);
     assert!(!other.status.success());

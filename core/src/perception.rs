@@ -538,18 +538,71 @@ pub fn average_precision(
     ap
 }
 
+/// The smallest true completion the MAPE counts (smaller values make percentages meaningless).
+pub const MAPE_FLOOR: f32 = 0.05;
+
 /// Mean absolute percentage error of a predicted completion map against the truth, over the
-/// pixels whose true completion is at least 5 % (smaller values make percentages meaningless):
+/// pixels whose true completion is at least [`MAPE_FLOOR`]:
 /// 100 · mean(|pred − truth| / truth). `None` when no pixel qualifies.
 pub fn mape_percent(predicted: &[f32], truth: &[f32]) -> Option<f64> {
     let (mut sum, mut n) = (0.0f64, 0usize);
     for (&p, &t) in predicted.iter().zip(truth) {
-        if t >= 0.05 {
+        if t >= MAPE_FLOOR {
             sum += ((p - t) as f64).abs() / t as f64;
             n += 1;
         }
     }
     (n > 0).then(|| 100.0 * sum / n as f64)
+}
+
+/// The edges of the completion bands of [`error_by_level`], from [`MAPE_FLOOR`] to 1.
+pub const LEVEL_EDGES: [f64; 11] = [0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0];
+
+/// How the completion error falls on the pixels of one band of true completion.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LevelError {
+    /// The band's lower edge (included).
+    pub from: f64,
+    /// Its upper edge (excluded, but for the last band, which includes 1).
+    pub to: f64,
+    /// Share of the pixels the MAPE counts that fall in the band.
+    pub share: f64,
+    /// MAPE over the band's pixels, percent (NaN for an empty band).
+    pub mape_percent: f64,
+    /// Mean of predicted − true over the band's pixels (negative: under-read).
+    pub mean_signed_error: f64,
+}
+
+/// The MAPE's pixels (true completion ≥ [`MAPE_FLOOR`]) split by their true completion into
+/// the bands [0.05, 0.1), [0.1, 0.2), …, [0.9, 1.0]: where the error is.
+pub fn error_by_level(predicted: &[f32], truth: &[f32]) -> Vec<LevelError> {
+    let bands = LEVEL_EDGES.len() - 1;
+    let mut sums = vec![(0usize, 0.0f64, 0.0f64); bands];
+    for (&p, &t) in predicted.iter().zip(truth) {
+        if t < MAPE_FLOOR {
+            continue;
+        }
+        let band = LEVEL_EDGES[1..]
+            .iter()
+            .position(|&edge| (t as f64) < edge)
+            .unwrap_or(bands - 1);
+        let e = (p - t) as f64;
+        let s = &mut sums[band];
+        s.0 += 1;
+        s.1 += e.abs() / t as f64;
+        s.2 += e;
+    }
+    let counted: usize = sums.iter().map(|s| s.0).sum();
+    sums.iter()
+        .enumerate()
+        .map(|(k, &(n, relative, signed))| LevelError {
+            from: LEVEL_EDGES[k],
+            to: LEVEL_EDGES[k + 1],
+            share: n as f64 / counted.max(1) as f64,
+            mape_percent: 100.0 * relative / n as f64,
+            mean_signed_error: signed / n as f64,
+        })
+        .collect()
 }
 
 /// The progress bar of DESIGN §3: for each of `bins` angles around the circle (centre
@@ -660,6 +713,26 @@ mod metric_tests {
         // Only 0.5 and 1.0 count: (0.1/0.5 + 0.1/1.0) / 2 = 0.15.
         assert!((mape_percent(&predicted, &truth).unwrap() - 15.0).abs() < 1e-4);
         assert_eq!(mape_percent(&[0.0; 3], &[0.0, 0.01, 0.049]), None);
+    }
+
+    #[test]
+    fn error_by_level_by_hand() {
+        // 0.04 is not counted; 0.05 and 0.08 fall in the first band, 0.5 in [0.5, 0.6), 1.0
+        // in the last.
+        let truth = [0.04, 0.05, 0.08, 0.5, 1.0];
+        let predicted = [0.9, 0.06, 0.04, 0.4, 1.0];
+        let levels = error_by_level(&predicted, &truth);
+        assert_eq!(levels.len(), 10);
+        let first = levels[0];
+        assert_eq!((first.from, first.to), (0.05, 0.1));
+        assert!((first.share - 0.5).abs() < 1e-12);
+        // (0.01/0.05 + 0.04/0.08) / 2 = 0.35; signed (0.01 − 0.04) / 2.
+        assert!((first.mape_percent - 35.0).abs() < 1e-4, "{first:?}");
+        assert!((first.mean_signed_error + 0.015).abs() < 1e-6);
+        assert!((levels[5].mape_percent - 20.0).abs() < 1e-4);
+        assert!((levels[5].share - 0.25).abs() < 1e-12);
+        assert_eq!(levels[9].mape_percent, 0.0);
+        assert!(levels[1].mape_percent.is_nan() && levels[1].share == 0.0);
     }
 
     #[test]

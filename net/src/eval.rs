@@ -8,20 +8,24 @@
 //!   the target, over every pixel of every frame whose true completion is ≥ 5 %:
 //!   100 · mean(|pred − truth| / truth) (`trepan_core::perception::mape_percent`). The box is
 //!   scored by mAP; this isolates the completion branch.
+//! - **by level**: the MAPE's pixels split by their true completion into bands of 0.1 (the
+//!   first from 0.05), each with its share, MAPE and mean signed error.
 //! - **fps**: whole readings (resize, network, NMS, crop by the best box) of single frames,
 //!   one after another on this machine's CPU.
 
 use std::time::Instant;
 
 use serde::Serialize;
-use trepan_core::perception::{Detection, PixelBox, average_precision, mape_percent};
+use trepan_core::perception::{
+    Detection, LevelError, PixelBox, average_precision, error_by_level, mape_percent,
+};
 
 use crate::boxes::NormBox;
 use crate::data::Dataset;
 use crate::predict::Predictor;
 
 /// The evaluation's figures.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Metrics {
     /// Mean average precision at IoU 0.5, percent.
     pub map50: f64,
@@ -29,6 +33,8 @@ pub struct Metrics {
     pub mape_percent: f64,
     /// Frames read per second.
     pub fps: f64,
+    /// The MAPE's pixels by band of true completion.
+    pub by_level: Vec<LevelError>,
     /// Frames evaluated.
     pub frames: usize,
     /// Frames with a drilling area.
@@ -89,6 +95,7 @@ pub fn evaluate(predictor: &Predictor, data: &Dataset, fps_frames: usize) -> Met
         map50: 100.0 * average_precision(&detections, &truths, 0.5),
         mape_percent: mape_percent(&predicted, &truth).unwrap_or(f64::NAN),
         fps,
+        by_level: error_by_level(&predicted, &truth),
         frames: data.examples.len(),
         frames_with_area: truths.iter().filter(|t| t.is_some()).count(),
     }

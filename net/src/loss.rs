@@ -7,7 +7,10 @@
 //! - L_drill = α·dice + (1 − α)·boundary on the drill channel, α = max(0.01, 1 − 0.01·epoch);
 //!   the boundary term is the mean of the predicted mask times the truth's signed distance
 //!   map (Kervadec et al. 2019), distances in units of the crop side.
-//! - L_com = the mean squared error of the completion channel over the crop, times a weight.
+//! - L_com = the mean squared error of the completion channel over the crop, times a weight,
+//!   plus (optionally, weight 0 by default) the mean relative error |p − g| / g over the
+//!   pixels the MAPE counts (g ≥ 5 %): the squared error alone barely sees a 0.05 error on a
+//!   0.08-deep groove edge, which is 60 % to the MAPE.
 //!
 //! L_drill and L_com are averaged over the frames that have a drilling area.
 
@@ -132,6 +135,17 @@ pub fn l2_loss(pred: Tensor<3>, truth: Tensor<3>) -> Tensor<1> {
     let [b, h, w] = pred.dims();
     let e = pred - truth;
     (e.clone() * e).reshape([b, h * w]).mean_dim(1).reshape([b])
+}
+
+/// Per-image mean relative error |pred − truth| / truth of `[b, h, w]` maps over the pixels
+/// whose truth is at least `floor` (0 for an image with none): `[b]`.
+pub fn relative_error_loss(pred: Tensor<3>, truth: Tensor<3>, floor: f32) -> Tensor<1> {
+    let [b, h, w] = pred.dims();
+    let counted = truth.clone().greater_equal_elem(floor).float();
+    let relative = (pred - truth.clone()).abs() / truth.clamp_min(floor) * counted.clone();
+    let sum = relative.reshape([b, h * w]).sum_dim(1).reshape([b]);
+    let count = counted.reshape([b, h * w]).sum_dim(1).reshape([b]);
+    sum / count.clamp_min(1.0)
 }
 
 /// The dice weight of L_drill at an epoch: max(0.01, 1 − 0.01·epoch).
@@ -289,6 +303,21 @@ mod tests {
         assert_eq!(dice_weight(0), 1.0);
         assert!((dice_weight(30) - 0.7).abs() < 1e-6);
         assert_eq!(dice_weight(500), 0.01);
+    }
+
+    #[test]
+    fn relative_error_by_hand() {
+        // Two 2×2 images. First: truth (0.5, 0.1, 0.02, 0), pred (0.4, 0.15, 0.5, 0.3): the
+        // pixels ≥ 0.05 are 0.5 and 0.1, errors 0.1/0.5 and 0.05/0.1 → (0.2 + 0.5)/2.
+        // Second: nothing ≥ 0.05 → 0, whatever the prediction.
+        let pred = t3(vec![0.4, 0.15, 0.5, 0.3, 0.9, 0.9, 0.9, 0.9], [2, 2, 2]);
+        let truth = t3(vec![0.5, 0.1, 0.02, 0.0, 0.0, 0.01, 0.04, 0.0], [2, 2, 2]);
+        let got = relative_error_loss(pred, truth, 0.05)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        assert!((got[0] - 0.35).abs() < 1e-6, "{got:?}");
+        assert_eq!(got[1], 0.0);
     }
 
     #[test]

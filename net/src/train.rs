@@ -19,9 +19,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::boxes::NormBox;
 use crate::data::{Augment, Batch, Dataset};
-use crate::loss::{MultiboxParams, boundary_loss, dice_loss, dice_weight, l2_loss, multibox_loss};
+use crate::loss::{
+    MultiboxParams, boundary_loss, dice_loss, dice_weight, l2_loss, multibox_loss,
+    relative_error_loss,
+};
 use crate::model::{CompletionNet, CompletionNetConfig, NetOutput, crop_resize};
 use crate::store::{self, CONFIG_FILE, ModelError, WEIGHTS_FILE, write_json, write_whole};
+use trepan_core::perception::MAPE_FLOOR;
 
 /// How to train. Saved beside the weights as `train.json`.
 #[derive(Config, Debug, PartialEq)]
@@ -43,6 +47,10 @@ pub struct TrainConfig {
     /// Weight of L_com (the per-pixel mean squared error is small next to L_bb).
     #[config(default = 100.0)]
     pub completion_weight: f32,
+    /// Weight of the relative completion error over the pixels the MAPE counts (0: the
+    /// paper's L2 alone).
+    #[config(default = 0.0)]
+    pub relative_completion_weight: f32,
     /// Augment the frames.
     #[config(default = true)]
     pub augment: bool,
@@ -194,8 +202,14 @@ pub fn batch_loss(
         * with_box.clone())
     .sum()
         / frames;
-    let l_com = (l2_loss(completion, batch.completion.clone()) * with_box).sum()
-        * (config.completion_weight / frames);
+    let mut per_frame =
+        l2_loss(completion.clone(), batch.completion.clone()) * config.completion_weight;
+    if config.relative_completion_weight > 0.0 {
+        per_frame = per_frame
+            + relative_error_loss(completion, batch.completion.clone(), MAPE_FLOOR)
+                * config.relative_completion_weight;
+    }
+    let l_com = (per_frame * with_box).sum() / frames;
     let value = |t: &Tensor<1>| t.clone().into_data().try_to_vec::<f32>().expect("f32")[0];
     let parts = LossParts {
         boxes: value(&l_bb),
@@ -257,7 +271,14 @@ pub fn train(
                 why: "this directory holds a training run; resume it or choose another".into(),
             });
         }
-        let saved: TrainConfig =
+        // Only what makes it the same run is compared, so runs saved before a training knob
+        // was added still resume.
+        #[derive(Deserialize)]
+        struct SavedRun {
+            model: CompletionNetConfig,
+            seed: u64,
+        }
+        let saved: SavedRun =
             serde_json::from_str(&std::fs::read_to_string(&train_path).map_err(|source| {
                 ModelError::Io {
                     path: train_path.clone(),
