@@ -50,6 +50,15 @@ fn train_checkpoints_resumes_and_evaluates() {
     let state = |dir: &Path| -> serde_json::Value {
         serde_json::from_slice(&std::fs::read(dir.join("state.json")).unwrap()).unwrap()
     };
+    // A negative loss weight is refused before anything is written.
+    let bad = train(&["--epochs", "1", "--relative-completion-weight=-1"]);
+    assert!(!bad.status.success());
+    assert!(
+        stderr(&bad).contains("relative_completion_weight must be a finite number"),
+        "{}",
+        stderr(&bad)
+    );
+    assert!(!model.join("state.json").exists());
     let first = train(&["--epochs", "1"]);
     assert!(first.status.success(), "{}", stderr(&first));
     assert_eq!(state(&model)["epochs_done"], 1);

@@ -723,6 +723,7 @@ mod metric_tests {
         let predicted = [0.9, 0.06, 0.04, 0.4, 1.0];
         let levels = error_by_level(&predicted, &truth);
         assert_eq!(levels.len(), 10);
+        assert_eq!(LEVEL_EDGES[0] as f32, MAPE_FLOOR);
         let first = levels[0];
         assert_eq!((first.from, first.to), (0.05, 0.1));
         assert!((first.share - 0.5).abs() < 1e-12);

@@ -247,6 +247,19 @@ pub fn train(
     if config.batch_size == 0 {
         return Err(TrainError::Config("batch_size must be at least 1".into()));
     }
+    for (name, weight) in [
+        ("completion_weight", config.completion_weight),
+        (
+            "relative_completion_weight",
+            config.relative_completion_weight,
+        ),
+    ] {
+        if !(weight.is_finite() && weight >= 0.0) {
+            return Err(TrainError::Config(format!(
+                "{name} must be a finite number ≥ 0, not {weight}"
+            )));
+        }
+    }
     if data.input_px != config.model.input_px || data.target_px != config.model.target_px {
         return Err(TrainError::Config(format!(
             "the dataset was loaded at {} px / {} px targets, the model wants {} / {}",
