@@ -291,6 +291,13 @@ pub struct TrainArgs {
     /// Channels of the deconvolution stream.
     #[arg(long, default_value_t = 16)]
     pub decoder_channels: usize,
+    /// Channels of the completion branch's full-resolution refinement (none without).
+    #[arg(long)]
+    pub refine_channels: Option<usize>,
+    /// Start from this trained model directory's weights instead of random ones; its network
+    /// must be the one asked for, or it without the refinement.
+    #[arg(long)]
+    pub init_from: Option<PathBuf>,
     /// Seed of the weights, shuffling and augmentation.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

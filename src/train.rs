@@ -18,7 +18,8 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         .with_depth(args.depth)
         .with_width(args.width)
         .with_input_px(args.input_px)
-        .with_decoder_channels(args.decoder_channels);
+        .with_decoder_channels(args.decoder_channels)
+        .with_refine_channels(args.refine_channels);
     model.validate()?;
     let config = TrainConfig::new(model.clone())
         .with_epochs(args.epochs)
@@ -26,6 +27,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         .with_learning_rate(args.learning_rate)
         .with_relative_completion_weight(args.relative_completion_weight)
         .with_seed(args.seed)
+        .with_init_from(args.init_from.clone())
         .with_augment(!args.no_augment);
     let data = Dataset::load(&args.data, model.input_px, model.target_px, args.limit)
         .with_context(|| format!("reading the dataset {}", args.data.display()))?;

@@ -111,6 +111,53 @@ fn train_checkpoints_resumes_and_evaluates() {
     let other = train(&["--epochs", "3", "--resume", "--width", "4"]);
     assert!(!other.status.success());
 
+    // A new run can start from the trained weights, adding the refinement; a start of
+    // another shape is refused before anything is written.
+    let refined = dir.path().join("refined");
+    let from = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--data",
+            data.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--input-px",
+            "64",
+            "--decoder-channels",
+            "4",
+            "--batch-size",
+            "4",
+            "--epochs",
+            "1",
+            "--init-from",
+            model.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        trepan(&args)
+    };
+    let wrong = from(&refined, &["--width", "4", "--refine-channels", "2"]);
+    assert!(!wrong.status.success());
+    assert!(
+        stderr(&wrong).contains("model.json") && stderr(&wrong).contains("the model to start from"),
+        "{}",
+        stderr(&wrong)
+    );
+    assert!(!refined.join("state.json").exists());
+    let started = from(&refined, &["--width", "2", "--refine-channels", "2"]);
+    assert!(started.status.success(), "{}", stderr(&started));
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(refined.join("model.json")).unwrap()).unwrap();
+    assert_eq!(config["refine_channels"], 2);
+    let eval_refined = trepan(&[
+        "eval",
+        "--model",
+        refined.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(eval_refined.status.success(), "{}", stderr(&eval_refined));
+
     let eval = trepan(&[
         "eval",
         "--model",

@@ -4,7 +4,7 @@
 //! mapped to 2 channels: drill mask and completion) that is cropped by a box and resized.
 
 use burn::config::Config;
-use burn::module::Module;
+use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
@@ -37,6 +37,11 @@ pub struct CompletionNetConfig {
     /// the input image as its skip, so the groove's edges are drawn at the input's resolution).
     #[config(default = 1)]
     pub map_stride: usize,
+    /// Channels of the completion branch's refinement: a residual pair of 3×3 convolutions at
+    /// the map's full resolution that sees the fused maps and the input image, so the groove's
+    /// edges are placed by more than one linear filter of the pixels. `None`: no refinement
+    /// (also what a `model.json` written before this field means). Needs `map_stride` 1.
+    pub refine_channels: Option<usize>,
 }
 
 /// Why a configuration cannot be built.
@@ -88,6 +93,18 @@ impl CompletionNetConfig {
                 self.decoder_channels,
                 "must be a multiple of 4 with map_stride 1",
             );
+        }
+        if let Some(c) = self.refine_channels {
+            if c == 0 || c > 256 {
+                return bad("refine_channels", c, "must be in 1..=256");
+            }
+            if self.map_stride != 1 {
+                return bad(
+                    "map_stride",
+                    self.map_stride,
+                    "must be 1 with refine_channels",
+                );
+            }
         }
         if self.target_px == 0 || self.target_px > 512 {
             return bad("target_px", self.target_px, "must be in 1..=512");
@@ -174,8 +191,40 @@ impl CompletionNetConfig {
                 .collect(),
             fuse: conv(fused, d / 2, 1, 1, false, device),
             fuse_bn: bn(d / 2, device),
+            refine: self.refine_channels.map(|c| Refine::new(d / 2, c, device)),
             to_maps: conv(d / 2, 2, 1, 1, true, device),
         })
+    }
+}
+
+/// The completion branch's refinement at full resolution:
+/// `relu(h + bn_b(conv_b(relu(bn_a(conv_a([h, image]))))))`. `bn_b` starts with γ = 0, so a
+/// fresh refinement passes `h` through unchanged and a trained network can be given one
+/// ([`CompletionNet::with_refinement`]) without losing what it has learnt.
+#[derive(Module, Debug)]
+pub struct Refine {
+    conv_a: Conv2d,
+    bn_a: BatchNorm,
+    conv_b: Conv2d,
+    bn_b: BatchNorm,
+}
+
+impl Refine {
+    fn new(c_hidden: usize, c_mid: usize, device: &Device) -> Self {
+        let mut bn_b = bn(c_hidden, device);
+        bn_b.gamma = Param::from_tensor(Tensor::zeros([c_hidden], device));
+        Self {
+            conv_a: conv(c_hidden + 3, c_mid, 3, 1, false, device),
+            bn_a: bn(c_mid, device),
+            conv_b: conv(c_mid, c_hidden, 3, 1, false, device),
+            bn_b,
+        }
+    }
+
+    fn forward(&self, hidden: Tensor<4>, images: Tensor<4>) -> Tensor<4> {
+        let x = Tensor::cat(vec![hidden.clone(), images], 1);
+        let x = relu(self.bn_a.forward(self.conv_a.forward(x)));
+        relu(hidden + self.bn_b.forward(self.conv_b.forward(x)))
     }
 }
 
@@ -308,6 +357,7 @@ pub struct CompletionNet {
     heads: Vec<Conv2d>,
     fuse: Conv2d,
     fuse_bn: BatchNorm,
+    refine: Option<Refine>,
     to_maps: Conv2d,
 }
 
@@ -323,6 +373,18 @@ pub struct NetOutput {
 }
 
 impl CompletionNet {
+    /// Gives a network without a refinement the fresh (pass-through) one `config` asks for,
+    /// on `device`; a network that has one, or a config without one, is returned as it is.
+    pub fn with_refinement(mut self, config: &CompletionNetConfig, device: &Device) -> Self {
+        if self.refine.is_none()
+            && let Some(c) = config.refine_channels
+        {
+            let hidden = config.decoder_channels / 2;
+            self.refine = Some(Refine::new(hidden, c, device));
+        }
+        self
+    }
+
     /// Runs the network on images `[batch, 3, input_px, input_px]` (normalised by
     /// [`crate::data::normalise`]).
     pub fn forward(&self, images: Tensor<4>) -> NetOutput {
@@ -379,7 +441,10 @@ impl CompletionNet {
             )
         };
         let fused = Tensor::cat(vec![fine, up(&decoder[n - 2]), up(&decoder[n - 3])], 1);
-        let hidden = relu(self.fuse_bn.forward(self.fuse.forward(fused)));
+        let mut hidden = relu(self.fuse_bn.forward(self.fuse.forward(fused)));
+        if let Some(refine) = &self.refine {
+            hidden = refine.forward(hidden, images);
+        }
         NetOutput {
             loc: Tensor::cat(locs, 1),
             conf: Tensor::cat(confs, 1),
@@ -480,6 +545,34 @@ mod tests {
         let e = tiny().with_depth(20).validate().unwrap_err();
         assert!(e.to_string().contains("depth = 20"));
         assert!(tiny().with_input_px(100).validate().is_err());
+        let e = tiny().with_refine_channels(Some(0)).validate().unwrap_err();
+        assert!(e.to_string().contains("refine_channels = 0"), "{e}");
+        let e = tiny()
+            .with_refine_channels(Some(4))
+            .with_map_stride(2)
+            .validate()
+            .unwrap_err();
+        assert!(e.to_string().contains("map_stride = 2"), "{e}");
+    }
+
+    #[test]
+    fn a_fresh_refinement_passes_the_trained_maps_through() {
+        let device = Device::flex();
+        let plain = tiny().init(&device).unwrap().valid();
+        let refined_config = tiny().with_refine_channels(Some(3));
+        let refined = plain.clone().with_refinement(&refined_config, &device);
+        assert!(refined.refine.is_some());
+        let image: Vec<f32> = (0..3 * 64 * 64)
+            .map(|k| ((k * 13) % 7) as f32 / 7.0)
+            .collect();
+        let x = Tensor::<4>::from_data(TensorData::new(image, [1, 3, 64, 64]), &device);
+        let a = plain.forward(x.clone()).maps.into_data();
+        let b = refined.forward(x.clone()).maps.into_data();
+        assert_eq!(a, b);
+        // A refinement built with the network has the same shape and loads the same record.
+        let built = refined_config.init(&device).unwrap();
+        let loaded = built.load_record(refined.clone().into_record());
+        assert_eq!(loaded.valid().forward(x).maps.into_data(), b);
     }
 
     #[test]

@@ -198,6 +198,11 @@ mod tests {
             e.contains("model.json") && e.contains("missing field"),
             "{e}"
         );
+        // A config written before the refinement existed has none.
+        let mut old = serde_json::to_value(tiny()).unwrap();
+        old.as_object_mut().unwrap().remove("refine_channels");
+        std::fs::write(dir.path().join(CONFIG_FILE), old.to_string()).unwrap();
+        assert_eq!(read_config(&dir.path().join(CONFIG_FILE)).unwrap(), tiny());
         std::fs::remove_file(dir.path().join(CONFIG_FILE)).unwrap();
         let e = open(dir.path(), &device).unwrap_err().to_string();
         assert!(e.contains("model.json"), "{e}");

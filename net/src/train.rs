@@ -57,6 +57,9 @@ pub struct TrainConfig {
     /// Seed of the initial weights, the shuffling and the augmentation.
     #[config(default = 0)]
     pub seed: u64,
+    /// A trained model directory to start from instead of random weights. Its network must be
+    /// this one, or this one without the refinement (which then starts as a pass-through).
+    pub init_from: Option<PathBuf>,
 }
 
 /// Where training runs.
@@ -321,6 +324,11 @@ pub fn train(
                 why: e.to_string(),
             })?;
     }
+    if state.epochs_done == 0
+        && let Some(base) = &config.init_from
+    {
+        net = start_from(base, &config.model, &device)?;
+    }
     write_json(&out.join(CONFIG_FILE), &config.model)?;
     write_json(&train_path, config)?;
 
@@ -387,6 +395,35 @@ pub fn train(
         checkpoint(&net, &optimizer, &state, out)?;
     }
     Ok(state)
+}
+
+/// The trained network in `dir` as the start of a run of `model` (see
+/// [`TrainConfig::init_from`]).
+fn start_from(
+    dir: &Path,
+    model: &CompletionNetConfig,
+    device: &Device,
+) -> Result<CompletionNet, TrainError> {
+    let config_path = dir.join(CONFIG_FILE);
+    let base = store::read_config(&config_path)?;
+    let without_refinement = |c: &CompletionNetConfig| CompletionNetConfig {
+        refine_channels: None,
+        ..c.clone()
+    };
+    let same =
+        base == *model || (base.refine_channels.is_none() && base == without_refinement(model));
+    if !same {
+        return Err(TrainError::Config(format!(
+            "{}: the model to start from is {base:?}, which is neither {model:?} nor it without \
+             the refinement",
+            config_path.display()
+        )));
+    }
+    let net = base
+        .init(device)
+        .map_err(|e| TrainError::Config(e.to_string()))?;
+    let net = store::load_weights(net, &dir.join(WEIGHTS_FILE))?;
+    Ok(net.with_refinement(model, device))
 }
 
 fn checkpoint(
