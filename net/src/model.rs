@@ -388,6 +388,27 @@ impl CompletionNet {
     /// Runs the network on images `[batch, 3, input_px, input_px]` (normalised by
     /// [`crate::data::normalise`]).
     pub fn forward(&self, images: Tensor<4>) -> NetOutput {
+        let trunk = self.trunk(images);
+        let [_, _, h, w] = trunk.images.dims();
+        let side = if self.map_stride() == 1 { h } else { h / 2 };
+        debug_assert_eq!(h, w);
+        let maps = self.branch(&trunk, MapWindow::whole(side));
+        NetOutput {
+            loc: trunk.loc,
+            conf: trunk.conf,
+            maps,
+        }
+    }
+
+    /// The stride of the completion branch's full map (1 or 2), from the decoder's steps.
+    fn map_stride(&self) -> usize {
+        // Strides 32, 16, 8, 4, 2 and, with map_stride 1, 1.
+        if self.up.len() == 6 { 1 } else { 2 }
+    }
+
+    /// Everything but the completion branch's full-resolution part: the boxes and the decoder
+    /// maps that part reads.
+    pub fn trunk(&self, images: Tensor<4>) -> Trunk {
         let stem = relu(self.stem_bn.forward(self.stem.forward(images.clone())));
         let mut x = self.pool.forward(stem.clone());
         let mut features = Vec::with_capacity(4);
@@ -398,7 +419,8 @@ impl CompletionNet {
             features.push(x.clone());
         }
         let extra = relu(self.extra_b.forward(relu(self.extra_a.forward(x))));
-        // Decoder, coarse to fine: strides 64, 32, 16, 8, 4, 2 (and 1).
+        // Decoder, coarse to fine: strides 64, 32, 16, 8, 4, 2; the step to stride 1 (with
+        // map_stride 1) belongs to the branch.
         let mut decoder = vec![relu(self.top_bn.forward(self.top.forward(extra)))];
         let skips = [
             &features[3],
@@ -406,7 +428,6 @@ impl CompletionNet {
             &features[1],
             &features[0],
             &stem,
-            &images,
         ];
         for (step, skip) in self.up.iter().zip(skips) {
             let last = decoder.last().expect("decoder starts with the top").clone();
@@ -428,27 +449,137 @@ impl CompletionNet {
             locs.push(out.clone().narrow(2, 0, 4));
             confs.push(out.narrow(2, 4, 2));
         }
-        // Completion branch: the three finest decoder maps at the finest one's size.
-        let n = decoder.len();
-        let fine = decoder[n - 1].clone();
+        Trunk {
+            loc: Tensor::cat(locs, 1),
+            conf: Tensor::cat(confs, 1),
+            decoder,
+            images,
+        }
+    }
+
+    /// The completion branch over `window` of its full map: the three finest decoder maps at
+    /// the finest one's size, fused, refined, mapped to drill mask and completion,
+    /// `[batch, 2, window.h, window.w]`. Inside the window, farther than [`MapWindow::MARGIN`]
+    /// from an edge that is not the map's, the values are those of the whole map.
+    pub fn branch(&self, trunk: &Trunk, window: MapWindow) -> Tensor<4> {
+        let d = &trunk.decoder;
+        let n = d.len();
+        // `t` has one pixel per `factor` map pixels.
+        let part = |t: &Tensor<4>, factor: usize| {
+            let [_, _, h, w] = t.dims();
+            let (y0, x0) = (window.y0 / factor, window.x0 / factor);
+            let (wh, ww) = (window.h / factor, window.w / factor);
+            if (y0, x0, wh, ww) == (0, 0, h, w) {
+                t.clone()
+            } else {
+                t.clone().narrow(2, y0, wh).narrow(3, x0, ww)
+            }
+        };
+        let (fine, coarse) = if self.map_stride() == 1 {
+            let s2 = part(&d[n - 1], 2);
+            let fine = self.up[n - 1].forward(s2.clone(), part(&trunk.images, 1));
+            (fine, [s2, part(&d[n - 2], 4)])
+        } else {
+            (part(&d[n - 1], 1), [part(&d[n - 2], 2), part(&d[n - 3], 4)])
+        };
         let [_, _, mh, mw] = fine.dims();
-        let up = |t: &Tensor<4>| {
+        let up = |t: Tensor<4>| {
             interpolate(
-                t.clone(),
+                t,
                 InterpolateOptions::new(InterpolateMode::Bilinear)
                     .with_align_corners(false)
                     .with_output_size([mh, mw]),
             )
         };
-        let fused = Tensor::cat(vec![fine, up(&decoder[n - 2]), up(&decoder[n - 3])], 1);
+        let [c1, c2] = coarse;
+        let fused = Tensor::cat(vec![fine, up(c1), up(c2)], 1);
         let mut hidden = relu(self.fuse_bn.forward(self.fuse.forward(fused)));
         if let Some(refine) = &self.refine {
-            hidden = refine.forward(hidden, images);
+            hidden = refine.forward(hidden, part(&trunk.images, 1));
         }
-        NetOutput {
-            loc: Tensor::cat(locs, 1),
-            conf: Tensor::cat(confs, 1),
-            maps: sigmoid(self.to_maps.forward(hidden)),
+        sigmoid(self.to_maps.forward(hidden))
+    }
+}
+
+/// The network before its completion branch's full-resolution part ([`CompletionNet::trunk`]).
+#[derive(Debug, Clone)]
+pub struct Trunk {
+    /// Box regression against each default box, `[batch, boxes, 4]`.
+    pub loc: Tensor<3>,
+    /// Class logits (background, drilling area) per default box, `[batch, boxes, 2]`.
+    pub conf: Tensor<3>,
+    /// Decoder maps, strides 64 down to 2.
+    decoder: Vec<Tensor<4>>,
+    /// The input images.
+    images: Tensor<4>,
+}
+
+/// A window of the completion branch's full map, in its pixels: columns `x0..x0 + w`, rows
+/// `y0..y0 + h`. All four are multiples of [`MapWindow::ALIGN`], so the coarser maps the
+/// branch reads are cut at whole pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MapWindow {
+    /// First column.
+    pub x0: usize,
+    /// First row.
+    pub y0: usize,
+    /// Columns.
+    pub w: usize,
+    /// Rows.
+    pub h: usize,
+}
+
+impl MapWindow {
+    /// The coarsest map the branch reads has one pixel per 4 of the full map.
+    pub const ALIGN: usize = 4;
+    /// How far the branch sees past a pixel: the 3×3 convolutions of the last decoder step
+    /// and of the refinement (3 pixels) and the bilinear upsampling of the stride-4 map (one
+    /// of its pixels, 4 here), rounded up to the alignment with room to spare.
+    pub const MARGIN: usize = 12;
+
+    /// The whole `side`² map.
+    pub fn whole(side: usize) -> Self {
+        Self {
+            x0: 0,
+            y0: 0,
+            w: side,
+            h: side,
+        }
+    }
+
+    /// The smallest aligned window of a `side`² map (`side` a multiple of
+    /// [`ALIGN`](Self::ALIGN)) that holds `bbox` (normalised) with [`MARGIN`](Self::MARGIN)
+    /// around it, clipped to the map.
+    pub fn around(bbox: &NormBox, side: usize) -> Self {
+        let a = Self::ALIGN;
+        let lo = |v: f32| {
+            let px = (v.clamp(0.0, 1.0) * side as f32).floor() as usize;
+            px.saturating_sub(Self::MARGIN) / a * a
+        };
+        let hi = |v: f32| {
+            let px = (v.clamp(0.0, 1.0) * side as f32).ceil() as usize;
+            ((px + Self::MARGIN).div_ceil(a) * a).min(side)
+        };
+        let (x0, y0) = (lo(bbox.x0), lo(bbox.y0));
+        let (x1, y1) = (hi(bbox.x1).max(x0 + a), hi(bbox.y1).max(y0 + a));
+        Self {
+            x0,
+            y0,
+            w: x1 - x0,
+            h: y1 - y0,
+        }
+    }
+
+    /// `bbox` (normalised to the whole map) normalised to this window.
+    pub fn relative(&self, bbox: &NormBox, side: usize) -> NormBox {
+        let s = side as f32;
+        let x = |v: f32| (v * s - self.x0 as f32) / self.w as f32;
+        let y = |v: f32| (v * s - self.y0 as f32) / self.h as f32;
+        NormBox {
+            x0: x(bbox.x0),
+            y0: y(bbox.y0),
+            x1: x(bbox.x1),
+            y1: y(bbox.y1),
         }
     }
 }
@@ -573,6 +704,64 @@ mod tests {
         let built = refined_config.init(&device).unwrap();
         let loaded = built.load_record(refined.clone().into_record());
         assert_eq!(loaded.valid().forward(x).maps.into_data(), b);
+    }
+
+    #[test]
+    fn a_window_of_the_branch_crops_as_the_whole_map_does() {
+        let device = Device::flex();
+        let image: Vec<f32> = (0..3 * 128 * 128)
+            .map(|k| ((k * 29) % 17) as f32 / 17.0 - 0.5)
+            .collect();
+        let x = Tensor::<4>::from_data(TensorData::new(image, [1, 3, 128, 128]), &device);
+        for config in [
+            tiny().with_input_px(128).with_refine_channels(Some(2)),
+            tiny().with_input_px(128).with_map_stride(2),
+        ] {
+            let net = config.init(&device).unwrap().valid();
+            let trunk = net.trunk(x.clone());
+            let side = config.map_px();
+            let whole = net.branch(&trunk, MapWindow::whole(side));
+            assert_eq!(whole.dims(), net.forward(x.clone()).maps.dims());
+            for b in [
+                NormBox {
+                    x0: 0.3,
+                    y0: 0.35,
+                    x1: 0.55,
+                    y1: 0.61,
+                },
+                NormBox {
+                    x0: 0.0,
+                    y0: 0.02,
+                    x1: 0.21,
+                    y1: 0.3,
+                },
+                NormBox {
+                    x0: 0.81,
+                    y0: 0.7,
+                    x1: 1.0,
+                    y1: 1.0,
+                },
+            ] {
+                let window = MapWindow::around(&b, side);
+                assert!(window.w < side && window.h < side, "{window:?}");
+                assert_eq!(window.x0 % MapWindow::ALIGN, 0);
+                assert_eq!(window.w % MapWindow::ALIGN, 0);
+                let part = net.branch(&trunk, window);
+                assert_eq!(part.dims(), [1, 2, window.h, window.w]);
+                let expected = crop_resize(whole.clone(), &[b], 16).into_data();
+                let got = crop_resize(part, &[window.relative(&b, side)], 16).into_data();
+                let (e, g) = (
+                    expected.try_to_vec::<f32>().unwrap(),
+                    got.try_to_vec::<f32>().unwrap(),
+                );
+                let worst = e
+                    .iter()
+                    .zip(&g)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f32::max);
+                assert!(worst < 1e-5, "{b:?} in {window:?}: differs by {worst}");
+            }
+        }
     }
 
     #[test]

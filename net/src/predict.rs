@@ -8,7 +8,7 @@ use burn::tensor::{Device, Tensor};
 
 use crate::boxes::{NormBox, decode, nms};
 use crate::data::{images_tensor, resize_rgb};
-use crate::model::{CompletionNet, CompletionNetConfig, crop_resize};
+use crate::model::{CompletionNet, CompletionNetConfig, MapWindow, crop_resize};
 use crate::store::{self, ModelError};
 
 /// Candidates below this confidence are dropped before NMS.
@@ -62,19 +62,24 @@ impl Predictor {
     }
 
     /// Runs the network on RGB images already at `input_px`²: boxes per image and the full
-    /// maps `[b, 2, input/2, input/2]`.
+    /// maps `[b, 2, map_px, map_px]`.
     pub fn run(&self, rgbs: &[&[u8]]) -> (Vec<Vec<(NormBox, f32)>>, Tensor<4>) {
         let out = self
             .net
             .forward(images_tensor(rgbs, self.config.input_px, &self.device));
-        let [b, p, _] = out.loc.dims();
-        let loc = out.loc.into_data().try_to_vec::<f32>().expect("f32");
-        let score = softmax(out.conf, 2)
+        (self.detections(out.loc, out.conf), out.maps)
+    }
+
+    /// Boxes after NMS from the heads' outputs, per image.
+    fn detections(&self, loc: Tensor<3>, conf: Tensor<3>) -> Vec<Vec<(NormBox, f32)>> {
+        let [b, p, _] = loc.dims();
+        let loc = loc.into_data().try_to_vec::<f32>().expect("f32");
+        let score = softmax(conf, 2)
             .narrow(2, 1, 1)
             .into_data()
             .try_to_vec::<f32>()
             .expect("f32");
-        let detections = (0..b)
+        (0..b)
             .map(|i| {
                 let candidates = (0..p)
                     .filter(|&k| score[i * p + k] >= MIN_SCORE)
@@ -86,8 +91,7 @@ impl Predictor {
                     .collect();
                 nms(candidates, NMS_IOU, KEEP)
             })
-            .collect();
-        (detections, out.maps)
+            .collect()
     }
 
     /// Crops full maps by one box per image: `(drill, completion)` per image.
@@ -103,18 +107,70 @@ impl Predictor {
     }
 
     /// Reads one RGB image of any size: resized to the input, boxes, crop by the best box.
+    /// The completion branch's full-resolution part runs only on a window around that box
+    /// ([`MapWindow::around`]), which gives the crop of the whole map at a fraction of its cost.
     pub fn read(&self, rgb: &[u8], width: u32, height: u32) -> Reading {
         let input = resize_rgb(rgb, width, height, self.config.input_px);
-        let (mut detections, maps) = self.run(&[&input]);
-        let detections = detections.pop().unwrap_or_default();
+        let trunk = self
+            .net
+            .trunk(images_tensor(&[&input], self.config.input_px, &self.device));
+        let detections = self
+            .detections(trunk.loc.clone(), trunk.conf.clone())
+            .pop()
+            .unwrap_or_default();
         let (drill, completion) = match detections.first() {
-            Some((best, _)) => self.crops(maps, &[*best]).pop().expect("one crop per box"),
+            Some((best, _)) => {
+                let side = self.config.map_px();
+                let window = MapWindow::around(best, side);
+                let maps = self.net.branch(&trunk, window);
+                self.crops(maps, &[window.relative(best, side)])
+                    .pop()
+                    .expect("one crop per box")
+            }
             None => (Vec::new(), Vec::new()),
         };
         Reading {
             detections,
             drill,
             completion,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_reading_is_the_whole_map_cropped_by_the_best_box() {
+        let device = Device::flex();
+        let config = CompletionNetConfig::new()
+            .with_width(4)
+            .with_input_px(128)
+            .with_decoder_channels(4)
+            .with_target_px(16)
+            .with_refine_channels(Some(2));
+        let predictor = Predictor::new(config.init(&device).unwrap(), config, device);
+        let rgb: Vec<u8> = (0..128 * 128 * 3)
+            .map(|k| ((k * 7919) % 251) as u8)
+            .collect();
+        let reading = predictor.read(&rgb, 128, 128);
+        let (detections, maps) = predictor.run(&[&rgb]);
+        assert_eq!(reading.detections, detections[0]);
+        let best = reading
+            .detections
+            .first()
+            .expect("an untrained net boxes something")
+            .0;
+        let (drill, completion) = predictor.crops(maps, &[best]).pop().unwrap();
+        for (got, expected) in [(&reading.drill, &drill), (&reading.completion, &completion)] {
+            assert_eq!(got.len(), 16 * 16);
+            let worst = got
+                .iter()
+                .zip(expected)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f32::max);
+            assert!(worst < 1e-5, "differs by {worst}");
         }
     }
 }
