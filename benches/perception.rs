@@ -10,6 +10,7 @@ use std::path::Path;
 use burn::tensor::{Device, Tensor};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use trepan_core::camera::{CameraModel, Frame};
+use trepan_net::boxes::NormBox;
 use trepan_net::estimator::NetworkEstimator;
 use trepan_net::model::CompletionNetConfig;
 use trepan_net::predict::Predictor;
@@ -66,7 +67,10 @@ fn bench(c: &mut Criterion) {
     let net = paper.init(&device).expect("paper-size config");
     let x = Tensor::<4>::zeros([1, 3, 320, 320], &device);
     group.bench_function("paper_resnet50_320px_forward", |b| {
-        b.iter(|| black_box(net.forward(x.clone()).maps.into_data()))
+        b.iter(|| {
+            let out = net.forward(x.clone());
+            black_box(net.crops(out.branch, &[NormBox::WHOLE], 128).into_data())
+        })
     });
     group.finish();
 }

@@ -61,12 +61,12 @@ pub fn evaluate(predictor: &Predictor, data: &Dataset, fps_frames: usize) -> Met
     let (mut predicted, mut truth) = (Vec::new(), Vec::new());
     for chunk in data.examples.chunks(16) {
         let rgbs: Vec<&[u8]> = chunk.iter().map(|e| e.rgb.as_slice()).collect();
-        let (dets, maps) = predictor.run(&rgbs);
+        let (dets, branch) = predictor.run(&rgbs);
         let boxes: Vec<NormBox> = chunk
             .iter()
             .map(|e| e.bbox.unwrap_or(NormBox::WHOLE))
             .collect();
-        let crops = predictor.crops(maps, &boxes);
+        let crops = predictor.crops(branch, &boxes);
         for ((e, d), (_, completion)) in chunk.iter().zip(dets).zip(crops) {
             let [w, h] = e.original_size;
             detections.push(

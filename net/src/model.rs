@@ -37,9 +37,9 @@ pub struct CompletionNetConfig {
     /// the input image as its skip, so the groove's edges are drawn at the input's resolution).
     #[config(default = 1)]
     pub map_stride: usize,
-    /// Channels of the completion branch's refinement: a residual pair of 3×3 convolutions at
-    /// the map's full resolution that sees the fused maps and the input image, so the groove's
-    /// edges are placed by more than one linear filter of the pixels. `None`: no refinement
+    /// Channels of the completion branch's refinement: a residual pair of 3×3 convolutions on
+    /// the 128² crop of the fused maps and of the input image, so the groove's edges are drawn
+    /// on the crop's own pixels rather than resampled from the map's. `None`: no refinement
     /// (also what a `model.json` written before this field means). Needs `map_stride` 1.
     pub refine_channels: Option<usize>,
 }
@@ -197,7 +197,7 @@ impl CompletionNetConfig {
     }
 }
 
-/// The completion branch's refinement at full resolution:
+/// The completion branch's refinement on the crop:
 /// `relu(h + bn_b(conv_b(relu(bn_a(conv_a([h, image]))))))`. `bn_b` starts with γ = 0, so a
 /// fresh refinement passes `h` through unchanged and a trained network can be given one
 /// ([`CompletionNet::with_refinement`]) without losing what it has learnt.
@@ -368,8 +368,9 @@ pub struct NetOutput {
     pub loc: Tensor<3>,
     /// Class logits (background, drilling area) per default box, `[batch, boxes, 2]`.
     pub conf: Tensor<3>,
-    /// Drill mask and completion over the whole input, 0..1, `[batch, 2, input/2, input/2]`.
-    pub maps: Tensor<4>,
+    /// The completion branch over the whole map, to be cropped by boxes
+    /// ([`CompletionNet::crops`]).
+    pub branch: Branch,
 }
 
 impl CompletionNet {
@@ -389,14 +390,12 @@ impl CompletionNet {
     /// [`crate::data::normalise`]).
     pub fn forward(&self, images: Tensor<4>) -> NetOutput {
         let trunk = self.trunk(images);
-        let [_, _, h, w] = trunk.images.dims();
-        let side = if self.map_stride() == 1 { h } else { h / 2 };
-        debug_assert_eq!(h, w);
-        let maps = self.branch(&trunk, MapWindow::whole(side));
+        let side = self.map_side(&trunk.images);
+        let branch = self.branch(&trunk, MapWindow::whole(side));
         NetOutput {
             loc: trunk.loc,
             conf: trunk.conf,
-            maps,
+            branch,
         }
     }
 
@@ -458,10 +457,9 @@ impl CompletionNet {
     }
 
     /// The completion branch over `window` of its full map: the three finest decoder maps at
-    /// the finest one's size, fused, refined, mapped to drill mask and completion,
-    /// `[batch, 2, window.h, window.w]`. Inside the window, farther than [`MapWindow::MARGIN`]
+    /// the finest one's size, fused. Inside the window, farther than [`MapWindow::MARGIN`]
     /// from an edge that is not the map's, the values are those of the whole map.
-    pub fn branch(&self, trunk: &Trunk, window: MapWindow) -> Tensor<4> {
+    pub fn branch(&self, trunk: &Trunk, window: MapWindow) -> Branch {
         let d = &trunk.decoder;
         let n = d.len();
         // `t` has one pixel per `factor` map pixels.
@@ -493,12 +491,55 @@ impl CompletionNet {
         };
         let [c1, c2] = coarse;
         let fused = Tensor::cat(vec![fine, up(c1), up(c2)], 1);
-        let mut hidden = relu(self.fuse_bn.forward(self.fuse.forward(fused)));
-        if let Some(refine) = &self.refine {
-            hidden = refine.forward(hidden, part(&trunk.images, 1));
+        let hidden = relu(self.fuse_bn.forward(self.fuse.forward(fused)));
+        Branch {
+            hidden,
+            images: self.refine.is_some().then(|| part(&trunk.images, 1)),
+            window,
+            side: self.map_side(&trunk.images),
         }
-        sigmoid(self.to_maps.forward(hidden))
     }
+
+    fn map_side(&self, images: &Tensor<4>) -> usize {
+        images.dims()[2] / self.map_stride()
+    }
+
+    /// The drill mask and completion (0..1) cropped by one box per image (normalised to the
+    /// whole input; within the branch's window) and resized to `size`², `[batch, 2, size,
+    /// size]`. Without a refinement the full-resolution maps are cropped; with one, the fused
+    /// maps and the image are cropped and the refinement and the last convolution run on the
+    /// crop's own pixels, so it can undo the blur of resampling the map's grid to the crop's.
+    pub fn crops(&self, branch: Branch, boxes: &[NormBox], size: usize) -> Tensor<4> {
+        let relative: Vec<NormBox> = boxes
+            .iter()
+            .map(|b| branch.window.relative(b, branch.side))
+            .collect();
+        match (&self.refine, branch.images) {
+            (Some(refine), Some(images)) => {
+                let hidden = crop_resize(branch.hidden, &relative, size);
+                let images = crop_resize(images, &relative, size);
+                sigmoid(self.to_maps.forward(refine.forward(hidden, images)))
+            }
+            _ => crop_resize(
+                sigmoid(self.to_maps.forward(branch.hidden)),
+                &relative,
+                size,
+            ),
+        }
+    }
+}
+
+/// The completion branch's fused full-resolution maps over a window of the map
+/// ([`CompletionNet::branch`]), before the crop.
+#[derive(Debug, Clone)]
+pub struct Branch {
+    /// `[batch, decoder_channels / 2, window.h, window.w]`.
+    hidden: Tensor<4>,
+    /// The window of the input images, when the refinement needs them.
+    images: Option<Tensor<4>>,
+    window: MapWindow,
+    /// Side of the whole map.
+    side: usize,
 }
 
 /// The network before its completion branch's full-resolution part ([`CompletionNet::trunk`]).
@@ -653,10 +694,18 @@ mod tests {
         let boxes = config.default_boxes().len();
         assert_eq!(out.loc.dims(), [2, boxes, 4]);
         assert_eq!(out.conf.dims(), [2, boxes, 2]);
-        assert_eq!(out.maps.dims(), [2, 2, 64, 64]);
+        assert_eq!(out.branch.hidden.dims(), [2, 2, 64, 64]);
+        let whole = [NormBox::WHOLE; 2];
+        assert_eq!(net.crops(out.branch, &whole, 16).dims(), [2, 2, 16, 16]);
         let coarse = config.clone().with_map_stride(2).init(&device).unwrap();
         let out2 = coarse.forward(Tensor::zeros([1, 3, 64, 64], &device));
-        assert_eq!(out2.maps.dims(), [1, 2, 32, 32]);
+        assert_eq!(out2.branch.hidden.dims(), [1, 2, 32, 32]);
+        let refined = config.with_refine_channels(Some(2)).init(&device).unwrap();
+        let out3 = refined.forward(Tensor::zeros([2, 3, 64, 64], &device));
+        assert_eq!(
+            refined.crops(out3.branch, &whole, 16).dims(),
+            [2, 2, 16, 16]
+        );
         // Heads at strides 8, 16, 32, 64 of 64 px: 8² + 4² + 2² + 1 cells, 4 boxes each.
         assert_eq!(boxes, (64 + 16 + 4 + 1) * 4);
     }
@@ -667,7 +716,7 @@ mod tests {
         for depth in [34, 50] {
             let net = tiny().with_depth(depth).init(&device).unwrap();
             let out = net.forward(Tensor::zeros([1, 3, 64, 64], &device));
-            assert_eq!(out.maps.dims(), [1, 2, 64, 64]);
+            assert_eq!(out.branch.hidden.dims(), [1, 2, 64, 64]);
         }
     }
 
@@ -687,7 +736,7 @@ mod tests {
     }
 
     #[test]
-    fn a_fresh_refinement_passes_the_trained_maps_through() {
+    fn a_fresh_refinement_passes_the_cropped_maps_through() {
         let device = Device::flex();
         let plain = tiny().init(&device).unwrap().valid();
         let refined_config = tiny().with_refine_channels(Some(3));
@@ -697,13 +746,24 @@ mod tests {
             .map(|k| ((k * 13) % 7) as f32 / 7.0)
             .collect();
         let x = Tensor::<4>::from_data(TensorData::new(image, [1, 3, 64, 64]), &device);
-        let a = plain.forward(x.clone()).maps.into_data();
-        let b = refined.forward(x.clone()).maps.into_data();
-        assert_eq!(a, b);
+        let b = [NormBox {
+            x0: 0.2,
+            y0: 0.1,
+            x1: 0.7,
+            y1: 0.9,
+        }];
+        // The trained net's last convolution on the crop of its fused maps.
+        let hidden = crop_resize(plain.forward(x.clone()).branch.hidden, &b, 16);
+        let expected = sigmoid(plain.to_maps.forward(hidden)).into_data();
+        let got = refined
+            .crops(refined.forward(x.clone()).branch, &b, 16)
+            .into_data();
+        assert_eq!(got, expected);
         // A refinement built with the network has the same shape and loads the same record.
         let built = refined_config.init(&device).unwrap();
-        let loaded = built.load_record(refined.clone().into_record());
-        assert_eq!(loaded.valid().forward(x).maps.into_data(), b);
+        let loaded = built.load_record(refined.clone().into_record()).valid();
+        let again = loaded.crops(loaded.forward(x).branch, &b, 16).into_data();
+        assert_eq!(again, got);
     }
 
     #[test]
@@ -721,7 +781,6 @@ mod tests {
             let trunk = net.trunk(x.clone());
             let side = config.map_px();
             let whole = net.branch(&trunk, MapWindow::whole(side));
-            assert_eq!(whole.dims(), net.forward(x.clone()).maps.dims());
             for b in [
                 NormBox {
                     x0: 0.3,
@@ -747,9 +806,9 @@ mod tests {
                 assert_eq!(window.x0 % MapWindow::ALIGN, 0);
                 assert_eq!(window.w % MapWindow::ALIGN, 0);
                 let part = net.branch(&trunk, window);
-                assert_eq!(part.dims(), [1, 2, window.h, window.w]);
-                let expected = crop_resize(whole.clone(), &[b], 16).into_data();
-                let got = crop_resize(part, &[window.relative(&b, side)], 16).into_data();
+                assert_eq!(part.hidden.dims(), [1, 2, window.h, window.w]);
+                let expected = net.crops(whole.clone(), &[b], 16).into_data();
+                let got = net.crops(part, &[b], 16).into_data();
                 let (e, g) = (
                     expected.try_to_vec::<f32>().unwrap(),
                     got.try_to_vec::<f32>().unwrap(),

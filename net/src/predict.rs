@@ -8,7 +8,7 @@ use burn::tensor::{Device, Tensor};
 
 use crate::boxes::{NormBox, decode, nms};
 use crate::data::{images_tensor, resize_rgb};
-use crate::model::{CompletionNet, CompletionNetConfig, MapWindow, crop_resize};
+use crate::model::{Branch, CompletionNet, CompletionNetConfig, MapWindow};
 use crate::store::{self, ModelError};
 
 /// Candidates below this confidence are dropped before NMS.
@@ -61,13 +61,13 @@ impl Predictor {
         &self.config
     }
 
-    /// Runs the network on RGB images already at `input_px`²: boxes per image and the full
-    /// maps `[b, 2, map_px, map_px]`.
-    pub fn run(&self, rgbs: &[&[u8]]) -> (Vec<Vec<(NormBox, f32)>>, Tensor<4>) {
+    /// Runs the network on RGB images already at `input_px`²: boxes per image and the
+    /// completion branch over the whole map, for [`crops`](Self::crops).
+    pub fn run(&self, rgbs: &[&[u8]]) -> (Vec<Vec<(NormBox, f32)>>, Branch) {
         let out = self
             .net
             .forward(images_tensor(rgbs, self.config.input_px, &self.device));
-        (self.detections(out.loc, out.conf), out.maps)
+        (self.detections(out.loc, out.conf), out.branch)
     }
 
     /// Boxes after NMS from the heads' outputs, per image.
@@ -94,10 +94,12 @@ impl Predictor {
             .collect()
     }
 
-    /// Crops full maps by one box per image: `(drill, completion)` per image.
-    pub fn crops(&self, maps: Tensor<4>, boxes: &[NormBox]) -> Vec<(Vec<f32>, Vec<f32>)> {
+    /// Crops the branch by one box per image: `(drill, completion)` per image.
+    pub fn crops(&self, branch: Branch, boxes: &[NormBox]) -> Vec<(Vec<f32>, Vec<f32>)> {
         let t = self.config.target_px;
-        let data = crop_resize(maps, boxes, t)
+        let data = self
+            .net
+            .crops(branch, boxes, t)
             .into_data()
             .try_to_vec::<f32>()
             .expect("f32");
@@ -121,9 +123,8 @@ impl Predictor {
         let (drill, completion) = match detections.first() {
             Some((best, _)) => {
                 let side = self.config.map_px();
-                let window = MapWindow::around(best, side);
-                let maps = self.net.branch(&trunk, window);
-                self.crops(maps, &[window.relative(best, side)])
+                let branch = self.net.branch(&trunk, MapWindow::around(best, side));
+                self.crops(branch, &[*best])
                     .pop()
                     .expect("one crop per box")
             }

@@ -160,8 +160,13 @@ mod tests {
         let (read, loaded) = open(dir.path(), &device).unwrap();
         assert_eq!(read, config);
         let x = burn::tensor::Tensor::<4>::ones([1, 3, 64, 64], &device);
-        let a = net.valid().forward(x.clone()).maps.into_data();
-        let b = loaded.valid().forward(x).maps.into_data();
+        let read = |n: &CompletionNet| {
+            let n = n.valid();
+            let out = n.forward(x.clone());
+            n.crops(out.branch, &[crate::boxes::NormBox::WHOLE], 8)
+                .into_data()
+        };
+        let (a, b) = (read(&net), read(&loaded));
         assert_eq!(a, b);
 
         let weights = dir.path().join(WEIGHTS_FILE);

@@ -23,7 +23,7 @@ use crate::loss::{
     MultiboxParams, boundary_loss, dice_loss, dice_weight, l2_loss, multibox_loss,
     relative_error_loss,
 };
-use crate::model::{CompletionNet, CompletionNetConfig, NetOutput, crop_resize};
+use crate::model::{CompletionNet, CompletionNetConfig, NetOutput};
 use crate::store::{self, CONFIG_FILE, ModelError, WEIGHTS_FILE, write_json, write_whole};
 use trepan_core::perception::MAPE_FLOOR;
 
@@ -172,6 +172,7 @@ pub struct Progress {
 
 /// The whole loss for a batch: `(L, parts)`.
 pub fn batch_loss(
+    net: &CompletionNet,
     out: NetOutput,
     batch: &Batch,
     priors: &[NormBox],
@@ -193,7 +194,7 @@ pub fn batch_loss(
         .map(|b| b.unwrap_or(NormBox::WHOLE))
         .collect();
     let t = config.model.target_px;
-    let crops = crop_resize(out.maps, &boxes, t);
+    let crops = net.crops(out.branch, &boxes, t);
     let [b, _, _, _] = crops.dims();
     let drill = crops.clone().narrow(1, 0, 1).reshape([b, t, t]);
     let completion = crops.narrow(1, 1, 1).reshape([b, t, t]);
@@ -360,7 +361,7 @@ pub fn train(
                 .collect();
             let batch = Batch::new(&examples, data.input_px, data.target_px, &device);
             let output = net.forward(batch.images.clone());
-            let (loss, parts) = batch_loss(output, &batch, &priors, epoch, config);
+            let (loss, parts) = batch_loss(&net, output, &batch, &priors, epoch, config);
             if !parts.total().is_finite() {
                 return Err(TrainError::Diverged {
                     epoch,
