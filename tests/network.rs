@@ -28,15 +28,14 @@ fn train_checkpoints_resumes_and_evaluates() {
     };
     assert!(made.status.success(), "{}", stderr(&made));
     let model = dir.path().join("model");
-    let train = |extra: &[&str]| {
+    // A small network trained into `out`; the width comes from `extra`.
+    let train_into = |out: &Path, extra: &[&str]| {
         let mut args = vec![
             "train",
             "--data",
             data.to_str().unwrap(),
             "--out",
-            model.to_str().unwrap(),
-            "--width",
-            "2",
+            out.to_str().unwrap(),
             "--input-px",
             "64",
             "--decoder-channels",
@@ -47,6 +46,7 @@ fn train_checkpoints_resumes_and_evaluates() {
         args.extend_from_slice(extra);
         trepan(&args)
     };
+    let train = |extra: &[&str]| train_into(&model, &[&["--width", "2"], extra].concat());
     let state = |dir: &Path| -> serde_json::Value {
         serde_json::from_slice(&std::fs::read(dir.join("state.json")).unwrap()).unwrap()
     };
@@ -114,27 +114,8 @@ fn train_checkpoints_resumes_and_evaluates() {
     // A new run can start from the trained weights, adding the refinement; a start of
     // another shape is refused before anything is written.
     let refined = dir.path().join("refined");
-    let from = |out: &Path, extra: &[&str]| {
-        let mut args = vec![
-            "train",
-            "--data",
-            data.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--input-px",
-            "64",
-            "--decoder-channels",
-            "4",
-            "--batch-size",
-            "4",
-            "--epochs",
-            "1",
-            "--init-from",
-            model.to_str().unwrap(),
-        ];
-        args.extend_from_slice(extra);
-        trepan(&args)
-    };
+    let init = ["--epochs", "1", "--init-from", model.to_str().unwrap()];
+    let from = |out: &Path, extra: &[&str]| train_into(out, &[&init[..], extra].concat());
     let wrong = from(&refined, &["--width", "4", "--refine-channels", "2"]);
     assert!(!wrong.status.success());
     assert!(
@@ -148,25 +129,21 @@ fn train_checkpoints_resumes_and_evaluates() {
     let config: serde_json::Value =
         serde_json::from_slice(&std::fs::read(refined.join("model.json")).unwrap()).unwrap();
     assert_eq!(config["refine_channels"], 2);
-    let eval_refined = trepan(&[
-        "eval",
-        "--model",
-        refined.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(eval_refined.status.success(), "{}", stderr(&eval_refined));
+    let eval_json = |m: &Path| {
+        let out = trepan(&[
+            "eval",
+            "--model",
+            m.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        out
+    };
+    eval_json(&refined);
 
-    let eval = trepan(&[
-        "eval",
-        "--model",
-        model.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(eval.status.success(), "{}", stderr(&eval));
+    let eval = eval_json(&model);
     let m: serde_json::Value = serde_json::from_str(stdout(&eval).trim()).unwrap();
     let map50 = m["map50"].as_f64().unwrap();
     assert!((0.0..=100.0).contains(&map50), "{m}");
