@@ -573,9 +573,10 @@ pub struct MapWindow {
 impl MapWindow {
     /// The coarsest map the branch reads has one pixel per 4 of the full map.
     pub const ALIGN: usize = 4;
-    /// How far the branch sees past a pixel: the 3×3 convolutions of the last decoder step
-    /// and of the refinement (3 pixels) and the bilinear upsampling of the stride-4 map (one
-    /// of its pixels, 4 here), rounded up to the alignment with room to spare.
+    /// Room around the box for how far the branch sees past a pixel: the last decoder step's
+    /// 3×3 convolutions (1 pixel) and the bilinear upsampling of the stride-4 map (one of its
+    /// pixels, 4 here), rounded up to the alignment with room to spare. (The refinement runs
+    /// on the crop, after the window.)
     pub const MARGIN: usize = 12;
 
     /// The whole `side`² map.
