@@ -291,7 +291,7 @@ pub struct TrainArgs {
     /// Channels of the deconvolution stream.
     #[arg(long, default_value_t = 16)]
     pub decoder_channels: usize,
-    /// Channels of the completion branch's full-resolution refinement (none without).
+    /// Channels of the completion branch's refinement on the 128² crop (none without).
     #[arg(long)]
     pub refine_channels: Option<usize>,
     /// Start from this trained model directory's weights instead of random ones; its network

@@ -405,25 +405,19 @@ fn start_from(
     model: &CompletionNetConfig,
     device: &Device,
 ) -> Result<CompletionNet, TrainError> {
-    let config_path = dir.join(CONFIG_FILE);
-    let base = store::read_config(&config_path)?;
-    let without_refinement = |c: &CompletionNetConfig| CompletionNetConfig {
+    let (base, net) = store::open(dir, device)?;
+    let without_refinement = CompletionNetConfig {
         refine_channels: None,
-        ..c.clone()
+        ..model.clone()
     };
-    let same =
-        base == *model || (base.refine_channels.is_none() && base == without_refinement(model));
+    let same = base == *model || (base.refine_channels.is_none() && base == without_refinement);
     if !same {
         return Err(TrainError::Config(format!(
             "{}: the model to start from is {base:?}, which is neither {model:?} nor it without \
              the refinement",
-            config_path.display()
+            dir.join(CONFIG_FILE).display()
         )));
     }
-    let net = base
-        .init(device)
-        .map_err(|e| TrainError::Config(e.to_string()))?;
-    let net = store::load_weights(net, &dir.join(WEIGHTS_FILE))?;
     Ok(net.with_refinement(model, device))
 }
 
