@@ -69,7 +69,10 @@ fn bench(c: &mut Criterion) {
     group.bench_function("paper_resnet50_320px_forward", |b| {
         b.iter(|| {
             let out = net.forward(x.clone());
-            black_box(net.crops(out.branch, &[NormBox::WHOLE], 128).into_data())
+            black_box(
+                net.crops(out.branch, &[NormBox::WHOLE], 128, None)
+                    .into_data(),
+            )
         })
     });
     group.finish();

@@ -294,8 +294,13 @@ pub struct TrainArgs {
     /// Channels of the completion branch's refinement on the 128² crop (none without).
     #[arg(long)]
     pub refine_channels: Option<usize>,
+    /// The refinement reads the camera frame under the box at this many samples per crop
+    /// pixel and side (1–4), instead of the network's input image (needs --refine-channels).
+    #[arg(long)]
+    pub refine_detail: Option<usize>,
     /// Start from this trained model directory's weights instead of random ones; its network
-    /// must be the one asked for, or it without the refinement.
+    /// must be the one asked for, it with the refinement reading the input image, or it
+    /// without the refinement.
     #[arg(long)]
     pub init_from: Option<PathBuf>,
     /// Seed of the weights, shuffling and augmentation.

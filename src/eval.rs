@@ -15,8 +15,14 @@ const FPS_FRAMES: usize = 50;
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let predictor = Predictor::open(&args.model)?;
     let c = predictor.config();
-    let data = Dataset::load(&args.data, c.input_px, c.target_px, args.limit)
-        .with_context(|| format!("reading the dataset {}", args.data.display()))?;
+    let data = Dataset::load(
+        &args.data,
+        c.input_px,
+        c.target_px,
+        c.detail_px(),
+        args.limit,
+    )
+    .with_context(|| format!("reading the dataset {}", args.data.display()))?;
     let m = evaluate(&predictor, &data, FPS_FRAMES);
     if args.json {
         println!(

@@ -19,7 +19,8 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         .with_width(args.width)
         .with_input_px(args.input_px)
         .with_decoder_channels(args.decoder_channels)
-        .with_refine_channels(args.refine_channels);
+        .with_refine_channels(args.refine_channels)
+        .with_refine_detail(args.refine_detail);
     model.validate()?;
     let config = TrainConfig::new(model.clone())
         .with_epochs(args.epochs)
@@ -29,8 +30,14 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         .with_seed(args.seed)
         .with_init_from(args.init_from.clone())
         .with_augment(!args.no_augment);
-    let data = Dataset::load(&args.data, model.input_px, model.target_px, args.limit)
-        .with_context(|| format!("reading the dataset {}", args.data.display()))?;
+    let data = Dataset::load(
+        &args.data,
+        model.input_px,
+        model.target_px,
+        model.detail_px(),
+        args.limit,
+    )
+    .with_context(|| format!("reading the dataset {}", args.data.display()))?;
     eprintln!(
         "training ResNet-{} width {} at {} px on {} frames from {} into {}",
         model.depth,

@@ -142,6 +142,29 @@ fn train_checkpoints_resumes_and_evaluates() {
         out
     };
     eval_json(&refined);
+    // The refined run's refinement can go on reading the frame itself under the box.
+    let framed = dir.path().join("framed");
+    let moved = train_into(
+        &framed,
+        &[
+            "--epochs",
+            "1",
+            "--init-from",
+            refined.to_str().unwrap(),
+            "--width",
+            "2",
+            "--refine-channels",
+            "2",
+            "--refine-detail",
+            "2",
+        ],
+    );
+    assert!(moved.status.success(), "{}", stderr(&moved));
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(framed.join("model.json")).unwrap()).unwrap();
+    assert_eq!(config["refine_detail"], 2);
+    let m: serde_json::Value = serde_json::from_str(stdout(&eval_json(&framed)).trim()).unwrap();
+    assert!((0.0..=100.0).contains(&m["map50"].as_f64().unwrap()), "{m}");
 
     let eval = eval_json(&model);
     let m: serde_json::Value = serde_json::from_str(stdout(&eval).trim()).unwrap();

@@ -62,6 +62,9 @@ pub struct Example {
     pub original_size: [u32; 2],
     /// The exact completion at the planner's points when the frame was taken.
     pub point_completion: Vec<f64>,
+    /// The frame under the box (the whole frame without one), RGB, `detail_px`² × 3
+    /// ([`detail_crop`]); empty when loaded without a detail side.
+    pub detail: Vec<u8>,
 }
 
 /// A dataset in memory.
@@ -105,6 +108,57 @@ pub fn resize_rgb(rgb: &[u8], width: u32, height: u32, side: usize) -> Vec<u8> {
     out
 }
 
+/// The frame under `bbox` (normalised), sampled bilinearly at `side`² pixel centres: RGB,
+/// rows from the top. What a model with `refine_detail` reads beside the fused maps.
+pub fn detail_crop(rgb: &[u8], width: u32, height: u32, bbox: &NormBox, side: usize) -> Vec<u8> {
+    let (w, h) = (width as usize, height as usize);
+    // Source pixel coordinate (centres at k + 0.5 ↔ k) of output sample `i` over [a, b].
+    let source = |a: f32, b: f32, n: usize, i: usize| {
+        let u = a + (i as f32 + 0.5) / side as f32 * (b - a);
+        let s = (u * n as f32 - 0.5).clamp(0.0, n as f32 - 1.0);
+        let k = s.floor() as usize;
+        (k, (k + 1).min(n - 1), s - k as f32)
+    };
+    let xs: Vec<_> = (0..side).map(|i| source(bbox.x0, bbox.x1, w, i)).collect();
+    let mut out = vec![0u8; side * side * 3];
+    for j in 0..side {
+        let (y0, y1, fy) = source(bbox.y0, bbox.y1, h, j);
+        for (i, &(x0, x1, fx)) in xs.iter().enumerate() {
+            for c in 0..3 {
+                let p = |x: usize, y: usize| rgb[(y * w + x) * 3 + c] as f32;
+                let v = (p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx) * (1.0 - fy)
+                    + (p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx) * fy;
+                out[(j * side + i) * 3 + c] = v.round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+    out
+}
+
+/// Detail crops (`(k·size)`² RGB each) as the refinement reads them: `[b, 3k², size, size]`,
+/// normalised, channel `c·k² + dy·k + dx` holding sub-pixel `(dx, dy)` of colour `c`.
+pub fn detail_tensor(details: &[&[u8]], k: usize, size: usize, device: &Device) -> Tensor<4> {
+    let side = k * size;
+    let mut data = Vec::with_capacity(details.len() * 3 * side * side);
+    for d in details {
+        assert_eq!(d.len(), side * side * 3, "detail crop of {side}² RGB");
+        for c in 0..3 {
+            for dy in 0..k {
+                for dx in 0..k {
+                    for y in 0..size {
+                        let row = (y * k + dy) * side;
+                        data.extend((0..size).map(|x| normalise(d[(row + x * k + dx) * 3 + c])));
+                    }
+                }
+            }
+        }
+    }
+    Tensor::from_data(
+        TensorData::new(data, [details.len(), 3 * k * k, size, size]),
+        device,
+    )
+}
+
 fn grey16(path: &Path, side: usize) -> Result<Vec<f32>, DataError> {
     let img = image::open(path)
         .map_err(|source| DataError::Image {
@@ -126,12 +180,15 @@ fn grey16(path: &Path, side: usize) -> Result<Vec<f32>, DataError> {
 }
 
 impl Dataset {
-    /// Reads `dir` (annotations.json, images/, targets/), resizing images to `input_px`.
+    /// Reads `dir` (annotations.json, images/, targets/), resizing images to `input_px`, with
+    /// each frame's [`detail_crop`] under its box at `detail_px` when given (the model's
+    /// [`CompletionNetConfig::detail_px`](crate::model::CompletionNetConfig::detail_px)).
     /// `limit` keeps the first frames only.
     pub fn load(
         dir: &Path,
         input_px: usize,
         target_px: usize,
+        detail_px: Option<usize>,
         limit: Option<usize>,
     ) -> Result<Self, DataError> {
         let path = dir.join("annotations.json");
@@ -212,7 +269,11 @@ impl Dataset {
                 }
                 None => (None, vec![0.0; n], vec![0.0; n]),
             };
+            let detail = detail_px.map_or_else(Vec::new, |side| {
+                detail_crop(rgb.as_raw(), w, h, &bbox.unwrap_or(NormBox::WHOLE), side)
+            });
             examples.push(Example {
+                detail,
                 rgb: resize_rgb(rgb.as_raw(), w, h, input_px),
                 drill_distance: signed_distance(&drill, target_px),
                 bbox,
@@ -340,27 +401,19 @@ impl Augment {
                 y1: (ay.max(by) - oy) / side,
             }
         });
-        // Targets are crops by the box, so only the flips and the transpose act on them.
-        let map = |m: &[f32]| -> Vec<f32> {
-            let mut out = vec![0.0f32; target_px * target_px];
-            for j in 0..target_px {
-                for i in 0..target_px {
-                    let (mut x, mut y) = (i, j);
-                    if self.flip_x {
-                        x = target_px - 1 - x;
-                    }
-                    if self.flip_y {
-                        y = target_px - 1 - y;
-                    }
-                    if self.transpose {
-                        std::mem::swap(&mut x, &mut y);
-                    }
-                    out[j * target_px + i] = m[y * target_px + x];
-                }
-            }
-            out
-        };
+        // Targets and the detail are crops by the box, so only the flips and the transpose act
+        // on them (the crop window moves the box, not what lies under it).
+        let map = |m: &[f32]| dihedral_square(self, m, target_px, 1);
+        let detail_side = (e.detail.len() / 3).isqrt();
+        let detail = dihedral_square(self, &e.detail, detail_side, 3)
+            .into_iter()
+            .map(|v| {
+                let s = (v as f32 / 255.0 - 0.5) * self.contrast + 0.5 + self.brightness;
+                (s.clamp(0.0, 1.0) * 255.0).round() as u8
+            })
+            .collect();
         Example {
+            detail,
             rgb,
             bbox,
             drill: map(&e.drill),
@@ -370,6 +423,33 @@ impl Augment {
             point_completion: e.point_completion.clone(),
         }
     }
+}
+
+/// A square `side`² map of `channels` values per pixel under the flips and the transpose.
+fn dihedral_square<T: Copy + Default>(
+    a: &Augment,
+    m: &[T],
+    side: usize,
+    channels: usize,
+) -> Vec<T> {
+    let mut out = vec![T::default(); side * side * channels];
+    for j in 0..side {
+        for i in 0..side {
+            let (mut x, mut y) = (i, j);
+            if a.flip_x {
+                x = side - 1 - x;
+            }
+            if a.flip_y {
+                y = side - 1 - y;
+            }
+            if a.transpose {
+                std::mem::swap(&mut x, &mut y);
+            }
+            let (to, from) = ((j * side + i) * channels, (y * side + x) * channels);
+            out[to..to + channels].copy_from_slice(&m[from..from + channels]);
+        }
+    }
+    out
 }
 
 /// Where a source point (normalised) goes under the flips and the transpose.
@@ -396,6 +476,8 @@ pub struct Batch {
     pub drill_distance: Tensor<3>,
     /// 1 for frames with a box, 0 without `[b]`.
     pub has_box: Tensor<1>,
+    /// The frames' detail under their boxes ([`detail_tensor`]), for a model that reads it.
+    pub detail: Option<Tensor<4>>,
 }
 
 /// Image tensor `[b, 3, side, side]` of RGB images.
@@ -410,15 +492,24 @@ pub fn images_tensor(rgbs: &[&[u8]], side: usize, device: &Device) -> Tensor<4> 
 }
 
 impl Batch {
-    /// Stacks examples (already augmented) into tensors.
-    pub fn new(examples: &[Example], input_px: usize, target_px: usize, device: &Device) -> Self {
+    /// Stacks examples (already augmented) into tensors; `detail` is the model's
+    /// `refine_detail`, when it reads the frame (the examples then carry their detail crops).
+    pub fn new(
+        examples: &[Example],
+        input_px: usize,
+        target_px: usize,
+        detail: Option<usize>,
+        device: &Device,
+    ) -> Self {
         let b = examples.len();
         let maps = |f: &dyn Fn(&Example) -> &[f32]| {
             let data: Vec<f32> = examples.iter().flat_map(|e| f(e).iter().copied()).collect();
             Tensor::<3>::from_data(TensorData::new(data, [b, target_px, target_px]), device)
         };
         let rgbs: Vec<&[u8]> = examples.iter().map(|e| e.rgb.as_slice()).collect();
+        let details: Vec<&[u8]> = examples.iter().map(|e| e.detail.as_slice()).collect();
         Self {
+            detail: detail.map(|k| detail_tensor(&details, k, target_px, device)),
             images: images_tensor(&rgbs, input_px, device),
             boxes: examples.iter().map(|e| e.bbox).collect(),
             drill: maps(&|e| &e.drill),
@@ -447,19 +538,59 @@ mod tests {
     /// A 16 px example whose targets are the crops of full maps by the box.
     fn example(full: &[f32], bbox: PixelBox, side: usize, t: usize) -> Example {
         let crop = crop_resize(full, side as u32, &bbox, t as u32);
+        let rgb: Vec<u8> = full.iter().flat_map(|&v| [(v * 255.0) as u8; 3]).collect();
+        let nbox = NormBox {
+            x0: bbox.x0 as f32 / side as f32,
+            y0: bbox.y0 as f32 / side as f32,
+            x1: bbox.x1 as f32 / side as f32,
+            y1: bbox.y1 as f32 / side as f32,
+        };
         Example {
-            rgb: full.iter().flat_map(|&v| [(v * 255.0) as u8; 3]).collect(),
-            bbox: Some(NormBox {
-                x0: bbox.x0 as f32 / side as f32,
-                y0: bbox.y0 as f32 / side as f32,
-                x1: bbox.x1 as f32 / side as f32,
-                y1: bbox.y1 as f32 / side as f32,
-            }),
+            detail: detail_crop(&rgb, side as u32, side as u32, &nbox, 2 * t),
+            rgb,
+            bbox: Some(nbox),
             drill_distance: signed_distance(&crop, t),
             drill: crop.clone(),
             completion: crop,
             original_size: [side as u32; 2],
             point_completion: vec![],
+        }
+    }
+
+    #[test]
+    fn the_detail_is_the_frame_under_the_box_folded_to_sub_pixel_channels() {
+        let (w, h) = (20u32, 10u32);
+        let rgb: Vec<u8> = (0..w * h * 3).map(|k| ((k * 37) % 251) as u8).collect();
+        // Over the whole frame at its own size the crop is the frame.
+        let whole = NormBox::WHOLE;
+        let same = detail_crop(&rgb, w, h, &whole, 10);
+        assert_eq!(same, resize_rgb(&rgb, w, h, 10));
+        // A box on pixel edges, sampled once per pixel, is those pixels.
+        let bbox = NormBox {
+            x0: 0.25,
+            y0: 0.2,
+            x1: 0.65,
+            y1: 1.0,
+        };
+        let crop = detail_crop(&rgb, w, h, &bbox, 8);
+        for j in 0..8 {
+            for i in 0..8 {
+                let src = ((2 + j) * w as usize + 5 + i) * 3;
+                assert_eq!(
+                    crop[(j * 8 + i) * 3..(j * 8 + i + 1) * 3],
+                    rgb[src..src + 3]
+                );
+            }
+        }
+        // Folded at k = 2 into a 4² crop: channel c·4 + dy·2 + dx of pixel (x, y) is
+        // sub-pixel (2x + dx, 2y + dy) of colour c.
+        let t = detail_tensor(&[&crop], 2, 4, &Device::flex());
+        assert_eq!(t.dims(), [1, 12, 4, 4]);
+        let v = t.into_data().try_to_vec::<f32>().unwrap();
+        for (c, dy, dx, y, x) in [(0, 0, 0, 0, 0), (1, 1, 0, 2, 3), (2, 1, 1, 3, 1)] {
+            let got = v[((c * 4 + dy * 2 + dx) * 4 + y) * 4 + x];
+            let want = normalise(crop[((2 * y + dy) * 8 + 2 * x + dx) * 3 + c]);
+            assert_eq!(got, want, "c {c} dy {dy} dx {dx} y {y} x {x}");
         }
     }
 
@@ -526,6 +657,12 @@ mod tests {
             for (k, m) in moved.iter().enumerate() {
                 assert_eq!(out.rgb[3 * k], (m * 255.0) as u8, "image, transform {code}");
             }
+            // The detail is the moved image under the moved box.
+            let expected = detail_crop(&out.rgb, side as u32, side as u32, &b, 16);
+            assert_eq!(out.detail.len(), expected.len());
+            for (g, x) in out.detail.iter().zip(&expected) {
+                assert!(g.abs_diff(*x) <= 1, "detail, transform {code}: {g} vs {x}");
+            }
         }
     }
 
@@ -549,17 +686,17 @@ mod tests {
     #[test]
     fn missing_and_corrupt_datasets_name_the_file() {
         let dir = tempfile::tempdir().unwrap();
-        let e = Dataset::load(dir.path(), 64, 16, None).unwrap_err();
+        let e = Dataset::load(dir.path(), 64, 16, None, None).unwrap_err();
         assert!(e.to_string().contains("annotations.json"), "{e}");
         std::fs::write(dir.path().join("annotations.json"), "{\"images\": 3}").unwrap();
-        let e = Dataset::load(dir.path(), 64, 16, None).unwrap_err();
+        let e = Dataset::load(dir.path(), 64, 16, None, None).unwrap_err();
         assert!(e.to_string().contains("no `images` array"), "{e}");
         std::fs::write(
             dir.path().join("annotations.json"),
             r#"{"images":[{"id":0,"file_name":"images/0.png"}],"annotations":[]}"#,
         )
         .unwrap();
-        let e = Dataset::load(dir.path(), 64, 16, None).unwrap_err();
+        let e = Dataset::load(dir.path(), 64, 16, None, None).unwrap_err();
         assert!(e.to_string().contains("images/0.png"), "{e}");
     }
 }

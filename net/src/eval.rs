@@ -66,7 +66,8 @@ pub fn evaluate(predictor: &Predictor, data: &Dataset, fps_frames: usize) -> Met
             .iter()
             .map(|e| e.bbox.unwrap_or(NormBox::WHOLE))
             .collect();
-        let crops = predictor.crops(branch, &boxes);
+        let details: Vec<&[u8]> = chunk.iter().map(|e| e.detail.as_slice()).collect();
+        let crops = predictor.crops(branch, &boxes, &details);
         for ((e, d), (_, completion)) in chunk.iter().zip(dets).zip(crops) {
             let [w, h] = e.original_size;
             detections.push(

@@ -42,6 +42,13 @@ pub struct CompletionNetConfig {
     /// on the crop's own pixels rather than resampled from the map's. `None`: no refinement
     /// (also what a `model.json` written before this field means). Needs `map_stride` 1.
     pub refine_channels: Option<usize>,
+    /// What image the refinement reads. `Some(k)`: the camera frame itself under the box,
+    /// sampled at `k`·`target_px` per side and folded to 3k² channels at `target_px` (each
+    /// crop pixel's k×k sub-pixels as channels), so the refinement sees the frame's own
+    /// resolution: a 300-px frame has about 200 pixels across the drilling area where the
+    /// 192-px input has 130 and the crop 128. `None`: the crop of the network's input image
+    /// (also what a `model.json` written before this field means). Needs `refine_channels`.
+    pub refine_detail: Option<usize>,
 }
 
 /// Why a configuration cannot be built.
@@ -106,6 +113,14 @@ impl CompletionNetConfig {
                 );
             }
         }
+        if let Some(k) = self.refine_detail {
+            if !(1..=4).contains(&k) {
+                return bad("refine_detail", k, "must be in 1..=4");
+            }
+            if self.refine_channels.is_none() {
+                return bad("refine_detail", k, "needs refine_channels");
+            }
+        }
         if self.target_px == 0 || self.target_px > 512 {
             return bad("target_px", self.target_px, "must be in 1..=512");
         }
@@ -125,6 +140,12 @@ impl CompletionNetConfig {
     /// The default boxes, in the order of the heads' outputs.
     pub fn default_boxes(&self) -> Vec<NormBox> {
         default_boxes(&self.head_sides(), &self.head_scales())
+    }
+
+    /// Side of the frame crop the refinement reads (`refine_detail`·`target_px`), if it reads
+    /// one: see [`crate::data::detail_crop`] and [`crate::data::detail_tensor`].
+    pub fn detail_px(&self) -> Option<usize> {
+        self.refine_detail.map(|k| k * self.target_px)
     }
 
     /// Side of the completion branch's full map.
@@ -191,7 +212,9 @@ impl CompletionNetConfig {
                 .collect(),
             fuse: conv(fused, d / 2, 1, 1, false, device),
             fuse_bn: bn(d / 2, device),
-            refine: self.refine_channels.map(|c| Refine::new(d / 2, c, device)),
+            refine: self
+                .refine_channels
+                .map(|c| Refine::new(d / 2, c, self.refine_detail, device)),
             to_maps: conv(d / 2, 2, 1, 1, true, device),
         })
     }
@@ -207,18 +230,44 @@ pub struct Refine {
     bn_a: BatchNorm,
     conv_b: Conv2d,
     bn_b: BatchNorm,
+    /// Reads the frame's detail (`refine_detail`) rather than the input image's crop.
+    reads_frame: bool,
 }
 
 impl Refine {
-    fn new(c_hidden: usize, c_mid: usize, device: &Device) -> Self {
+    fn new(c_hidden: usize, c_mid: usize, detail: Option<usize>, device: &Device) -> Self {
+        let c_image = 3 * detail.map_or(1, |k| k * k);
         let mut bn_b = bn(c_hidden, device);
         bn_b.gamma = Param::from_tensor(Tensor::zeros([c_hidden], device));
         Self {
-            conv_a: conv(c_hidden + 3, c_mid, 3, 1, false, device),
+            conv_a: conv(c_hidden + c_image, c_mid, 3, 1, false, device),
             bn_a: bn(c_mid, device),
             conv_b: conv(c_mid, c_hidden, 3, 1, false, device),
             bn_b,
+            reads_frame: detail.is_some(),
         }
+    }
+
+    /// The same refinement reading the frame at detail `k` instead of the input image: each
+    /// image channel's weights are shared out evenly over its k² sub-pixel channels, so where
+    /// the frame's sub-pixels average to the input image's pixel the output is unchanged.
+    fn reading_detail(mut self, c_hidden: usize, k: usize) -> Self {
+        if self.reads_frame {
+            return self;
+        }
+        let w = self.conv_a.weight.val();
+        let [c_out, _, kh, kw] = w.dims();
+        let hidden = w.clone().narrow(1, 0, c_hidden);
+        let image = w
+            .narrow(1, c_hidden, 3)
+            .reshape([c_out, 3, 1, kh * kw])
+            .repeat_dim(2, k * k)
+            .reshape([c_out, 3 * k * k, kh, kw])
+            / (k * k) as f32;
+        // A leaf again, so that training can track it.
+        self.conv_a.weight = Param::from_tensor(Tensor::cat(vec![hidden, image], 1).detach());
+        self.reads_frame = true;
+        self
     }
 
     fn forward(&self, hidden: Tensor<4>, images: Tensor<4>) -> Tensor<4> {
@@ -375,13 +424,21 @@ pub struct NetOutput {
 
 impl CompletionNet {
     /// Gives a network without a refinement the fresh (pass-through) one `config` asks for,
-    /// on `device`; a network that has one, or a config without one, is returned as it is.
+    /// on `device`, and one whose refinement reads the input image the frame at `config`'s
+    /// `refine_detail` (its image weights shared out over the sub-pixels); a network that
+    /// already has what `config` asks for, or a config without a refinement, is returned as
+    /// it is.
     pub fn with_refinement(mut self, config: &CompletionNetConfig, device: &Device) -> Self {
-        if self.refine.is_none()
-            && let Some(c) = config.refine_channels
-        {
-            let hidden = config.decoder_channels / 2;
-            self.refine = Some(Refine::new(hidden, c, device));
+        let hidden = config.decoder_channels / 2;
+        if let Some(c) = config.refine_channels {
+            let refine = match self.refine.take() {
+                None => Refine::new(hidden, c, config.refine_detail, device),
+                Some(r) => match config.refine_detail {
+                    Some(k) => r.reading_detail(hidden, k),
+                    None => r,
+                },
+            };
+            self.refine = Some(refine);
         }
         self
     }
@@ -494,10 +551,15 @@ impl CompletionNet {
         let hidden = relu(self.fuse_bn.forward(self.fuse.forward(fused)));
         Branch {
             hidden,
-            images: self.refine.is_some().then(|| part(&trunk.images, 1)),
+            images: (self.refine.is_some() && !self.reads_detail()).then(|| part(&trunk.images, 1)),
             window,
             side: self.map_side(&trunk.images),
         }
+    }
+
+    /// Whether the refinement reads the frame's detail rather than the input image.
+    fn reads_detail(&self) -> bool {
+        self.refine.as_ref().is_some_and(|r| r.reads_frame)
     }
 
     fn map_side(&self, images: &Tensor<4>) -> usize {
@@ -509,18 +571,33 @@ impl CompletionNet {
     /// size]`. Without a refinement the full-resolution maps are cropped; with one, the fused
     /// maps and the image are cropped and the refinement and the last convolution run on the
     /// crop's own pixels, so it can undo the blur of resampling the map's grid to the crop's.
-    pub fn crops(&self, branch: Branch, boxes: &[NormBox], size: usize) -> Tensor<4> {
+    ///
+    /// `detail` is the frame under the same boxes for a model with `refine_detail`
+    /// ([`crate::data::detail_tensor`], `[batch, 3k², size, size]`) and is ignored by others.
+    ///
+    /// # Panics
+    /// If the model's refinement reads the frame and `detail` is `None`.
+    pub fn crops(
+        &self,
+        branch: Branch,
+        boxes: &[NormBox],
+        size: usize,
+        detail: Option<Tensor<4>>,
+    ) -> Tensor<4> {
         let relative: Vec<NormBox> = boxes
             .iter()
             .map(|b| branch.window.relative(b, branch.side))
             .collect();
         match (&self.refine, branch.images) {
-            (Some(refine), Some(images)) => {
+            (Some(refine), images) => {
+                let images = match images {
+                    Some(images) => crop_resize(images, &relative, size),
+                    None => detail.expect("this model's refinement reads the frame's detail"),
+                };
                 let hidden = crop_resize(branch.hidden, &relative, size);
-                let images = crop_resize(images, &relative, size);
                 sigmoid(self.to_maps.forward(refine.forward(hidden, images)))
             }
-            _ => crop_resize(
+            (None, _) => crop_resize(
                 sigmoid(self.to_maps.forward(branch.hidden)),
                 &relative,
                 size,
@@ -697,14 +774,17 @@ mod tests {
         assert_eq!(out.conf.dims(), [2, boxes, 2]);
         assert_eq!(out.branch.hidden.dims(), [2, 2, 64, 64]);
         let whole = [NormBox::WHOLE; 2];
-        assert_eq!(net.crops(out.branch, &whole, 16).dims(), [2, 2, 16, 16]);
+        assert_eq!(
+            net.crops(out.branch, &whole, 16, None).dims(),
+            [2, 2, 16, 16]
+        );
         let coarse = config.clone().with_map_stride(2).init(&device).unwrap();
         let out2 = coarse.forward(Tensor::zeros([1, 3, 64, 64], &device));
         assert_eq!(out2.branch.hidden.dims(), [1, 2, 32, 32]);
         let refined = config.with_refine_channels(Some(2)).init(&device).unwrap();
         let out3 = refined.forward(Tensor::zeros([2, 3, 64, 64], &device));
         assert_eq!(
-            refined.crops(out3.branch, &whole, 16).dims(),
+            refined.crops(out3.branch, &whole, 16, None).dims(),
             [2, 2, 16, 16]
         );
         // Heads at strides 8, 16, 32, 64 of 64 px: 8² + 4² + 2² + 1 cells, 4 boxes each.
@@ -734,6 +814,72 @@ mod tests {
             .validate()
             .unwrap_err();
         assert!(e.to_string().contains("map_stride = 2"), "{e}");
+        let e = tiny().with_refine_detail(Some(2)).validate().unwrap_err();
+        assert!(e.to_string().contains("needs refine_channels"), "{e}");
+        let e = tiny()
+            .with_refine_channels(Some(2))
+            .with_refine_detail(Some(5))
+            .validate()
+            .unwrap_err();
+        assert!(e.to_string().contains("refine_detail = 5"), "{e}");
+    }
+
+    #[test]
+    fn a_refinement_moved_to_the_frame_reads_its_sub_pixels_as_the_image() {
+        let device = Device::flex();
+        let config = tiny().with_refine_channels(Some(3));
+        let mut input = config.init(&device).unwrap();
+        // A refinement that does something: bn_b's γ away from its pass-through 0.
+        let refine = input.refine.as_mut().unwrap();
+        refine.bn_b.gamma = Param::from_tensor(Tensor::ones([2], &device));
+        let input = input.valid();
+        let k = 2;
+        let framed_config = config.clone().with_refine_detail(Some(k));
+        let framed = input.clone().with_refinement(&framed_config, &device);
+        assert!(framed.reads_detail() && !input.reads_detail());
+        let image: Vec<f32> = (0..3 * 64 * 64)
+            .map(|i| ((i * 13) % 7) as f32 / 7.0 - 0.4)
+            .collect();
+        let x = Tensor::<4>::from_data(TensorData::new(image, [1, 3, 64, 64]), &device);
+        let b = [NormBox {
+            x0: 0.2,
+            y0: 0.1,
+            x1: 0.7,
+            y1: 0.9,
+        }];
+        let expected = input
+            .crops(input.forward(x.clone()).branch, &b, 16, None)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        // Every sub-pixel equal to the input image's crop pixel: the same output.
+        let detail = crop_resize(x.clone(), &b, 16)
+            .reshape([1, 3, 1, 16 * 16])
+            .repeat_dim(2, k * k)
+            .reshape([1, 3 * k * k, 16, 16]);
+        let got = framed
+            .crops(
+                framed.forward(x.clone()).branch,
+                &b,
+                16,
+                Some(detail.clone()),
+            )
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        for (g, e) in got.iter().zip(&expected) {
+            assert!((g - e).abs() < 1e-5, "{g} vs {e}");
+        }
+        // Built from its config, it loads the moved weights and reads the frame.
+        let built = framed_config.init(&device).unwrap();
+        assert!(built.reads_detail());
+        let loaded = built.load_record(framed.clone().into_record()).valid();
+        let again = loaded
+            .crops(loaded.forward(x).branch, &b, 16, Some(detail))
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        assert_eq!(again, got);
     }
 
     #[test]
@@ -757,13 +903,15 @@ mod tests {
         let hidden = crop_resize(plain.forward(x.clone()).branch.hidden, &b, 16);
         let expected = sigmoid(plain.to_maps.forward(hidden)).into_data();
         let got = refined
-            .crops(refined.forward(x.clone()).branch, &b, 16)
+            .crops(refined.forward(x.clone()).branch, &b, 16, None)
             .into_data();
         assert_eq!(got, expected);
         // A refinement built with the network has the same shape and loads the same record.
         let built = refined_config.init(&device).unwrap();
         let loaded = built.load_record(refined.clone().into_record()).valid();
-        let again = loaded.crops(loaded.forward(x).branch, &b, 16).into_data();
+        let again = loaded
+            .crops(loaded.forward(x).branch, &b, 16, None)
+            .into_data();
         assert_eq!(again, got);
     }
 
@@ -808,8 +956,8 @@ mod tests {
                 assert_eq!(window.w % MapWindow::ALIGN, 0);
                 let part = net.branch(&trunk, window);
                 assert_eq!(part.hidden.dims(), [1, 2, window.h, window.w]);
-                let expected = net.crops(whole.clone(), &[b], 16).into_data();
-                let got = net.crops(part, &[b], 16).into_data();
+                let expected = net.crops(whole.clone(), &[b], 16, None).into_data();
+                let got = net.crops(part, &[b], 16, None).into_data();
                 let (e, g) = (
                     expected.try_to_vec::<f32>().unwrap(),
                     got.try_to_vec::<f32>().unwrap(),

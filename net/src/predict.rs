@@ -7,7 +7,7 @@ use burn::tensor::activation::softmax;
 use burn::tensor::{Device, Tensor};
 
 use crate::boxes::{NormBox, decode, nms};
-use crate::data::{images_tensor, resize_rgb};
+use crate::data::{detail_crop, detail_tensor, images_tensor, resize_rgb};
 use crate::model::{Branch, CompletionNet, CompletionNetConfig, MapWindow};
 use crate::store::{self, ModelError};
 
@@ -94,12 +94,27 @@ impl Predictor {
             .collect()
     }
 
-    /// Crops the branch by one box per image: `(drill, completion)` per image.
-    pub fn crops(&self, branch: Branch, boxes: &[NormBox]) -> Vec<(Vec<f32>, Vec<f32>)> {
+    /// Crops the branch by one box per image: `(drill, completion)` per image. `details` are
+    /// the frames under the same boxes at the model's
+    /// [`detail_px`](CompletionNetConfig::detail_px) ([`detail_crop`]), for a model that reads
+    /// them; other models ignore them (pass `&[]`).
+    ///
+    /// # Panics
+    /// If the model reads the frame's detail and `details` does not hold one per box.
+    pub fn crops(
+        &self,
+        branch: Branch,
+        boxes: &[NormBox],
+        details: &[&[u8]],
+    ) -> Vec<(Vec<f32>, Vec<f32>)> {
         let t = self.config.target_px;
+        let detail = self.config.refine_detail.map(|k| {
+            assert_eq!(details.len(), boxes.len(), "one detail crop per box");
+            detail_tensor(details, k, t, &self.device)
+        });
         let data = self
             .net
-            .crops(branch, boxes, t)
+            .crops(branch, boxes, t, detail)
             .into_data()
             .try_to_vec::<f32>()
             .expect("f32");
@@ -124,7 +139,12 @@ impl Predictor {
             Some((best, _)) => {
                 let side = self.config.map_px();
                 let branch = self.net.branch(&trunk, MapWindow::around(best, side));
-                self.crops(branch, &[*best])
+                let detail = self
+                    .config
+                    .detail_px()
+                    .map(|px| detail_crop(rgb, width, height, best, px))
+                    .unwrap_or_default();
+                self.crops(branch, &[*best], &[&detail])
                     .pop()
                     .expect("one crop per box")
             }
@@ -163,7 +183,7 @@ mod tests {
             .first()
             .expect("an untrained net boxes something")
             .0;
-        let (drill, completion) = predictor.crops(maps, &[best]).pop().unwrap();
+        let (drill, completion) = predictor.crops(maps, &[best], &[]).pop().unwrap();
         for (got, expected) in [(&reading.drill, &drill), (&reading.completion, &completion)] {
             assert_eq!(got.len(), 16 * 16);
             let worst = got

@@ -163,7 +163,7 @@ mod tests {
         let read = |n: &CompletionNet| {
             let n = n.valid();
             let out = n.forward(x.clone());
-            n.crops(out.branch, &[crate::boxes::NormBox::WHOLE], 8)
+            n.crops(out.branch, &[crate::boxes::NormBox::WHOLE], 8, None)
                 .into_data()
         };
         let (a, b) = (read(&net), read(&loaded));
@@ -203,9 +203,10 @@ mod tests {
             e.contains("model.json") && e.contains("missing field"),
             "{e}"
         );
-        // A config written before the refinement existed has none.
+        // A config written before the refinement (and its frame detail) existed has none.
         let mut old = serde_json::to_value(tiny()).unwrap();
         old.as_object_mut().unwrap().remove("refine_channels");
+        old.as_object_mut().unwrap().remove("refine_detail");
         std::fs::write(dir.path().join(CONFIG_FILE), old.to_string()).unwrap();
         assert_eq!(read_config(&dir.path().join(CONFIG_FILE)).unwrap(), tiny());
         std::fs::remove_file(dir.path().join(CONFIG_FILE)).unwrap();

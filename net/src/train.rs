@@ -58,7 +58,9 @@ pub struct TrainConfig {
     #[config(default = 0)]
     pub seed: u64,
     /// A trained model directory to start from instead of random weights. Its network must be
-    /// this one, or this one without the refinement (which then starts as a pass-through).
+    /// this one, this one with the refinement reading the input image (its image weights are
+    /// then shared out over the frame's sub-pixels), or this one without the refinement (which
+    /// then starts as a pass-through).
     pub init_from: Option<PathBuf>,
 }
 
@@ -194,7 +196,7 @@ pub fn batch_loss(
         .map(|b| b.unwrap_or(NormBox::WHOLE))
         .collect();
     let t = config.model.target_px;
-    let crops = net.crops(out.branch, &boxes, t);
+    let crops = net.crops(out.branch, &boxes, t, batch.detail.clone());
     let [b, _, _, _] = crops.dims();
     let drill = crops.clone().narrow(1, 0, 1).reshape([b, t, t]);
     let completion = crops.narrow(1, 1, 1).reshape([b, t, t]);
@@ -268,6 +270,17 @@ pub fn train(
         return Err(TrainError::Config(format!(
             "the dataset was loaded at {} px / {} px targets, the model wants {} / {}",
             data.input_px, data.target_px, config.model.input_px, config.model.target_px
+        )));
+    }
+    if let Some(side) = config.model.detail_px()
+        && data
+            .examples
+            .iter()
+            .any(|e| e.detail.len() != side * side * 3)
+    {
+        return Err(TrainError::Config(format!(
+            "the model's refinement reads the frame at {side} px, and the dataset was loaded \
+             without those crops"
         )));
     }
     let device = backend.training_device()?;
@@ -359,7 +372,13 @@ pub fn train(
                     }
                 })
                 .collect();
-            let batch = Batch::new(&examples, data.input_px, data.target_px, &device);
+            let batch = Batch::new(
+                &examples,
+                data.input_px,
+                data.target_px,
+                config.model.refine_detail,
+                &device,
+            );
             let output = net.forward(batch.images.clone());
             let (loss, parts) = batch_loss(&net, output, &batch, &priors, epoch, config);
             if !parts.total().is_finite() {
@@ -406,15 +425,19 @@ fn start_from(
     device: &Device,
 ) -> Result<CompletionNet, TrainError> {
     let (base, net) = store::open(dir, device)?;
-    let without_refinement = CompletionNetConfig {
-        refine_channels: None,
+    let reading_input = CompletionNetConfig {
+        refine_detail: None,
         ..model.clone()
     };
-    let same = base == *model || (base.refine_channels.is_none() && base == without_refinement);
+    let without_refinement = CompletionNetConfig {
+        refine_channels: None,
+        ..reading_input.clone()
+    };
+    let same = base == *model || base == reading_input || base == without_refinement;
     if !same {
         return Err(TrainError::Config(format!(
-            "{}: the model to start from is {base:?}, which is neither {model:?} nor it without \
-             the refinement",
+            "{}: the model to start from is {base:?}, which is not {model:?}, nor it with the \
+             refinement reading the input image, nor it without the refinement",
             dir.join(CONFIG_FILE).display()
         )));
     }
