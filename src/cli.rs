@@ -299,8 +299,8 @@ pub struct TrainArgs {
     #[arg(long)]
     pub refine_detail: Option<usize>,
     /// Start from this trained model directory's weights instead of random ones; its network
-    /// must be the one asked for, it with the refinement reading the input image, or it
-    /// without the refinement.
+    /// must be the one asked for, or it with less of a refinement (none, a narrower one, or
+    /// one reading the input image).
     #[arg(long)]
     pub init_from: Option<PathBuf>,
     /// Seed of the weights, shuffling and augmentation.

@@ -4,7 +4,7 @@
 //! mapped to 2 channels: drill mask and completion) that is cropped by a box and resized.
 
 use burn::config::Config;
-use burn::module::{Module, Param};
+use burn::module::{Module, Param, RunningState};
 use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
@@ -270,6 +270,59 @@ impl Refine {
         self
     }
 
+    /// The same refinement `c_mid` wide: the new middle channels start as a fresh
+    /// refinement's, and `conv_b` reads them with zero weights, so the output is unchanged
+    /// while they still get gradients. A refinement at least that wide is returned as it is.
+    fn widened(self, c_mid: usize, device: &Device) -> Self {
+        let old = self.conv_a.weight.dims()[0];
+        if old >= c_mid {
+            return self;
+        }
+        let c_hidden = self.bn_b.gamma.dims()[0];
+        let c_image = self.conv_a.weight.dims()[1] - c_hidden;
+        let extra = c_mid - old;
+        // Old rows then the fresh one's tail along `dim`, as a trainable leaf.
+        fn grow<const D: usize>(
+            old: Tensor<D>,
+            fresh: Tensor<D>,
+            dim: usize,
+            n: usize,
+        ) -> Tensor<D> {
+            let start = fresh.dims()[dim] - n;
+            Tensor::cat(vec![old, fresh.narrow(dim, start, n)], dim).detach()
+        }
+        let mut conv_a = conv(c_hidden + c_image, c_mid, 3, 1, false, device);
+        let fresh_a = conv_a.weight.val();
+        conv_a.weight = Param::from_tensor(grow(self.conv_a.weight.val(), fresh_a, 0, extra));
+        let mut bn_a = bn(c_mid, device);
+        bn_a.gamma = Param::from_tensor(grow(self.bn_a.gamma.val(), bn_a.gamma.val(), 0, extra));
+        bn_a.beta = Param::from_tensor(grow(self.bn_a.beta.val(), bn_a.beta.val(), 0, extra));
+        bn_a.running_mean = RunningState::new(grow(
+            self.bn_a.running_mean.value(),
+            bn_a.running_mean.value(),
+            0,
+            extra,
+        ));
+        bn_a.running_var = RunningState::new(grow(
+            self.bn_a.running_var.value(),
+            bn_a.running_var.value(),
+            0,
+            extra,
+        ));
+        let mut conv_b = self.conv_b;
+        let w = conv_b.weight.val();
+        let [c_out, _, kh, kw] = w.dims();
+        let zeros = Tensor::zeros([c_out, extra, kh, kw], device);
+        conv_b.weight = Param::from_tensor(Tensor::cat(vec![w, zeros], 1).detach());
+        Self {
+            conv_a,
+            bn_a,
+            conv_b,
+            bn_b: self.bn_b,
+            reads_frame: self.reads_frame,
+        }
+    }
+
     fn forward(&self, hidden: Tensor<4>, images: Tensor<4>) -> Tensor<4> {
         let x = Tensor::cat(vec![hidden.clone(), images], 1);
         let x = relu(self.bn_a.forward(self.conv_a.forward(x)));
@@ -424,8 +477,9 @@ pub struct NetOutput {
 
 impl CompletionNet {
     /// Gives a network without a refinement the fresh (pass-through) one `config` asks for,
-    /// on `device`, and one whose refinement reads the input image the frame at `config`'s
-    /// `refine_detail` (its image weights shared out over the sub-pixels); a network that
+    /// on `device`; one whose refinement reads the input image the frame at `config`'s
+    /// `refine_detail` (its image weights shared out over the sub-pixels); and a narrower
+    /// refinement `config`'s width (new channels that start with no effect). A network that
     /// already has what `config` asks for, or a config without a refinement, is returned as
     /// it is.
     pub fn with_refinement(mut self, config: &CompletionNetConfig, device: &Device) -> Self {
@@ -436,7 +490,8 @@ impl CompletionNet {
                 Some(r) => match config.refine_detail {
                     Some(k) => r.reading_detail(hidden, k),
                     None => r,
-                },
+                }
+                .widened(c, device),
             };
             self.refine = Some(refine);
         }
@@ -870,6 +925,22 @@ mod tests {
         for (g, e) in got.iter().zip(&expected) {
             assert!((g - e).abs() < 1e-5, "{g} vs {e}");
         }
+        // Widened, it still gives the same output.
+        let wide_config = framed_config.clone().with_refine_channels(Some(7));
+        let wide = framed
+            .clone()
+            .with_refinement(&wide_config, &device)
+            .valid();
+        assert_eq!(wide.refine.as_ref().unwrap().conv_a.weight.dims()[0], 7);
+        let widened = wide
+            .crops(wide.forward(x.clone()).branch, &b, 16, Some(detail.clone()))
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        for (g, e) in widened.iter().zip(&got) {
+            assert!((g - e).abs() < 1e-5, "widened: {g} vs {e}");
+        }
+        assert!(wide_config.init(&device).is_ok());
         // Built from its config, it loads the moved weights and reads the frame.
         let built = framed_config.init(&device).unwrap();
         assert!(built.reads_detail());

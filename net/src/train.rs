@@ -58,9 +58,9 @@ pub struct TrainConfig {
     #[config(default = 0)]
     pub seed: u64,
     /// A trained model directory to start from instead of random weights. Its network must be
-    /// this one, this one with the refinement reading the input image (its image weights are
-    /// then shared out over the frame's sub-pixels), or this one without the refinement (which
-    /// then starts as a pass-through).
+    /// this one, or this one with less of a refinement: none (it then starts as a
+    /// pass-through), a narrower one (its new channels start with no effect), or one reading
+    /// the input image (its image weights are then shared out over the frame's sub-pixels).
     pub init_from: Option<PathBuf>,
 }
 
@@ -425,19 +425,23 @@ fn start_from(
     device: &Device,
 ) -> Result<CompletionNet, TrainError> {
     let (base, net) = store::open(dir, device)?;
-    let reading_input = CompletionNetConfig {
-        refine_detail: None,
-        ..model.clone()
-    };
-    let without_refinement = CompletionNetConfig {
+    let trunk = |c: &CompletionNetConfig| CompletionNetConfig {
         refine_channels: None,
-        ..reading_input.clone()
+        refine_detail: None,
+        ..c.clone()
     };
-    let same = base == *model || base == reading_input || base == without_refinement;
-    if !same {
+    // The refinement may be added, moved onto the frame and widened, never taken away.
+    let refinement_grows = match (base.refine_channels, model.refine_channels) {
+        (None, _) => true,
+        (Some(b), Some(m)) => {
+            b <= m && (base.refine_detail.is_none() || base.refine_detail == model.refine_detail)
+        }
+        (Some(_), None) => false,
+    };
+    if trunk(&base) != trunk(model) || !refinement_grows {
         return Err(TrainError::Config(format!(
-            "{}: the model to start from is {base:?}, which is not {model:?}, nor it with the \
-             refinement reading the input image, nor it without the refinement",
+            "{}: the model to start from is {base:?}, which is not {model:?} with less of a \
+             refinement (none, a narrower one, or one reading the input image)",
             dir.join(CONFIG_FILE).display()
         )));
     }
