@@ -9,8 +9,8 @@ use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfi
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::tensor::activation::{relu, sigmoid};
-use burn::tensor::module::interpolate;
-use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
+use burn::tensor::module::conv2d;
+use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::boxes::{BOXES_PER_CELL, NormBox, default_boxes};
@@ -325,9 +325,82 @@ impl Refine {
 
     fn forward(&self, hidden: Tensor<4>, images: Tensor<4>) -> Tensor<4> {
         let x = Tensor::cat(vec![hidden.clone(), images], 1);
-        let x = relu(self.bn_a.forward(self.conv_a.forward(x)));
-        relu(hidden + self.bn_b.forward(self.conv_b.forward(x)))
+        let x = relu(self.bn_a.forward(same_3x3_by_input_groups(&self.conv_a, x)));
+        relu(hidden + self.bn_b.forward(same_3x3_by_input_groups(&self.conv_b, x)))
     }
+}
+
+/// Input channels per part in [`same_3x3_by_input_groups`]: burn `flex` runs convolutions
+/// with at most 4 input channels on a direct path that skips im2col.
+const DIRECT_CONV_INPUTS: usize = 4;
+
+/// A bias-free 3×3 convolution (stride 1, padding 1) as the sum of convolutions over groups
+/// of at most [`DIRECT_CONV_INPUTS`] input channels: the same sum in another order, about
+/// half the time on the CPU for the refinement's 8–20 channels at 128² (2.2 against 4.3 ms
+/// for 20 → 4 channels, measured here).
+fn same_3x3_by_input_groups(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    let w = conv.weight.val();
+    let c_in = w.dims()[1];
+    let options = || ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
+    let mut sum: Option<Tensor<4>> = None;
+    for start in (0..c_in).step_by(DIRECT_CONV_INPUTS) {
+        let n = DIRECT_CONV_INPUTS.min(c_in - start);
+        let part = conv2d(
+            x.clone().narrow(1, start, n),
+            w.clone().narrow(1, start, n),
+            None,
+            options(),
+        );
+        sum = Some(match sum {
+            Some(s) => s + part,
+            None => part,
+        });
+    }
+    sum.expect("a convolution has input channels")
+}
+
+/// Bilinear upsampling by an integer `factor` along the last two axes, pixel-centre
+/// sampling with clamped edges (`interpolate`'s bilinear mode without aligned corners):
+/// output pixel `f·i + k` is the input at `i + (k + ½)/f − ½`. Built from shifts and
+/// weighted sums, which burn `flex` runs several times faster than its `interpolate`
+/// (6 ms of a 28-ms reading here).
+fn upsample_bilinear(t: Tensor<4>, factor: usize) -> Tensor<4> {
+    let along = |t: Tensor<4>, axis: usize| -> Tensor<4> {
+        let n = t.dims()[axis];
+        if n == 1 {
+            return t.repeat_dim(axis, factor);
+        }
+        // Neighbours before and after, the edge repeated.
+        let before = Tensor::cat(
+            vec![
+                t.clone().narrow(axis, 0, 1),
+                t.clone().narrow(axis, 0, n - 1),
+            ],
+            axis,
+        );
+        let after = Tensor::cat(
+            vec![
+                t.clone().narrow(axis, 1, n - 1),
+                t.clone().narrow(axis, n - 1, 1),
+            ],
+            axis,
+        );
+        let phases: Vec<Tensor<4>> = (0..factor)
+            .map(|k| {
+                let offset = (k as f32 + 0.5) / factor as f32 - 0.5;
+                if offset < 0.0 {
+                    before.clone() * (-offset) + t.clone() * (1.0 + offset)
+                } else {
+                    t.clone() * (1.0 - offset) + after.clone() * offset
+                }
+            })
+            .collect();
+        let mut dims = t.dims();
+        dims[axis] *= factor;
+        // Interleave: phase k of input i lands at f·i + k.
+        Tensor::stack::<5>(phases, axis + 1).reshape(dims)
+    };
+    along(along(t, 3), 2)
 }
 
 fn conv(c_in: usize, c_out: usize, k: usize, stride: usize, bias: bool, device: &Device) -> Conv2d {
@@ -592,17 +665,11 @@ impl CompletionNet {
         } else {
             (part(&d[n - 1], 1), [part(&d[n - 2], 2), part(&d[n - 3], 4)])
         };
-        let [_, _, mh, mw] = fine.dims();
-        let up = |t: Tensor<4>| {
-            interpolate(
-                t,
-                InterpolateOptions::new(InterpolateMode::Bilinear)
-                    .with_align_corners(false)
-                    .with_output_size([mh, mw]),
-            )
-        };
         let [c1, c2] = coarse;
-        let fused = Tensor::cat(vec![fine, up(c1), up(c2)], 1);
+        let fused = Tensor::cat(
+            vec![fine, upsample_bilinear(c1, 2), upsample_bilinear(c2, 4)],
+            1,
+        );
         let hidden = relu(self.fuse_bn.forward(self.fuse.forward(fused)));
         Branch {
             hidden,
@@ -781,28 +848,42 @@ fn resample_rows(a: f32, b: f32, n: usize, size: usize) -> Vec<f32> {
 }
 
 /// Crops each map of `maps` `[batch, c, h, w]` by its box (normalised) and resizes the crop to
-/// `size`×`size` bilinearly: `[batch, c, size, size]`. Differentiable (two matrix products).
+/// `size`×`size` bilinearly: `[batch, c, size, size]`. Differentiable: per image, two plain
+/// matrix products with the channels stacked into the rows and then the columns (four times
+/// faster on the CPU than a batched product over channel-repeated matrices).
 pub fn crop_resize(maps: Tensor<4>, boxes: &[NormBox], size: usize) -> Tensor<4> {
     let [batch, c, h, w] = maps.dims();
     assert_eq!(batch, boxes.len(), "one box per map");
     let device = maps.device();
-    let mut rows = Vec::with_capacity(batch * size * h);
-    let mut cols = Vec::with_capacity(batch * w * size);
-    for bx in boxes {
-        rows.extend(resample_rows(bx.y0, bx.y1, h, size));
-        // Transposed: [w, size].
-        let r = resample_rows(bx.x0, bx.x1, w, size);
-        for i in 0..w {
-            for j in 0..size {
-                cols.push(r[j * w + i]);
-            }
-        }
-    }
-    let rows = Tensor::<4>::from_data(TensorData::new(rows, [batch, 1, size, h]), &device)
-        .repeat_dim(1, c);
-    let cols = Tensor::<4>::from_data(TensorData::new(cols, [batch, 1, w, size]), &device)
-        .repeat_dim(1, c);
-    rows.matmul(maps).matmul(cols)
+    let crops: Vec<Tensor<4>> = boxes
+        .iter()
+        .enumerate()
+        .map(|(i, bx)| {
+            let rows = Tensor::<2>::from_data(
+                TensorData::new(resample_rows(bx.y0, bx.y1, h, size), [size, h]),
+                &device,
+            );
+            let cols = Tensor::<2>::from_data(
+                TensorData::new(resample_rows(bx.x0, bx.x1, w, size), [size, w]),
+                &device,
+            )
+            .transpose();
+            // [c·h, w] · [w, size] → [h, c·size], then [size, h] · that → [size, c, size].
+            let by_cols = maps
+                .clone()
+                .narrow(0, i, 1)
+                .reshape([c * h, w])
+                .matmul(cols)
+                .reshape([c, h, size])
+                .swap_dims(0, 1)
+                .reshape([h, c * size]);
+            rows.matmul(by_cols)
+                .reshape([size, c, size])
+                .swap_dims(0, 1)
+                .reshape([1, c, size, size])
+        })
+        .collect();
+    Tensor::cat(crops, 0)
 }
 
 #[cfg(test)]
@@ -844,6 +925,50 @@ mod tests {
         );
         // Heads at strides 8, 16, 32, 64 of 64 px: 8² + 4² + 2² + 1 cells, 4 boxes each.
         assert_eq!(boxes, (64 + 16 + 4 + 1) * 4);
+    }
+
+    #[test]
+    fn the_fast_upsampling_and_convolution_match_burns_own() {
+        use burn::tensor::module::interpolate;
+        use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
+        let device = Device::flex();
+        let close = |a: Tensor<4>, b: Tensor<4>, what: &str| {
+            assert_eq!(a.dims(), b.dims(), "{what}");
+            let a = a.into_data().try_to_vec::<f32>().unwrap();
+            let b = b.into_data().try_to_vec::<f32>().unwrap();
+            for (x, y) in a.iter().zip(&b) {
+                assert!((x - y).abs() < 1e-5, "{what}: {x} vs {y}");
+            }
+        };
+        for (h, w, factor) in [(5, 7, 2), (3, 4, 4), (1, 3, 2), (6, 6, 4)] {
+            let v: Vec<f32> = (0..2 * 3 * h * w)
+                .map(|k| ((k * 31) % 23) as f32 - 11.0)
+                .collect();
+            let t = Tensor::<4>::from_data(TensorData::new(v, [2, 3, h, w]), &device);
+            let reference = interpolate(
+                t.clone(),
+                InterpolateOptions::new(InterpolateMode::Bilinear)
+                    .with_align_corners(false)
+                    .with_output_size([h * factor, w * factor]),
+            );
+            close(
+                upsample_bilinear(t, factor),
+                reference,
+                &format!("{h}×{w} ×{factor}"),
+            );
+        }
+        for c_in in [3, 4, 9, 20] {
+            let conv = conv(c_in, 5, 3, 1, false, &device);
+            let v: Vec<f32> = (0..c_in * 11 * 9)
+                .map(|k| ((k * 17) % 13) as f32 / 13.0)
+                .collect();
+            let x = Tensor::<4>::from_data(TensorData::new(v, [1, c_in, 11, 9]), &device);
+            close(
+                same_3x3_by_input_groups(&conv, x.clone()),
+                conv.forward(x),
+                &format!("{c_in} input channels"),
+            );
+        }
     }
 
     #[test]
