@@ -1,8 +1,9 @@
 //! The completion network on the CPU (burn `flex`): the shipped model reading one 300×300
 //! camera frame end to end (resize, network, NMS, crop by the best box) — target ≥ 30 frames
 //! per second on the 2-core machine — and the estimator's whole reading (plus the progress bar
-//! and c_i). For scale, the paper-size network (ResNet-50, full width, 320×320 input, random
-//! weights) on the same CPU; the paper ran it at 72 Hz on an RTX A5000.
+//! and c_i); the frame-refined model's reading beside it. For scale, the paper-size network
+//! (ResNet-50, full width, 320×320 input, random weights) on the same CPU; the paper ran it at
+//! 72 Hz on an RTX A5000.
 
 use std::hint::black_box;
 use std::path::Path;
@@ -34,6 +35,12 @@ fn bench(c: &mut Criterion) {
         ),
         |b| b.iter(|| black_box(predictor.read(&rgb, w, h))),
     );
+    // The most accurate model (test MAPE 13.9 %): its refinement reads the frame under the box.
+    let frame_model = Predictor::open(&root.join("assets/models/completion-net-frame"))
+        .unwrap_or_else(|e| panic!("the frame-refined model: {e}"));
+    group.bench_function("frame_refined_read", |b| {
+        b.iter(|| black_box(frame_model.read(&rgb, w, h)))
+    });
     // The estimator's reading: the camera of the paper scenario straight above the circle.
     let camera = CameraModel::look_at(
         nalgebra::Vector3::new(0.0, 0.0, 0.15),

@@ -325,8 +325,20 @@ impl Refine {
 
     fn forward(&self, hidden: Tensor<4>, images: Tensor<4>) -> Tensor<4> {
         let x = Tensor::cat(vec![hidden.clone(), images], 1);
-        let x = relu(self.bn_a.forward(same_3x3_by_input_groups(&self.conv_a, x)));
-        relu(hidden + self.bn_b.forward(same_3x3_by_input_groups(&self.conv_b, x)))
+        let x = relu(self.bn_a.forward(same_3x3(&self.conv_a, x)));
+        relu(hidden + self.bn_b.forward(same_3x3(&self.conv_b, x)))
+    }
+}
+
+/// A bias-free 3×3 convolution, stride 1, padding 1, computed the way burn `flex` runs
+/// fastest at the refinement's 128²: with at most 8 output channels by
+/// [`same_3x3_by_input_groups`] (measured here, ms, im2col / groups: 20 → 4 channels
+/// 4.2 / 1.7, 16 → 8 4.9 / 2.9), otherwise as burn runs it (20 → 16: 6.6 / 7.3).
+fn same_3x3(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    if conv.weight.dims()[0] <= 8 {
+        same_3x3_by_input_groups(conv, x)
+    } else {
+        conv.forward(x)
     }
 }
 
@@ -335,9 +347,7 @@ impl Refine {
 const DIRECT_CONV_INPUTS: usize = 4;
 
 /// A bias-free 3×3 convolution (stride 1, padding 1) as the sum of convolutions over groups
-/// of at most [`DIRECT_CONV_INPUTS`] input channels: the same sum in another order, about
-/// half the time on the CPU for the refinement's 8–20 channels at 128² (2.2 against 4.3 ms
-/// for 20 → 4 channels, measured here).
+/// of at most [`DIRECT_CONV_INPUTS`] input channels: the same sum in another order.
 fn same_3x3_by_input_groups(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     let w = conv.weight.val();
     let c_in = w.dims()[1];
@@ -957,16 +967,22 @@ mod tests {
                 &format!("{h}×{w} ×{factor}"),
             );
         }
-        for c_in in [3, 4, 9, 20] {
-            let conv = conv(c_in, 5, 3, 1, false, &device);
-            let v: Vec<f32> = (0..c_in * 11 * 9)
+        for (c_in, c_out) in [(3, 5), (4, 2), (9, 8), (20, 16)] {
+            let conv = conv(c_in, c_out, 3, 1, false, &device);
+            let v: Vec<f32> = (0..2 * c_in * 11 * 9)
                 .map(|k| ((k * 17) % 13) as f32 / 13.0)
                 .collect();
-            let x = Tensor::<4>::from_data(TensorData::new(v, [1, c_in, 11, 9]), &device);
+            let x = Tensor::<4>::from_data(TensorData::new(v, [2, c_in, 11, 9]), &device);
+            let reference = conv.forward(x.clone());
             close(
                 same_3x3_by_input_groups(&conv, x.clone()),
-                conv.forward(x),
-                &format!("{c_in} input channels"),
+                reference.clone(),
+                &format!("{c_in} → {c_out} channels by input groups"),
+            );
+            close(
+                same_3x3(&conv, x),
+                reference,
+                &format!("{c_in} → {c_out} channels"),
             );
         }
     }
