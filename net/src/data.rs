@@ -85,27 +85,10 @@ fn format_error(path: &Path, why: impl Into<String>) -> DataError {
     }
 }
 
-/// Bilinear resize of an RGB image to `side`², pixel-centre sampling.
+/// Bilinear resize of an RGB image to `side`², pixel-centre sampling: the crop of the whole
+/// image ([`detail_crop`]).
 pub fn resize_rgb(rgb: &[u8], width: u32, height: u32, side: usize) -> Vec<u8> {
-    let (w, h) = (width as usize, height as usize);
-    let mut out = vec![0u8; side * side * 3];
-    for j in 0..side {
-        let sy = ((j as f32 + 0.5) * h as f32 / side as f32 - 0.5).clamp(0.0, h as f32 - 1.0);
-        let (y0, fy) = (sy.floor() as usize, sy - sy.floor());
-        let y1 = (y0 + 1).min(h - 1);
-        for i in 0..side {
-            let sx = ((i as f32 + 0.5) * w as f32 / side as f32 - 0.5).clamp(0.0, w as f32 - 1.0);
-            let (x0, fx) = (sx.floor() as usize, sx - sx.floor());
-            let x1 = (x0 + 1).min(w - 1);
-            for c in 0..3 {
-                let p = |x: usize, y: usize| rgb[(y * w + x) * 3 + c] as f32;
-                let v = (p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx) * (1.0 - fy)
-                    + (p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx) * fy;
-                out[(j * side + i) * 3 + c] = v.round().clamp(0.0, 255.0) as u8;
-            }
-        }
-    }
-    out
+    detail_crop(rgb, width, height, &NormBox::WHOLE, side)
 }
 
 /// The frame under `bbox` (normalised), sampled bilinearly at `side`² pixel centres: RGB,
@@ -561,10 +544,9 @@ mod tests {
     fn the_detail_is_the_frame_under_the_box_folded_to_sub_pixel_channels() {
         let (w, h) = (20u32, 10u32);
         let rgb: Vec<u8> = (0..w * h * 3).map(|k| ((k * 37) % 251) as u8).collect();
-        // Over the whole frame at its own size the crop is the frame.
-        let whole = NormBox::WHOLE;
-        let same = detail_crop(&rgb, w, h, &whole, 10);
-        assert_eq!(same, resize_rgb(&rgb, w, h, 10));
+        // Over the whole of a square frame at its own size the crop is the frame.
+        let square = &rgb[..10 * 10 * 3];
+        assert_eq!(detail_crop(square, 10, 10, &NormBox::WHOLE, 10), square);
         // A box on pixel edges, sampled once per pixel, is those pixels.
         let bbox = NormBox {
             x0: 0.25,
