@@ -372,8 +372,8 @@ fn same_3x3_by_input_groups(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 /// Bilinear upsampling by an integer `factor` along the last two axes, pixel-centre
 /// sampling with clamped edges (`interpolate`'s bilinear mode without aligned corners):
 /// output pixel `f·i + k` is the input at `i + (k + ½)/f − ½`. Built from shifts and
-/// weighted sums, which burn `flex` runs several times faster than its `interpolate`
-/// (6 ms of a 28-ms reading here).
+/// weighted sums, which burn `flex` runs about 1.5× as fast as its `interpolate` (the
+/// branch's two maps: 5.0 against 7.6 ms, measured here).
 fn upsample_bilinear(t: Tensor<4>, factor: usize) -> Tensor<4> {
     let along = |t: Tensor<4>, axis: usize| -> Tensor<4> {
         let n = t.dims()[axis];
