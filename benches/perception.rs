@@ -16,6 +16,11 @@ use trepan_net::estimator::NetworkEstimator;
 use trepan_net::model::CompletionNetConfig;
 use trepan_net::predict::Predictor;
 
+/// The binary's allocator (src/main.rs): glibc's faults the network's buffers in afresh on
+/// every reading.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn bench(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let model = root.join("assets/models/completion-net");

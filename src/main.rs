@@ -22,6 +22,12 @@ use clap::Parser;
 
 use cli::{Cli, Command};
 
+/// mimalloc keeps freed memory for reuse, where glibc's allocator hands the network's large
+/// per-op buffers back to the system and faults them in again on the next reading (a third of
+/// a reading's time on this machine: docs/network.md#speed).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match cli.command {

@@ -14,6 +14,7 @@ use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::boxes::{BOXES_PER_CELL, NormBox, default_boxes};
+use crate::cpu;
 
 /// The network's shape. Saved beside the weights as `model.json`.
 #[derive(Config, Debug, PartialEq)]
@@ -325,12 +326,120 @@ impl Refine {
 
     fn forward(&self, hidden: Tensor<4>, images: Tensor<4>) -> Tensor<4> {
         let x = Tensor::cat(vec![hidden.clone(), images], 1);
-        let x = relu(self.bn_a.forward(same_3x3(&self.conv_a, x)));
-        relu(hidden + self.bn_b.forward(same_3x3(&self.conv_b, x)))
+        let x = conv_bn(&self.conv_a, Some(&self.bn_a), x, None, true);
+        conv_bn(&self.conv_b, Some(&self.bn_b), x, Some(hidden), true)
     }
 }
 
-/// A bias-free 3×3 convolution, stride 1, padding 1, computed the way burn `flex` runs
+/// `bn(conv(x)) + add`, clamped at 0 if `relu`, each part where given. A 3×3 convolution with
+/// stride 1 on burn `flex` without autodiff (inference) runs as [`cpu::Conv3x3`] with the batch
+/// norm folded in and the rest in its epilogue: 3–5 times as fast as flex's own convolution
+/// at this network's sizes (e.g. 8 → 8 channels at 96²: 0.16 against 0.83 ms) and without
+/// the batch norm's, addition's and clamp's passes over memory. Anything else runs in burn's
+/// ops.
+fn conv_bn(
+    conv: &Conv2d,
+    bn: Option<&BatchNorm>,
+    x: Tensor<4>,
+    add: Option<Tensor<4>>,
+    relu_after: bool,
+) -> Tensor<4> {
+    if on_plain_cpu(&x) && is_same_3x3(conv) {
+        let device = x.device();
+        let [batch, c_in, h, w] = x.dims();
+        let kernel = folded_3x3(conv, bn);
+        let c_out = kernel.c_out();
+        let x = floats(x);
+        let add = add.map(floats);
+        let mut out = Vec::with_capacity(batch * c_out * h * w);
+        for i in 0..batch {
+            let epilogue = cpu::Epilogue {
+                add: add
+                    .as_deref()
+                    .map(|a| &a[i * c_out * h * w..][..c_out * h * w]),
+                relu: relu_after,
+            };
+            out.extend(kernel.forward(&x[i * c_in * h * w..][..c_in * h * w], h, w, epilogue));
+        }
+        return Tensor::from_data(TensorData::new(out, [batch, c_out, h, w]), &device);
+    }
+    let y = if is_same_3x3(conv) && conv.bias.is_none() {
+        same_3x3(conv, x)
+    } else {
+        conv.forward(x)
+    };
+    let y = match bn {
+        Some(bn) => bn.forward(y),
+        None => y,
+    };
+    let y = match add {
+        Some(a) => y + a,
+        None => y,
+    };
+    if relu_after { relu(y) } else { y }
+}
+
+/// Whether `conv` is a 3×3 convolution with stride 1, padding 1, no dilation and one group.
+fn is_same_3x3(conv: &Conv2d) -> bool {
+    conv.kernel_size == [3, 3]
+        && conv.stride == [1, 1]
+        && conv.dilation == [1, 1]
+        && conv.groups == 1
+        && conv.padding == PaddingConfig2d::Explicit(1, 1, 1, 1)
+}
+
+/// Whether `t` lives on burn `flex` without autodiff, where [`cpu`]'s kernels can stand in
+/// for burn's ops.
+fn on_plain_cpu(t: &Tensor<4>) -> bool {
+    !t.is_autodiff() && t.device() == Device::flex()
+}
+
+/// A tensor's values, row-major.
+fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .try_into_vec::<f32>()
+        .expect("the network computes in f32")
+}
+
+/// `bn(conv(x))` (inference; `conv(x)` alone without `bn`) as one convolution with a bias:
+/// each output channel's weights scaled by γ/√(σ² + ε), the bias β + (b − μ)·γ/√(σ² + ε) with
+/// b the convolution's own bias (0 without).
+///
+/// # Panics
+/// If `conv` is not [`is_same_3x3`].
+fn folded_3x3(conv: &Conv2d, bn: Option<&BatchNorm>) -> cpu::Conv3x3 {
+    assert!(is_same_3x3(conv), "a 3×3 convolution, stride 1, padding 1");
+    let [c_out, c_in, _, _] = conv.weight.dims();
+    let own = conv
+        .bias
+        .as_ref()
+        .map_or_else(|| vec![0.0; c_out], |b| floats(b.val()));
+    let mut weight = floats(conv.weight.val());
+    let Some(bn) = bn else {
+        return cpu::Conv3x3::new(&weight, own, c_in, c_out);
+    };
+    let gamma = floats(bn.gamma.val());
+    let beta = floats(bn.beta.val());
+    let mean = floats(bn.running_mean.value());
+    let var = floats(bn.running_var.value());
+    let scale: Vec<f32> = gamma
+        .iter()
+        .zip(&var)
+        .map(|(g, v)| g / (v + bn.epsilon as f32).sqrt())
+        .collect();
+    for (co, taps) in weight.chunks_mut(c_in * 9).enumerate() {
+        for t in taps {
+            *t *= scale[co];
+        }
+    }
+    let bias = (0..c_out)
+        .map(|co| beta[co] + (own[co] - mean[co]) * scale[co])
+        .collect();
+    cpu::Conv3x3::new(&weight, bias, c_in, c_out)
+}
+
+/// A bias-free 3×3 convolution, stride 1, padding 1, in burn's ops (training and other
+/// backends; [`conv_bn`] has inference on flex), computed the way burn `flex` runs
 /// fastest at the refinement's 128²: with at most 8 output channels by
 /// [`same_3x3_by_input_groups`] (measured here, ms, im2col / groups: 20 → 4 channels
 /// 4.2 / 1.7, 16 → 8 4.9 / 2.9), otherwise as burn runs it (20 → 16: 6.6 / 7.3).
@@ -485,13 +594,14 @@ impl Block {
             (Some(p), Some(b)) => b.forward(p.forward(x.clone())),
             _ => x.clone(),
         };
-        let y = relu(self.bn_a.forward(self.conv_a.forward(x)));
-        let y = self.bn_b.forward(self.conv_b.forward(y));
-        let y = match (&self.conv_c, &self.bn_c) {
-            (Some(c), Some(b)) => b.forward(c.forward(relu(y))),
-            _ => y,
-        };
-        relu(y + shortcut)
+        let y = conv_bn(&self.conv_a, Some(&self.bn_a), x, None, true);
+        match (&self.conv_c, &self.bn_c) {
+            (Some(c), Some(b)) => {
+                let y = conv_bn(&self.conv_b, Some(&self.bn_b), y, None, true);
+                relu(b.forward(c.forward(y)) + shortcut)
+            }
+            _ => conv_bn(&self.conv_b, Some(&self.bn_b), y, Some(shortcut), true),
+        }
     }
 }
 
@@ -520,10 +630,9 @@ impl UpStep {
     }
 
     fn forward(&self, x: Tensor<4>, skip: Tensor<4>) -> Tensor<4> {
-        let up = self
-            .refine_bn
-            .forward(self.refine.forward(self.deconv.forward(x)));
-        relu(up + self.skip_bn.forward(self.skip.forward(skip)))
+        let skip = conv_bn(&self.skip, Some(&self.skip_bn), skip, None, false);
+        let up = self.deconv.forward(x);
+        conv_bn(&self.refine, Some(&self.refine_bn), up, Some(skip), true)
     }
 }
 
@@ -635,7 +744,7 @@ impl CompletionNet {
                 .iter()
                 .zip([&decoder[3], &decoder[2], &decoder[1], &decoder[0]])
         {
-            let out = head.forward(map.clone());
+            let out = conv_bn(head, None, map.clone(), None, false);
             let [b, _, h, w] = out.dims();
             let out = out
                 .permute([0, 2, 3, 1])
@@ -676,11 +785,24 @@ impl CompletionNet {
             (part(&d[n - 1], 1), [part(&d[n - 2], 2), part(&d[n - 3], 4)])
         };
         let [c1, c2] = coarse;
-        let fused = Tensor::cat(
-            vec![fine, upsample_bilinear(c1, 2), upsample_bilinear(c2, 4)],
-            1,
-        );
-        let hidden = relu(self.fuse_bn.forward(self.fuse.forward(fused)));
+        // The 1×1 fusion of [fine, up×2(c1), up×4(c2)], each part mixed at its own resolution
+        // before the upsampling: bilinear upsampling works channel by channel and the fusion
+        // pixel by pixel, so the two commute, and the mixed maps have fewer channels to
+        // upsample (8 against 24) and the full-resolution sum fewer to read (12 against 28).
+        let w = self.fuse.weight.val();
+        let (c_fine, c_1, c_2) = (fine.dims()[1], c1.dims()[1], c2.dims()[1]);
+        let mix = |t: Tensor<4>, start: usize, n: usize| {
+            conv2d(
+                t,
+                w.clone().narrow(1, start, n),
+                None,
+                ConvOptions::new([1, 1], [0, 0], [1, 1], 1),
+            )
+        };
+        let fused = mix(fine, 0, c_fine)
+            + upsample_bilinear(mix(c1, c_fine, c_1), 2)
+            + upsample_bilinear(mix(c2, c_fine + c_1, c_2), 4);
+        let hidden = relu(self.fuse_bn.forward(fused));
         Branch {
             hidden,
             images: (self.refine.is_some() && !self.reads_detail()).then(|| part(&trunk.images, 1)),
@@ -984,6 +1106,115 @@ mod tests {
                 reference,
                 &format!("{c_in} → {c_out} channels"),
             );
+        }
+    }
+
+    /// A batch norm with statistics and an affine part away from the identity.
+    fn trained_bn(c: usize, device: &Device) -> BatchNorm {
+        let v = |f: fn(usize) -> f32| {
+            Tensor::<1>::from_data(TensorData::new((0..c).map(f).collect(), [c]), device)
+        };
+        let mut norm = bn(c, device);
+        norm.gamma = Param::from_tensor(v(|i| 0.5 + 0.3 * i as f32));
+        norm.beta = Param::from_tensor(v(|i| 0.2 - 0.1 * i as f32));
+        norm.running_mean = RunningState::new(v(|i| 0.1 * i as f32 - 0.3));
+        norm.running_var = RunningState::new(v(|i| 0.4 + 0.2 * i as f32));
+        norm
+    }
+
+    #[test]
+    fn the_cpu_kernel_path_matches_burns_ops() {
+        let device = Device::flex();
+        for (c_in, c_out, bias, with_bn, add, relu_after) in [
+            (3, 5, false, true, false, true),
+            (20, 16, false, true, true, true),
+            (8, 8, true, false, false, false),
+            (4, 18, true, true, true, false),
+        ] {
+            let conv = conv(c_in, c_out, 3, 1, bias, &device);
+            let norm = trained_bn(c_out, &device);
+            let norm = with_bn.then_some(&norm);
+            let values = |n: usize, m: usize| -> Vec<f32> {
+                (0..n).map(|k| ((k * m) % 19) as f32 / 9.5 - 1.0).collect()
+            };
+            let x = Tensor::<4>::from_data(
+                TensorData::new(values(2 * c_in * 13 * 21, 7), [2, c_in, 13, 21]),
+                &device,
+            );
+            let addend = add.then(|| {
+                Tensor::<4>::from_data(
+                    TensorData::new(values(2 * c_out * 13 * 21, 11), [2, c_out, 13, 21]),
+                    &device,
+                )
+            });
+            // burn's own ops: the convolution, the batch norm's inference, the sum, the clamp.
+            let mut want = conv.forward(x.clone());
+            if let Some(norm) = norm {
+                want = norm.forward(want);
+            }
+            if let Some(a) = addend.clone() {
+                want = want + a;
+            }
+            if relu_after {
+                want = relu(want);
+            }
+            assert!(on_plain_cpu(&x) && is_same_3x3(&conv));
+            let got = conv_bn(&conv, norm, x, addend, relu_after);
+            let got = got.into_data().try_to_vec::<f32>().unwrap();
+            let want = want.into_data().try_to_vec::<f32>().unwrap();
+            assert_eq!(got.len(), want.len());
+            for (g, e) in got.iter().zip(&want) {
+                assert!((g - e).abs() < 1e-5, "{c_in} → {c_out}: {g} vs {e}");
+            }
+        }
+        // With autodiff it stays in burn's ops, and the gradient reaches the input.
+        let device = Device::flex().autodiff();
+        let conv = conv(2, 3, 3, 1, true, &device);
+        let x = Tensor::<4>::ones([1, 2, 4, 4], &device).require_grad();
+        assert!(!on_plain_cpu(&x));
+        let y = conv_bn(&conv, None, x.clone(), None, false);
+        let grads = y.sum().backward();
+        assert!(x.grad(&grads).is_some());
+    }
+
+    #[test]
+    fn the_branch_mixes_before_upsampling_as_the_concatenation_would() {
+        let device = Device::flex();
+        for config in [tiny(), tiny().with_map_stride(2)] {
+            let mut net = config.init(&device).unwrap();
+            net.fuse_bn = trained_bn(config.decoder_channels / 2, &device);
+            let net = net.valid();
+            let image: Vec<f32> = (0..3 * 64 * 64)
+                .map(|i| ((i * 29) % 17) as f32 / 8.5 - 1.0)
+                .collect();
+            let x = Tensor::<4>::from_data(TensorData::new(image, [1, 3, 64, 64]), &device);
+            let trunk = net.trunk(x);
+            let side = net.map_side(&trunk.images);
+            let got = net.branch(&trunk, MapWindow::whole(side)).hidden;
+            // The definition: the three maps at one size, concatenated, fused by the 1×1.
+            let d = &trunk.decoder;
+            let n = d.len();
+            let parts = if net.map_stride() == 1 {
+                let fine = net.up[n - 1].forward(d[n - 1].clone(), trunk.images.clone());
+                vec![
+                    fine,
+                    upsample_bilinear(d[n - 1].clone(), 2),
+                    upsample_bilinear(d[n - 2].clone(), 4),
+                ]
+            } else {
+                vec![
+                    d[n - 1].clone(),
+                    upsample_bilinear(d[n - 2].clone(), 2),
+                    upsample_bilinear(d[n - 3].clone(), 4),
+                ]
+            };
+            let want = relu(net.fuse_bn.forward(net.fuse.forward(Tensor::cat(parts, 1))));
+            let got = got.into_data().try_to_vec::<f32>().unwrap();
+            let want = want.into_data().try_to_vec::<f32>().unwrap();
+            assert!(want.iter().any(|&v| v > 0.0));
+            for (g, e) in got.iter().zip(&want) {
+                assert!((g - e).abs() < 1e-5, "{g} vs {e}");
+            }
         }
     }
 
