@@ -1,9 +1,10 @@
-//! The completion network on the CPU (burn `flex`): the shipped model reading one 300×300
-//! camera frame end to end (resize, network, NMS, crop by the best box) — target ≥ 30 frames
-//! per second on the 2-core machine — and the estimator's whole reading (plus the progress bar
-//! and c_i); the frame-refined model's reading beside it. For scale, the paper-size network
-//! (ResNet-50, full width, 320×320 input, random weights) on the same CPU; the paper ran it at
-//! 72 Hz on an RTX A5000.
+//! The completion network on the CPU (burn `flex`): the shipped model (the scenarios' default,
+//! `assets/models/completion-net-frame`) reading one 300×300 camera frame end to end (resize,
+//! network, NMS, crop by the best box, the refinement on the frame under it) — target ≥ 30
+//! frames per second on the 2-core machine — and the estimator's whole reading (plus the
+//! progress bar and c_i); the plain model without the refinement beside it. For scale, the
+//! paper-size network (ResNet-50, full width, 320×320 input, random weights) on the same CPU;
+//! the paper ran it at 72 Hz on an RTX A5000.
 
 use std::hint::black_box;
 use std::path::Path;
@@ -23,7 +24,7 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn bench(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let model = root.join("assets/models/completion-net");
+    let model = root.join("assets/models/completion-net-frame");
     let predictor = Predictor::open(&model).unwrap_or_else(|e| panic!("the shipped model: {e}"));
     let frame = image::open(root.join("docs/frames/70_frame.png"))
         .expect("docs/frames/70_frame.png")
@@ -35,16 +36,16 @@ fn bench(c: &mut Criterion) {
     let cfg = predictor.config().clone();
     group.bench_function(
         format!(
-            "shipped_resnet{}_w{}_{}px_read",
+            "shipped_resnet{}_w{}_{}px_frame_refined_read",
             cfg.depth, cfg.width, cfg.input_px
         ),
         |b| b.iter(|| black_box(predictor.read(&rgb, w, h))),
     );
-    // The most accurate model (test MAPE 13.9 %): its refinement reads the frame under the box.
-    let frame_model = Predictor::open(&root.join("assets/models/completion-net-frame"))
-        .unwrap_or_else(|e| panic!("the frame-refined model: {e}"));
-    group.bench_function("frame_refined_read", |b| {
-        b.iter(|| black_box(frame_model.read(&rgb, w, h)))
+    // The same backbone without the refinement (test MAPE 23.9 % against 13.9 %).
+    let plain = Predictor::open(&root.join("assets/models/completion-net"))
+        .unwrap_or_else(|e| panic!("the plain model: {e}"));
+    group.bench_function("plain_read", |b| {
+        b.iter(|| black_box(plain.read(&rgb, w, h)))
     });
     // The estimator's reading: the camera of the paper scenario straight above the circle.
     let camera = CameraModel::look_at(

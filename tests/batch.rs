@@ -24,9 +24,9 @@ fn scenario(dir: &Path, name: &str, max_time_min: f64, network: bool) -> PathBuf
         &format!("max_time_min = {max_time_min}"),
     );
     if network {
-        let model = root().join("assets/models/completion-net");
+        let model = root().join("assets/models/completion-net-frame");
         text = text.replace(
-            "model = \"../assets/models/completion-net\"",
+            "model = \"../assets/models/completion-net-frame\"",
             &format!("model = {:?}", model.to_str().unwrap()),
         );
     }
@@ -301,7 +301,7 @@ fn trials_that_cannot_run_are_recorded_as_errors_and_the_batch_goes_on() {
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("broken-model");
     std::fs::create_dir(&model).unwrap();
-    let shipped = root().join("assets/models/completion-net");
+    let shipped = root().join("assets/models/completion-net-frame");
     std::fs::copy(shipped.join("model.json"), model.join("model.json")).unwrap();
     std::fs::write(model.join("model.bpk"), b"not weights").unwrap();
     let s = scenario(dir.path(), "n.toml", 0.2, true);

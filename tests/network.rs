@@ -6,7 +6,7 @@ use crate::{root, stderr, stdout, trepan, trepan_with_camera};
 
 /// The shipped model.
 fn shipped() -> std::path::PathBuf {
-    root().join("assets/models/completion-net")
+    root().join("assets/models/completion-net-frame")
 }
 
 #[test]

@@ -25,12 +25,12 @@ fn entities(path: &std::path::Path) -> BTreeSet<String> {
 fn a_recorded_network_trial_holds_every_entity() {
     let dir = tempfile::tempdir().unwrap();
     // The paper scenario cut to 12 s of drilling, with the shipped network.
-    let model = root().join("assets/models/completion-net");
+    let model = root().join("assets/models/completion-net-frame");
     let text = std::fs::read_to_string(root().join("scenarios/paper-egg.toml"))
         .unwrap()
         .replace("max_time_min = 60.0", "max_time_min = 0.2")
         .replace(
-            "model = \"../assets/models/completion-net\"",
+            "model = \"../assets/models/completion-net-frame\"",
             &format!("model = {:?}", model.to_str().unwrap()),
         );
     let scenario = dir.path().join("short.toml");
