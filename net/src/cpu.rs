@@ -7,9 +7,8 @@
 //! where the CPU has them (detected at run time, through `pulp`'s safe target-feature
 //! dispatch), and splits the rows over the cores. It computes the same sums in another order.
 
-use pulp::bytemuck::cast;
-use pulp::f32x8;
-use pulp::x86::V3;
+#[cfg(target_arch = "x86_64")]
+use pulp::{bytemuck::cast, f32x8, x86::V3};
 use rayon::prelude::*;
 
 /// Output channels per register tile.
@@ -78,13 +77,14 @@ impl Conv3x3 {
     /// # Panics
     /// If `input` (or `epilogue.add`) does not have the length its shape asks for.
     pub fn forward(&self, input: &[f32], h: usize, w: usize, epilogue: Epilogue) -> Vec<f32> {
-        self.forward_on(V3::try_new(), input, h, w, epilogue)
+        self.forward_on(true, input, h, w, epilogue)
     }
 
-    /// [`forward`](Self::forward) with AVX2 and FMA (`Some`) or without.
+    /// [`forward`](Self::forward) with AVX2 and FMA where `vector` and the CPU allow, else the
+    /// portable path.
     fn forward_on(
         &self,
-        simd: Option<V3>,
+        vector: bool,
         input: &[f32],
         h: usize,
         w: usize,
@@ -116,13 +116,19 @@ impl Conv3x3 {
             pw,
             w_tiles,
         };
+        #[cfg(target_arch = "x86_64")]
+        let simd = V3::try_new().filter(|_| vector);
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = vector;
         sums.par_chunks_mut(row_len)
             .enumerate()
-            .for_each(|(y, row)| match simd {
-                Some(simd) => {
-                    simd.vectorize(|| sum_row(Avx2(simd), &layout, &padded, &self.packed, y, row))
+            .for_each(|(y, row)| {
+                #[cfg(target_arch = "x86_64")]
+                if let Some(simd) = simd {
+                    return simd
+                        .vectorize(|| sum_row(Avx2(simd), &layout, &padded, &self.packed, y, row));
                 }
-                None => sum_row(Portable, &layout, &padded, &self.packed, y, row),
+                sum_row(Portable, &layout, &padded, &self.packed, y, row)
             });
         let mut out = vec![0.0f32; self.c_out * h * w];
         let relu = |v: f32| if epilogue.relu { v.max(0.0) } else { v };
@@ -174,9 +180,11 @@ trait Lanes: Copy {
 }
 
 /// AVX2 and FMA registers.
+#[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy)]
 struct Avx2(V3);
 
+#[cfg(target_arch = "x86_64")]
 impl Lanes for Avx2 {
     type V = f32x8;
     #[inline(always)]
@@ -335,8 +343,8 @@ mod tests {
             let conv = Conv3x3::new(&weight, bias.clone(), c_in, c_out);
             let want = reference(&input, &weight, &bias, (c_in, c_out, h, w));
             // With AVX2 where this CPU has it, and the portable path in any case.
-            for simd in [V3::try_new(), None] {
-                let got = conv.forward_on(simd, &input, h, w, Epilogue::default());
+            for vector in [true, false] {
+                let got = conv.forward_on(vector, &input, h, w, Epilogue::default());
                 for (g, e) in got.iter().zip(&want) {
                     assert!(
                         (g - e).abs() < 1e-4,
