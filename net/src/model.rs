@@ -331,7 +331,7 @@ impl Refine {
     }
 }
 
-/// `bn(conv(x)) + add`, clamped at 0 if `relu`, each part where given. A 3×3 convolution with
+/// `bn(conv(x)) + add`, clamped at 0 if `relu_after`, each part where given. A 3×3 convolution with
 /// stride 1 on burn `flex` without autodiff (inference) runs as [`cpu::Conv3x3`] with the batch
 /// norm folded in and the rest in its epilogue: 3–5 times as fast as flex's own convolution
 /// at this network's sizes (e.g. 8 → 8 channels at 96²: 0.16 against 0.83 ms) and without
@@ -1109,6 +1109,22 @@ mod tests {
         }
     }
 
+    /// A 64 × 64 test image of the tiny network: values (i·13 mod 7)/7 + `offset`.
+    fn striped_image(offset: f32, device: &Device) -> Tensor<4> {
+        let image: Vec<f32> = (0..3 * 64 * 64)
+            .map(|i| ((i * 13) % 7) as f32 / 7.0 + offset)
+            .collect();
+        Tensor::<4>::from_data(TensorData::new(image, [1, 3, 64, 64]), device)
+    }
+
+    /// A box that is neither square nor centred.
+    const OFF_CENTRE_BOX: NormBox = NormBox {
+        x0: 0.2,
+        y0: 0.1,
+        x1: 0.7,
+        y1: 0.9,
+    };
+
     /// A batch norm with statistics and an affine part away from the identity.
     fn trained_bn(c: usize, device: &Device) -> BatchNorm {
         let v = |f: fn(usize) -> f32| {
@@ -1264,16 +1280,8 @@ mod tests {
         let framed_config = config.clone().with_refine_detail(Some(k));
         let framed = input.clone().with_refinement(&framed_config, &device);
         assert!(framed.reads_detail() && !input.reads_detail());
-        let image: Vec<f32> = (0..3 * 64 * 64)
-            .map(|i| ((i * 13) % 7) as f32 / 7.0 - 0.4)
-            .collect();
-        let x = Tensor::<4>::from_data(TensorData::new(image, [1, 3, 64, 64]), &device);
-        let b = [NormBox {
-            x0: 0.2,
-            y0: 0.1,
-            x1: 0.7,
-            y1: 0.9,
-        }];
+        let x = striped_image(-0.4, &device);
+        let b = [OFF_CENTRE_BOX];
         let expected = input
             .crops(input.forward(x.clone()).branch, &b, 16, None)
             .into_data()
@@ -1332,16 +1340,8 @@ mod tests {
         let refined_config = tiny().with_refine_channels(Some(3));
         let refined = plain.clone().with_refinement(&refined_config, &device);
         assert!(refined.refine.is_some());
-        let image: Vec<f32> = (0..3 * 64 * 64)
-            .map(|k| ((k * 13) % 7) as f32 / 7.0)
-            .collect();
-        let x = Tensor::<4>::from_data(TensorData::new(image, [1, 3, 64, 64]), &device);
-        let b = [NormBox {
-            x0: 0.2,
-            y0: 0.1,
-            x1: 0.7,
-            y1: 0.9,
-        }];
+        let x = striped_image(0.0, &device);
+        let b = [OFF_CENTRE_BOX];
         // The trained net's last convolution on the crop of its fused maps.
         let hidden = crop_resize(plain.forward(x.clone()).branch.hidden, &b, 16);
         let expected = sigmoid(plain.to_maps.forward(hidden)).into_data();
