@@ -1064,14 +1064,6 @@ mod tests {
         use burn::tensor::module::interpolate;
         use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
         let device = Device::flex();
-        let close = |a: Tensor<4>, b: Tensor<4>, what: &str| {
-            assert_eq!(a.dims(), b.dims(), "{what}");
-            let a = a.into_data().try_to_vec::<f32>().unwrap();
-            let b = b.into_data().try_to_vec::<f32>().unwrap();
-            for (x, y) in a.iter().zip(&b) {
-                assert!((x - y).abs() < 1e-5, "{what}: {x} vs {y}");
-            }
-        };
         for (h, w, factor) in [(5, 7, 2), (3, 4, 4), (1, 3, 2), (6, 6, 4)] {
             let v: Vec<f32> = (0..2 * 3 * h * w)
                 .map(|k| ((k * 31) % 23) as f32 - 11.0)
@@ -1083,7 +1075,7 @@ mod tests {
                     .with_align_corners(false)
                     .with_output_size([h * factor, w * factor]),
             );
-            close(
+            assert_close(
                 upsample_bilinear(t, factor),
                 reference,
                 &format!("{h}×{w} ×{factor}"),
@@ -1096,12 +1088,12 @@ mod tests {
                 .collect();
             let x = Tensor::<4>::from_data(TensorData::new(v, [2, c_in, 11, 9]), &device);
             let reference = conv.forward(x.clone());
-            close(
+            assert_close(
                 same_3x3_by_input_groups(&conv, x.clone()),
                 reference.clone(),
                 &format!("{c_in} → {c_out} channels by input groups"),
             );
-            close(
+            assert_close(
                 same_3x3(&conv, x),
                 reference,
                 &format!("{c_in} → {c_out} channels"),
@@ -1124,6 +1116,16 @@ mod tests {
         x1: 0.7,
         y1: 0.9,
     };
+
+    /// `a` and `b` have the same shape and agree to 10⁻⁵ everywhere.
+    fn assert_close(a: Tensor<4>, b: Tensor<4>, what: &str) {
+        assert_eq!(a.dims(), b.dims(), "{what}");
+        let a = a.into_data().try_to_vec::<f32>().unwrap();
+        let b = b.into_data().try_to_vec::<f32>().unwrap();
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() < 1e-5, "{what}: {x} vs {y}");
+        }
+    }
 
     /// A batch norm with statistics and an affine part away from the identity.
     fn trained_bn(c: usize, device: &Device) -> BatchNorm {
@@ -1176,12 +1178,7 @@ mod tests {
             }
             assert!(on_plain_cpu(&x) && is_same_3x3(&conv));
             let got = conv_bn(&conv, norm, x, addend, relu_after);
-            let got = got.into_data().try_to_vec::<f32>().unwrap();
-            let want = want.into_data().try_to_vec::<f32>().unwrap();
-            assert_eq!(got.len(), want.len());
-            for (g, e) in got.iter().zip(&want) {
-                assert!((g - e).abs() < 1e-5, "{c_in} → {c_out}: {g} vs {e}");
-            }
+            assert_close(got, want, &format!("{c_in} → {c_out}"));
         }
         // With autodiff it stays in burn's ops, and the gradient reaches the input.
         let device = Device::flex().autodiff();
@@ -1225,12 +1222,8 @@ mod tests {
                 ]
             };
             let want = relu(net.fuse_bn.forward(net.fuse.forward(Tensor::cat(parts, 1))));
-            let got = got.into_data().try_to_vec::<f32>().unwrap();
-            let want = want.into_data().try_to_vec::<f32>().unwrap();
-            assert!(want.iter().any(|&v| v > 0.0));
-            for (g, e) in got.iter().zip(&want) {
-                assert!((g - e).abs() < 1e-5, "{g} vs {e}");
-            }
+            assert!(want.clone().max().into_scalar::<f32>() > 0.0);
+            assert_close(got, want, &format!("map stride {}", config.map_stride));
         }
     }
 
