@@ -1,13 +1,14 @@
 //! The simulated camera: one 300×300 frame with its labels (completion map, drill mask),
 //! rendered, read back and unpacked, mid-drilling. Target: ≥ 60 frames per second on the
-//! software driver. Skips with a printed reason where no graphics adapter exists at all.
+//! software driver. Skips with a printed reason where no graphics adapter exists at all,
+//! unless one is required (`TREPAN_REQUIRE_ADAPTER`, as CI sets it).
 
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use trepan_core::scenario::Scenario;
 use trepan_core::session::{DrillingSession, OracleEstimator, Platform};
-use trepan_sim::render::RenderError;
+use trepan_sim::render::or_skip_without_adapter;
 use trepan_sim::trial::Trial;
 
 fn bench(c: &mut Criterion) {
@@ -17,22 +18,17 @@ fn bench(c: &mut Criterion) {
     ))
     .unwrap();
     let mut trial = Trial::new(&scenario, 1).unwrap();
-    match trial.attach_camera() {
-        Ok(()) => {}
-        Err(RenderError::NoAdapter(e)) => {
-            println!("render bench skipped: no graphics adapter ({e})");
-            return;
-        }
-        Err(e) => panic!("{e}"),
+    if or_skip_without_adapter(trial.attach_camera()).is_none() {
+        return;
     }
-    let (planner, controller, mut platform, timing) = trial.into_parts();
+    let (parts, mut platform) = trial.into_parts();
     println!(
         "adapter: {}",
         platform.camera().map(|c| c.adapter()).unwrap_or("none")
     );
     // Drill for 90 s so the groove is there to see.
     let mut oracle = OracleEstimator;
-    let mut session = DrillingSession::new(planner, &controller, &mut oracle, timing);
+    let mut session = DrillingSession::new(parts, &mut oracle);
     while platform.time_s() < 90.0 {
         assert!(session.step(&mut platform).is_none());
     }

@@ -1,14 +1,25 @@
 //! The simulator's hot path: one control tick with the burr cutting (8 physics substeps with
 //! material removal, plus the oracle, planner and controller), and a whole oracle trial of
 //! the paper scenario, whose sim time over wall time is the real-time factor.
+//!
+//! The ticks timed are ticks of a session that is drilling: each run of them starts from a
+//! fresh trial drilled for 60 s, and stops 40 s later, long before the paper trial's stop rule
+//! (≈ 174 s); the bench asserts that no timed tick ended the session and that the burr was in
+//! the shell at most of them.
 
 use std::hint::black_box;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use trepan_core::scenario::Scenario;
 use trepan_core::session::{DrillingSession, OracleEstimator, Platform};
+use trepan_sim::platform::SimPlatform;
 use trepan_sim::trial::Trial;
+
+/// Sim time drilled before ticks are timed: the burr is in its groove by then.
+const LEAD_IN_S: f64 = 60.0;
+/// Sim time after the lead-in during which ticks are timed.
+const WINDOW_S: f64 = 40.0;
 
 fn paper() -> Scenario {
     Scenario::load(concat!(
@@ -18,24 +29,56 @@ fn paper() -> Scenario {
     .unwrap()
 }
 
+/// The paper trial of seed 1 drilled with the oracle for [`LEAD_IN_S`].
+fn drilling(scenario: &Scenario) -> (DrillingSession<'static>, SimPlatform) {
+    let (parts, mut platform) = Trial::new(scenario, 1).unwrap().into_parts();
+    let oracle: &'static mut OracleEstimator = Box::leak(Box::new(OracleEstimator));
+    let mut session = DrillingSession::new(parts, oracle);
+    while platform.time_s() < LEAD_IN_S {
+        assert!(session.step(&mut platform).is_none());
+    }
+    (session, platform)
+}
+
 fn bench(c: &mut Criterion) {
     let scenario = paper();
 
-    // Drill for 60 s of sim time so the burr is in its groove, cutting; then time ticks.
-    let (planner, controller, mut platform, timing) =
-        Trial::new(&scenario, 1).unwrap().into_parts();
-    let mut oracle = OracleEstimator;
-    let mut session = DrillingSession::new(planner, &controller, &mut oracle, timing);
-    while platform.time_s() < 60.0 {
-        assert!(session.step(&mut platform).is_none());
-    }
-    assert!(
-        platform.stats().last.interference_m3 > 0.0,
-        "the burr is cutting"
-    );
+    let (mut session, mut platform) = drilling(&scenario);
+    let (mut timed, mut cutting, mut ended) = (0u64, 0u64, 0u64);
     c.bench_function("sim/control_tick_in_contact", |b| {
-        b.iter(|| black_box(session.step(&mut platform)))
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            let mut left = iters;
+            while left > 0 {
+                if platform.time_s() >= LEAD_IN_S + WINDOW_S {
+                    (session, platform) = drilling(&scenario);
+                }
+                let period = session.planner().params().period_s;
+                let room = ((LEAD_IN_S + WINDOW_S - platform.time_s()) / period).ceil() as u64;
+                let n = left.min(room.max(1));
+                let started = Instant::now();
+                for _ in 0..n {
+                    ended += u64::from(black_box(session.step(&mut platform)).is_some());
+                    cutting += u64::from(platform.stats().last.interference_m3 > 0.0);
+                }
+                total += started.elapsed();
+                timed += n;
+                left -= n;
+            }
+            total
+        })
     });
+    assert_eq!(ended, 0, "a timed tick ended the session");
+    let fraction = cutting as f64 / timed as f64;
+    println!(
+        "ticks timed: {timed}, with the burr in the shell: {:.0} %",
+        100.0 * fraction
+    );
+    assert!(
+        fraction >= 0.9,
+        "the burr cut at only {:.0} % of the timed ticks",
+        100.0 * fraction
+    );
 
     let mut group = c.benchmark_group("sim/whole_trial");
     group.sample_size(10);

@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # All of trepan's checks, exactly as CI runs them (.ci/run calls this script):
 # formatting, lints, every test of every package, the benches once each in test mode, doc tests.
-# Long simulations are #[ignore]d here; run them with `cargo test --release -- --ignored`.
+# Long simulations are #[ignore]d here; scripts/long-tests.sh runs them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 scripts/setup.sh
+# setup.sh has just installed Mesa's software renderer: a test that finds no graphics adapter
+# fails rather than skips (TREPAN_REQUIRE_ADAPTER=0 lets it skip).
+export TREPAN_REQUIRE_ADAPTER="${TREPAN_REQUIRE_ADAPTER:-1}"
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 # The V4L2 camera is behind a feature (bindgen needs libclang): lint it, and build the tests

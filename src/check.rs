@@ -20,13 +20,13 @@ pub fn run(args: &CheckArgs) -> anyhow::Result<ExitCode> {
             Ok(scenario) => println!(
                 "ok {}: {} backend, {} perception, {} trials",
                 file.display(),
-                scenario.backend.kind.name(),
+                scenario.backend.name(),
                 scenario.perception.kind.name(),
                 scenario.trials.count
             ),
             Err(error) => {
                 invalid += 1;
-                eprintln!("{error}");
+                eprintln!("{}", trepan_core::error::chain(&error));
             }
         }
     }

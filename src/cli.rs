@@ -62,10 +62,10 @@ pub struct SplineArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Radius of the circle, millimetres.
-    #[arg(long, default_value_t = 8.0)]
+    #[arg(long, default_value_t = 8.0, allow_negative_numbers = true)]
     pub radius_mm: f64,
     /// Depths are drawn uniformly from [-depth, 0], micrometres.
-    #[arg(long, default_value_t = 300.0)]
+    #[arg(long, default_value_t = 300.0, allow_negative_numbers = true)]
     pub depth_um: f64,
     /// Samples of each spline around the circle (at least 1000).
     #[arg(long, default_value_t = 3600, value_parser = clap::value_parser!(u32).range(1000..=10_000_000))]

@@ -16,7 +16,7 @@ use trepan_sim::trial::{Trial, trial_seed};
 use crate::cli::DatasetArgs;
 use crate::files::write_atomically;
 
-/// Side of the training targets (DESIGN §3).
+/// Side of the training targets (docs/design.md, "Annotation pipeline").
 pub const TARGET_SIZE: u32 = 128;
 
 struct Collected {
@@ -99,6 +99,7 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
         "--every must be > 0 seconds"
     );
     let scenario = Scenario::load(&args.scenario)?;
+    crate::trial::require_sim(&scenario, "trepan dataset")?;
     for sub in ["images", "targets"] {
         let d = args.out.join(sub);
         std::fs::create_dir_all(&d).with_context(|| format!("cannot create {}", d.display()))?;

@@ -1,11 +1,12 @@
 //! `trepan fake-controller`: a fake DENSO b-CAP controller on loopback for dry runs.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use anyhow::Context;
 use trepan_core::scenario::Scenario;
 use trepan_hw::fake::{FakeConfig, FakeController};
+use trepan_hw::real::RealSetup;
 
 use crate::cli::FakeControllerArgs;
 
@@ -17,7 +18,8 @@ pub fn run(args: &FakeControllerArgs) -> anyhow::Result<()> {
     };
     if let Some(path) = &args.scenario {
         let scenario = Scenario::load(path)?;
-        let q = trepan_hw::real::start_pose(&scenario)
+        let q = RealSetup::new(&scenario)
+            .and_then(|setup| setup.start_pose())
             .with_context(|| format!("no start pose for {}", path.display()))?;
         config.q0_deg = q.map(f64::to_degrees);
     }
@@ -26,16 +28,14 @@ pub fn run(args: &FakeControllerArgs) -> anyhow::Result<()> {
     for rule in &args.fault {
         fake.inject(rule.clone());
     }
-    static STOP: AtomicBool = AtomicBool::new(false);
-    ctrlc::set_handler(|| STOP.store(true, Ordering::SeqCst))
-        .context("cannot install the Ctrl-C handler")?;
+    let stop = crate::interrupt::flag("", true)?;
     eprintln!(
         "fake b-CAP controller on {} (TCP and UDP), joints {:.2?}°, {} fault rule(s); Ctrl-C stops",
         fake.addr(),
         config.q0_deg,
         args.fault.len()
     );
-    while !STOP.load(Ordering::SeqCst) {
+    while !stop.load(Ordering::SeqCst) {
         std::thread::sleep(Duration::from_millis(50));
     }
     let stats = fake.stop();

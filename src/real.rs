@@ -4,18 +4,14 @@
 //! motor off.
 
 use std::io::{BufRead, IsTerminal, Write};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, bail};
 use serde::Serialize;
+use trepan_core::error::chain;
 use trepan_core::scenario::{PerceptionKind, RealConfig, Scenario};
 use trepan_core::session::{CompletionEstimator, DrillingSession, Observation, SessionEnd};
-use trepan_hw::cobotta::{CobottaArm, CycleStats, ShutdownReport};
-use trepan_hw::real::{
-    RealPlatform, check_at_start, connect, controller_addr, cycle_config, distance_from_start,
-    drilling_frame, envelope, loop_parts, open_camera, real_config,
-};
+use trepan_hw::cobotta::{CobottaArm, CobottaLink, ShutdownReport};
+use trepan_hw::real::{RealPlatform, RealSetup};
 
 use crate::cli::{PerceptionChoice, TrialArgs};
 use crate::trial::open_network;
@@ -81,7 +77,8 @@ fn confirm(args: &TrialArgs, real: &RealConfig) -> anyhow::Result<()> {
             real.address
         );
     }
-    // The MD1200 has no computer interface (facts §4): the operator switches it.
+    // The MD1200 has no documented computer interface (docs/hardware.md): the operator
+    // switches it.
     if std::io::stdin().is_terminal() && args.confirm_address.is_none() {
         eprint!("The drill has no computer interface: switch it on now, then press Enter: ");
         std::io::stderr().flush()?;
@@ -92,23 +89,39 @@ fn confirm(args: &TrialArgs, real: &RealConfig) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Ctrl-C and SIGTERM set the flag; the loop sees it at the next tick and shuts down in order.
-fn interrupt_flag() -> anyhow::Result<Arc<AtomicBool>> {
-    let flag = Arc::new(AtomicBool::new(false));
-    let f = flag.clone();
-    ctrlc::set_handler(move || {
-        f.store(true, Ordering::SeqCst);
-        eprintln!("\nstopping: holding the arm, leaving slave mode, motor off …");
-    })
-    .context("cannot install the Ctrl-C handler")?;
-    Ok(flag)
+/// The b-CAP session until the arm's cycle takes it over: however the run leaves before
+/// that (an error, not armed), the shutdown sequence runs and its steps are printed, once.
+struct LinkGuard(Option<CobottaLink>);
+
+impl LinkGuard {
+    fn link(&mut self) -> &mut CobottaLink {
+        self.0
+            .as_mut()
+            .expect("the link is held until it is handed over")
+    }
+
+    /// The link, for the arm's cycle, which shuts it down itself from then on.
+    fn hand_over(mut self) -> CobottaLink {
+        self.0
+            .take()
+            .expect("the link is held until it is handed over")
+    }
+}
+
+impl Drop for LinkGuard {
+    fn drop(&mut self) {
+        if let Some(mut link) = self.0.take() {
+            print_shutdown(&link.shutdown());
+        }
+    }
 }
 
 pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
     if args.save.is_some() || args.spawn {
         bail!("--save and --spawn record simulated trials; a real run reports with --json");
     }
-    let real = real_config(scenario)?;
+    let setup = RealSetup::new(scenario)?;
+    let real = setup.config();
     if PerceptionChoice::resolve(args.perception, scenario) != PerceptionKind::Network {
         bail!(
             "the oracle reads the simulator's ground truth; the real backend needs the network estimator"
@@ -116,7 +129,7 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
     }
     let p = &scenario.planner;
     let mut network = open_network(scenario, args.model.as_deref())?;
-    let mut camera = open_camera(scenario)?;
+    let mut camera = setup.open_camera()?;
     let frame = camera.capture().context("the camera gave no frame")?;
     let frame_size = (frame.width, frame.height);
     let first_reading = network
@@ -124,22 +137,18 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
             time_s: 0.0,
             true_completion: None,
             frame: Some(frame),
-            drilling_frame: drilling_frame(real),
+            drilling_frame: setup.drilling_frame(),
         })
         .context("the network cannot read the camera's frame")?;
-    let (planner, controller, timing) = loop_parts(scenario)?;
-    let addr = controller_addr(real);
-    let name = format!("{}:{addr}", real.protocol.name());
-    let mut link = connect(real).with_context(|| format!("b-CAP session with {name}"))?;
+    let name = setup.controller_name();
+    let mut guard = LinkGuard(Some(
+        setup
+            .connect()
+            .with_context(|| format!("b-CAP session with {name}"))?,
+    ));
     eprintln!("connected to the controller at {name}");
-    let q = match link.joints() {
-        Ok(q) => q,
-        Err(e) => {
-            print_shutdown(&link.shutdown());
-            return Err(e).context("cannot read the joints");
-        }
-    };
-    let from_start_mm = distance_from_start(scenario, &q)? * 1e3;
+    let q = guard.link().joints().context("cannot read the joints")?;
+    let from_start_mm = setup.distance_from_start(&q)? * 1e3;
     eprintln!(
         "joints {:.2?}°; the burr is {from_start_mm:.2} mm from the start of the path; camera {}x{}; the network reads a mean completion of {:.2}",
         q.map(f64::to_degrees),
@@ -148,28 +157,26 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
         first_reading.iter().sum::<f64>() / first_reading.len() as f64
     );
     if !args.arm {
-        let shutdown = link.shutdown();
-        print_shutdown(&shutdown);
+        drop(guard);
         println!("not armed: no motion command was sent. Run with --arm to drill.");
         return Ok(());
     }
-    if let Err(e) = check_at_start(scenario, &q)
-        .map_err(anyhow::Error::from)
-        .and_then(|()| confirm(args, real))
-    {
-        print_shutdown(&link.shutdown());
-        return Err(e);
-    }
-    let interrupted = interrupt_flag()?;
-    if let Err(e) = link.engage(real.ext_speed_percent as f32) {
-        print_shutdown(&link.shutdown());
-        return Err(e).context("cannot enter slave mode");
-    }
+    setup.check_at_start(&q)?;
+    confirm(args, real)?;
+    let interrupted = crate::interrupt::flag(
+        "stopping: holding the arm, leaving slave mode, motor off …",
+        false,
+    )?;
+    guard
+        .link()
+        .engage(real.ext_speed_percent as f32)
+        .context("cannot enter slave mode")?;
+    let parts = setup.parts().clone();
     let arm = match CobottaArm::start(
-        link,
-        envelope(scenario)?,
-        controller.velocity_bounds(),
-        cycle_config(real),
+        guard.hand_over(),
+        setup.envelope().clone(),
+        parts.controller.velocity_bounds(),
+        setup.cycle_config(),
     ) {
         Ok(arm) => arm,
         Err((e, shutdown)) => {
@@ -178,19 +185,16 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
         }
     };
     eprintln!("armed: drilling (Ctrl-C stops)");
-    let mut platform = RealPlatform::new(arm, camera, drilling_frame(real), interrupted);
-    let points = planner.completion().len();
-    let report = {
-        let mut session = DrillingSession::new(planner, &controller, &mut network, timing);
-        session.run(&mut platform)
-    };
-    let (shutdown, stats, fault): (ShutdownReport, CycleStats, _) = platform.into_arm().finish();
+    let mut platform = RealPlatform::new(arm, camera, setup.drilling_frame(), interrupted);
+    let points = p.n_points;
+    let report = DrillingSession::new(parts, &mut network).run(&mut platform);
+    let (shutdown, stats, fault) = platform.into_arm().finish();
     print_shutdown(&shutdown);
     let end = match &report.end {
         SessionEnd::StopRule => "stop rule".to_owned(),
         SessionEnd::Timeout => "time limit".to_owned(),
         SessionEnd::Halted(why) => format!("halted: {why}"),
-        SessionEnd::Error(e) => format!("error: {e}"),
+        SessionEnd::Error(e) => format!("error: {}", chain(e)),
     };
     let completed = report
         .completion
@@ -209,7 +213,7 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
         watchdog_holds: stats.watchdog_holds,
         buf_full: stats.buf_full,
         overruns: stats.overruns,
-        fault: fault.as_ref().map(|f| f.to_string()),
+        fault: fault.as_deref().map(|f| chain(f)),
         shutdown: shutdown
             .steps
             .iter()
@@ -238,7 +242,7 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
         );
     }
     if let Some(fault) = fault {
-        bail!("the arm stopped on a fault: {fault}");
+        bail!("the arm stopped on a fault: {}", chain(&*fault));
     }
     if !shutdown.complete() {
         bail!("the shutdown sequence did not complete; check the controller");

@@ -11,20 +11,28 @@
 //!   mask); `perception/progress_bar`: the bar of completion around the circle, as an image.
 //! - `points/completion` and `points/z_um`: c_i and z_i, one series per point (in order i).
 //! - `events`: the outcome and other text events.
+//!
+//! The recording carries its layout ([`layout`]), so the viewer opens on it: the camera image
+//! beside the network's completion heatmap and drill mask, the 3D world with the arm and the
+//! groove, the points' completion and depth, and the events.
 
 use std::path::Path;
 
 use anyhow::Context;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rerun::RecordingStream;
+use rerun::blueprint::{
+    Blueprint, ContainerLike, Horizontal, Spatial2DView, Spatial3DView, TextLogView,
+    TimeSeriesView, Vertical,
+};
 use trepan_core::kinematics::SerialChain;
+use trepan_core::outcome::TrialReport;
 use trepan_core::session::{
-    CompletionEstimator, EstimatorError, Observation, Observer, TickRecord,
+    CompletionEstimator, EstimatorError, Inspection, Observation, Observer, TickRecord,
 };
 use trepan_core::spline::{ClosedSpline, SplineKind};
-use trepan_net::estimator::{BAR_BINS, NetworkEstimator};
+use trepan_net::estimator::BAR_BINS;
 use trepan_sim::platform::SimPlatform;
-use trepan_sim::trial::TrialReport;
 
 /// The timeline everything is logged on.
 const TIMELINE: &str = "sim_time";
@@ -95,10 +103,54 @@ fn encoded(
     Ok(rerun::EncodedImage::new(bytes).with_media_type(media))
 }
 
+/// The viewer's layout for a trial: on the left what the camera and the network see (the
+/// image over the completion heatmap, the drill mask and the progress bar), on the right the
+/// 3D world over the points' plots and the events.
+pub fn layout() -> Blueprint {
+    let camera = Vertical::new([
+        ContainerLike::from(Spatial2DView::new("camera").with_origin("/world/camera/image")),
+        Horizontal::new([
+            ContainerLike::from(
+                Spatial2DView::new("completion (network)").with_origin("/perception/completion"),
+            ),
+            Spatial2DView::new("drill mask (network)")
+                .with_origin("/perception/drill_mask")
+                .into(),
+        ])
+        .into(),
+        Spatial2DView::new("progress bar")
+            .with_origin("/perception/progress_bar")
+            .into(),
+    ])
+    .with_row_shares([3.0, 2.0, 0.6]);
+    let world = Vertical::new([
+        ContainerLike::from(
+            Spatial3DView::new("world")
+                .with_origin("/world")
+                .with_contents(["$origin/**"]),
+        ),
+        Horizontal::new([
+            ContainerLike::from(
+                TimeSeriesView::new("completion c_i").with_origin("/points/completion"),
+            ),
+            TimeSeriesView::new("depth z_i (µm)")
+                .with_origin("/points/z_um")
+                .into(),
+        ])
+        .into(),
+        TextLogView::new("events").with_origin("/events").into(),
+    ])
+    .with_row_shares([3.0, 2.0, 0.8]);
+    Blueprint::new(Horizontal::new([camera.into(), world.into()]).with_column_shares([2.0, 3.0]))
+        .with_auto_views(false)
+}
+
 impl Recording {
-    /// Opens the sink.
+    /// Opens the sink; the recording starts with its [`layout`].
     pub fn open(sink: Sink<'_>) -> anyhow::Result<Self> {
-        let builder = rerun::RecordingStreamBuilder::new("trepan").send_properties(false);
+        let builder = rerun::RecordingStreamBuilder::new("trepan")
+            .send_properties(false)
+            .with_blueprint(layout());
         let rec = match sink {
             Sink::File(path) => {
                 if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -253,8 +305,8 @@ impl Recording {
     }
 
     /// Wraps `inner` so that every estimate also logs its camera frame and what the
-    /// estimator read.
-    pub fn estimator<'a>(&'a self, inner: Estimator<'a>) -> RecordedEstimator<'a> {
+    /// estimator saw ([`CompletionEstimator::inspection`]); the estimates pass unchanged.
+    pub fn estimator<E: CompletionEstimator>(&self, inner: E) -> RecordedEstimator<'_, E> {
         RecordedEstimator {
             rec: &self.rec,
             inner,
@@ -337,21 +389,14 @@ impl Observer for TickLogger<'_> {
     }
 }
 
-/// The estimator a recording wraps.
-pub enum Estimator<'a> {
-    /// The simulator's truth.
-    Oracle(trepan_core::session::OracleEstimator),
-    /// The network (its crops and bar are logged).
-    Network(&'a mut NetworkEstimator),
-}
-
-/// An estimator that also logs the camera frame, the network's crops and the progress bar.
-pub struct RecordedEstimator<'a> {
+/// An estimator that also logs the camera frame, what its inner estimator saw (crops and
+/// progress bar) and the bar of its estimate.
+pub struct RecordedEstimator<'a, E> {
     rec: &'a RecordingStream,
-    inner: Estimator<'a>,
+    inner: E,
 }
 
-impl RecordedEstimator<'_> {
+impl<E: CompletionEstimator> RecordedEstimator<'_, E> {
     fn log(&self, observation: &Observation, c: &[f64]) -> anyhow::Result<()> {
         let rec = self.rec;
         rec.set_duration_secs(TIMELINE, observation.time_s);
@@ -373,34 +418,13 @@ impl RecordedEstimator<'_> {
                 &encoded(&frame.rgb, frame.width, frame.height, Codec::Jpeg)?,
             )?;
         }
-        let bar: Vec<f64> = match &self.inner {
-            Estimator::Network(net) => match net.inspection() {
-                Some(seen) => {
-                    let side = seen.side as u32;
-                    let heat: Vec<u8> = seen
-                        .completion
-                        .iter()
-                        .flat_map(|&v| hot(v.into()))
-                        .collect();
-                    rec.log(
-                        "perception/completion",
-                        &encoded(&heat, side, side, Codec::Png)?,
-                    )?;
-                    let mask: Vec<u8> = seen
-                        .drill
-                        .iter()
-                        .flat_map(|&v| [(v.clamp(0.0, 1.0) * 255.0) as u8; 3])
-                        .collect();
-                    rec.log(
-                        "perception/drill_mask",
-                        &encoded(&mask, side, side, Codec::Png)?,
-                    )?;
-                    seen.bar.clone()
-                }
-                None => bins_from_points(c),
-            },
-            // The oracle reads c_i itself.
-            Estimator::Oracle(_) => bins_from_points(c),
+        let bar = match self.inner.inspection() {
+            Some(seen) => {
+                log_crops(rec, seen)?;
+                seen.bar.clone()
+            }
+            // The oracle, or a network that found no box: the bar of c_i itself.
+            None => bins_from_points(c),
         };
         const ROWS: usize = 12;
         let row: Vec<u8> = bar.iter().flat_map(|&v| hot(v)).collect();
@@ -413,18 +437,43 @@ impl RecordedEstimator<'_> {
     }
 }
 
-impl CompletionEstimator for RecordedEstimator<'_> {
+impl<E: CompletionEstimator> CompletionEstimator for RecordedEstimator<'_, E> {
     fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
-        let c = match &mut self.inner {
-            Estimator::Oracle(o) => o.estimate(observation)?,
-            Estimator::Network(n) => n.estimate(observation)?,
-        };
+        let c = self.inner.estimate(observation)?;
         if let Err(e) = self.log(observation, &c) {
             static WARNED: std::sync::Once = std::sync::Once::new();
             WARNED.call_once(|| eprintln!("warning: recording: {e:#}"));
         }
         Ok(c)
     }
+
+    fn inspection(&self) -> Option<&Inspection> {
+        self.inner.inspection()
+    }
+}
+
+/// The network's completion crop as a heatmap and its drill mask.
+fn log_crops(rec: &RecordingStream, seen: &Inspection) -> anyhow::Result<()> {
+    let side = seen.side as u32;
+    let heat: Vec<u8> = seen
+        .completion
+        .iter()
+        .flat_map(|&v| hot(v.into()))
+        .collect();
+    rec.log(
+        "perception/completion",
+        &encoded(&heat, side, side, Codec::Png)?,
+    )?;
+    let mask: Vec<u8> = seen
+        .drill
+        .iter()
+        .flat_map(|&v| [(v.clamp(0.0, 1.0) * 255.0) as u8; 3])
+        .collect();
+    rec.log(
+        "perception/drill_mask",
+        &encoded(&mask, side, side, Codec::Png)?,
+    )?;
+    Ok(())
 }
 
 /// c_i spread over the bar's bins (each bin shows its nearest point), so that the bar image

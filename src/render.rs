@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail, ensure};
 use image::{GrayImage, ImageBuffer, Luma, RgbImage};
-use trepan_core::scenario::{BackendKind, Scenario};
+use trepan_core::scenario::Scenario;
 use trepan_core::session::OracleEstimator;
 use trepan_sim::render::Rendered;
 use trepan_sim::trial::Trial;
@@ -91,12 +91,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
         "--every must be > 0 seconds"
     );
     let scenario = Scenario::load(&args.scenario)?;
-    if scenario.backend.kind != BackendKind::Sim {
-        bail!(
-            "trepan render needs the simulator; the scenario's backend is \"{}\"",
-            scenario.backend.kind.name()
-        );
-    }
+    crate::trial::require_sim(&scenario, "trepan render")?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let mut trial = Trial::new(&scenario, args.seed)

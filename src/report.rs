@@ -6,8 +6,8 @@ use std::path::Path;
 
 use plotters::coord::CoordTranslate;
 use plotters::prelude::*;
-use trepan_core::batch::{Summary, TrialLine};
-use trepan_core::outcome::Outcome;
+use trepan_core::batch::{BatchLine, Summary};
+use trepan_core::outcome::{Cause, EggReport, Outcome, RuptureKind};
 
 use crate::files::write_atomically;
 use crate::spline_figure::register_font;
@@ -33,11 +33,13 @@ impl Kind {
         Kind::Error,
     ];
 
-    fn of(line: &TrialLine) -> Kind {
-        use trepan_core::outcome::Cause;
-        match (line.outcome, line.cause, &line.rupture) {
+    fn of(line: &BatchLine) -> Kind {
+        let rupture = line.report().and_then(|r| r.rupture);
+        match (line.outcome(), line.cause(), rupture) {
             (Outcome::Success, _, _) => Kind::Success,
-            (_, Some(Cause::MembraneRuptured), Some(r)) if r.kind == "rubbing" => Kind::Rubbing,
+            (_, Some(Cause::MembraneRuptured), Some(r)) if r.kind == RuptureKind::Rubbing => {
+                Kind::Rubbing
+            }
             (_, Some(Cause::MembraneRuptured), _) => Kind::Penetration,
             (_, Some(Cause::PatchNotRemovable), _) => Kind::PatchLeft,
             (_, Some(Cause::Timeout), _) => Kind::Timeout,
@@ -73,7 +75,7 @@ pub fn write(
     dir: &Path,
     title: &str,
     summary: &Summary,
-    lines: &[TrialLine],
+    lines: &[BatchLine],
     network_error: Option<f64>,
 ) -> anyhow::Result<()> {
     register_font()?;
@@ -95,7 +97,7 @@ pub fn write(
     })
 }
 
-fn markdown(title: &str, s: &Summary, lines: &[TrialLine], network_error: Option<f64>) -> String {
+fn markdown(title: &str, s: &Summary, lines: &[BatchLine], network_error: Option<f64>) -> String {
     let mut m = format!("# Batch: {title}\n\n");
     let _ = writeln!(m, "| | |\n|---|---|");
     let _ = writeln!(m, "| trials | {} |", s.trials);
@@ -127,38 +129,38 @@ fn markdown(title: &str, s: &Summary, lines: &[TrialLine], network_error: Option
     }
     m += "\n![drilling time](drilling_time.png)\n\n![outcome against tilt](outcome_tilt.png)\n\n\
           ![outcome against shell thickness](outcome_thickness.png)\n";
-    let failures: Vec<&TrialLine> = lines
+    let failures: Vec<&BatchLine> = lines
         .iter()
-        .filter(|l| l.outcome != Outcome::Success)
+        .filter(|l| l.outcome() != Outcome::Success)
         .collect();
     if !failures.is_empty() {
         m += "\n## Failures\n\n| trial | seed | how | tilt (deg) | shell (mm) | time (s) |\n|---|---|---|---|---|---|\n";
         for l in failures {
-            let (tilt, shell) = l
-                .egg
-                .map_or((f64::NAN, f64::NAN), |e| (e.tilt_deg, e.shell_thickness_mm));
+            let (tilt, shell) = l.report().map_or((f64::NAN, f64::NAN), |r| {
+                (r.egg.tilt_deg, r.egg.shell_thickness_mm)
+            });
             let _ = writeln!(
                 m,
                 "| {} | {} | {} | {tilt:.1} | {shell:.3} | {:.1} |",
                 l.trial,
-                l.seed,
+                l.seed(),
                 Kind::of(l).label(),
-                l.drilling_time_s.unwrap_or(f64::NAN)
+                l.report().map_or(f64::NAN, |r| r.drilling_time_s)
             );
         }
     }
     m
 }
 
-fn minutes(line: &TrialLine) -> Option<f64> {
-    line.drilling_time_s.map(|t| t / 60.0)
+fn minutes(line: &BatchLine) -> Option<f64> {
+    line.report().map(|r| r.drilling_time_s / 60.0)
 }
 
 /// Drilling times of successes and failures, stacked, in 20 bins over the range seen.
-fn histogram(path: &Path, lines: &[TrialLine]) -> anyhow::Result<()> {
+fn histogram(path: &Path, lines: &[BatchLine]) -> anyhow::Result<()> {
     let times: Vec<(f64, bool)> = lines
         .iter()
-        .filter_map(|l| minutes(l).map(|t| (t, l.outcome == Outcome::Success)))
+        .filter_map(|l| minutes(l).map(|t| (t, l.outcome() == Outcome::Success)))
         .collect();
     let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
     root.fill(&WHITE)?;
@@ -216,13 +218,13 @@ fn histogram(path: &Path, lines: &[TrialLine]) -> anyhow::Result<()> {
 /// Each trial at (egg quantity, drilling time), coloured by how it ended.
 fn scatter(
     path: &Path,
-    lines: &[TrialLine],
+    lines: &[BatchLine],
     x_desc: &str,
-    x_of: impl Fn(&trepan_core::batch::EggLine) -> f64,
+    x_of: impl Fn(&EggReport) -> f64,
 ) -> anyhow::Result<()> {
     let points: Vec<(f64, f64, Kind)> = lines
         .iter()
-        .filter_map(|l| Some((x_of(l.egg.as_ref()?), minutes(l)?, Kind::of(l))))
+        .filter_map(|l| Some((x_of(&l.report()?.egg), minutes(l)?, Kind::of(l))))
         .collect();
     let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
     root.fill(&WHITE)?;

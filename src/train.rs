@@ -2,8 +2,6 @@
 //! checkpointing every epoch (`--resume` goes on from the last one).
 
 use anyhow::Context;
-use indicatif::{ProgressBar, ProgressStyle};
-use std::io::IsTerminal;
 use trepan_net::data::Dataset;
 use trepan_net::model::CompletionNetConfig;
 use trepan_net::train::{Backend, Progress, TrainConfig, train};
@@ -48,16 +46,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         args.out.display()
     );
     let steps = data.examples.len().div_ceil(config.batch_size) as u64;
-    let bar = if std::io::stderr().is_terminal() {
-        ProgressBar::new(steps)
-    } else {
-        ProgressBar::hidden()
-    };
-    bar.set_style(
-        ProgressStyle::with_template("epoch {prefix} [{bar:30}] {pos}/{len} {msg} ({eta})")
-            .expect("template")
-            .progress_chars("=> "),
-    );
+    let bar = crate::progress::bar(steps, "epoch {prefix} [{bar:30}] {pos}/{len} {msg} ({eta})");
     let mut last_epoch = usize::MAX;
     let mut report = |p: &Progress| {
         if p.epoch != last_epoch {

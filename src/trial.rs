@@ -1,28 +1,32 @@
-//! `trepan trial`: one simulated trial.
+//! `trepan trial`: one simulated trial (on the real backend, [`crate::real`]).
+//!
+//! A trial's estimator is built as one chain: the oracle or the network, wrapped by the
+//! recording when the trial is recorded, wrapped by the agreement measure.
+
+use std::path::Path;
 
 use anyhow::{Context, bail};
-use std::path::Path;
-use trepan_core::scenario::{BackendKind, PerceptionKind, Scenario};
-
+use trepan_core::batch::NetworkReading;
 use trepan_core::kinematics::{CVR038_URDF, SerialChain};
-use trepan_core::session::{Agreement, OracleEstimator, Platform};
-use trepan_sim::platform::SimPlatform;
-
-use crate::record::{Estimator, Recording, Sink};
+use trepan_core::outcome::{Outcome, TrialReport};
+use trepan_core::scenario::{Backend, PerceptionKind, Scenario};
+use trepan_core::session::{Agreement, CompletionEstimator, Observer, OracleEstimator, Platform};
 use trepan_net::estimator::NetworkEstimator;
-use trepan_sim::trial::{Trial, TrialReport};
+use trepan_sim::platform::SimPlatform;
+use trepan_sim::trial::Trial;
 
 use crate::cli::{PerceptionChoice, TrialArgs};
+use crate::record::{Recording, Sink};
 
-/// How the network estimator did over a trial.
-#[derive(Debug, Clone, Copy, serde::Serialize)]
-pub struct NetworkReading {
-    /// Mean |c_i − truth_i| of the planner's monotone completion, over points and frames.
-    pub mean_abs_error: f64,
-    /// Frames read.
-    pub frames: usize,
-    /// Frames in which the network found no drilling area (the last estimate was kept).
-    pub frames_without_area: usize,
+/// Refuses a scenario whose backend is not the simulator, naming the command.
+pub fn require_sim(scenario: &Scenario, command: &str) -> anyhow::Result<()> {
+    if scenario.backend != Backend::Sim {
+        bail!(
+            "{command} runs the simulator; the scenario's backend is \"{}\"",
+            scenario.backend.name()
+        );
+    }
+    Ok(())
 }
 
 /// The network estimator for the scenario's circle, from `model` or else the scenario's
@@ -36,34 +40,19 @@ pub fn open_network(scenario: &Scenario, model: Option<&Path>) -> anyhow::Result
         .with_context(|| format!("cannot open the network in {}", dir.display()))
 }
 
-/// Runs a trial of `scenario` with `seed` and the chosen estimator; `model` overrides the
-/// scenario's network.
+/// Runs a trial of `scenario` with `seed` and the chosen estimator (`model` overrides the
+/// scenario's network), logging it into `recording` when given. The network's reading comes
+/// back with network trials.
 pub fn run_trial(
-    scenario: &Scenario,
-    seed: u64,
-    perception: PerceptionKind,
-    model: Option<&Path>,
-) -> anyhow::Result<(TrialReport, Option<NetworkReading>)> {
-    run_recorded(scenario, seed, perception, model, None)
-}
-
-/// [`run_trial`], logging it into `recording` when given.
-pub fn run_recorded(
     scenario: &Scenario,
     seed: u64,
     perception: PerceptionKind,
     model: Option<&Path>,
     recording: Option<&Recording>,
 ) -> anyhow::Result<(TrialReport, Option<NetworkReading>)> {
-    if scenario.backend.kind != BackendKind::Sim {
-        bail!(
-            "trepan trial runs the simulator; the scenario's backend is \"{}\"",
-            scenario.backend.kind.name()
-        );
-    }
+    require_sim(scenario, "trepan trial")?;
     let mut trial =
         Trial::new(scenario, seed).with_context(|| format!("cannot set up trial {seed}"))?;
-    let p = &scenario.planner;
     let mut network = match perception {
         PerceptionKind::Oracle => None,
         PerceptionKind::Network => Some(open_network(scenario, model)?),
@@ -78,74 +67,60 @@ pub fn run_recorded(
         })?;
         trial.platform_mut().observe_frames(true);
     }
-    let name = perception.name();
-    let Some(recording) = recording else {
-        return Ok(match network.as_mut() {
-            None => (trial.run(name, &mut OracleEstimator, Vec::new()).0, None),
-            Some(net) => {
-                let (report, error) = {
-                    let mut agreement = Agreement::new(net);
-                    let report = trial.run(name, &mut agreement, Vec::new()).0;
-                    (report, agreement.mean_abs_error())
-                };
-                (report, Some(reading(net, error)))
-            }
-        });
+    let p = &scenario.planner;
+    let radius_m = p.radius_mm * 1e-3;
+    let mut ticks = None;
+    if let Some(recording) = recording {
+        recording.log_setup(CVR038_URDF, &trial.drilling_frame(), radius_m)?;
+        ticks = Some(recording.observer(radius_m, p.interpolation, SerialChain::cvr038()));
+    }
+
+    let mut oracle = OracleEstimator;
+    let base: &mut dyn CompletionEstimator = match network.as_mut() {
+        Some(net) => net,
+        None => &mut oracle,
     };
-    recording.log_setup(
-        CVR038_URDF,
-        &trial.platform().drilling_frame(),
-        p.radius_mm * 1e-3,
-    )?;
-    let mut ticks = recording.observer(p.radius_mm * 1e-3, p.interpolation, SerialChain::cvr038());
+    let mut chain: Box<dyn CompletionEstimator + '_> = Box::new(base);
+    if let Some(recording) = recording {
+        chain = Box::new(recording.estimator(chain));
+    }
+    let mut estimator = Agreement::new(chain);
+    let observers: Vec<&mut dyn Observer> =
+        ticks.iter_mut().map(|t| t as &mut dyn Observer).collect();
     // The band every 5 s of sim time (every 4th voxel: the groove's shape, a small file).
     let mut next_band_s = 0.0;
     let watch = |platform: &SimPlatform| {
-        let t = platform.time_s();
-        if t >= next_band_s {
-            next_band_s = t + 5.0;
+        if let Some(recording) = recording
+            && platform.time_s() >= next_band_s
+        {
+            next_band_s = platform.time_s() + 5.0;
             if let Err(e) = recording.log_band(platform, 4) {
                 eprintln!("warning: recording the band: {e:#}");
             }
         }
     };
-    let (report, platform, error) = match network.as_mut() {
-        None => {
-            let mut estimator = recording.estimator(Estimator::Oracle(OracleEstimator));
-            let (report, platform) =
-                trial.run_watching(name, &mut estimator, vec![&mut ticks], watch);
-            (report, platform, None)
-        }
-        Some(net) => {
-            let mut estimator = recording.estimator(Estimator::Network(net));
-            let mut agreement = Agreement::new(&mut estimator);
-            let (report, platform) =
-                trial.run_watching(name, &mut agreement, vec![&mut ticks], watch);
-            let error = agreement.mean_abs_error();
-            (report, platform, Some(error))
-        }
-    };
-    recording.log_band(&platform, 4)?;
-    recording.log_outcome(&report)?;
-    let reading = match (network.as_ref(), error) {
-        (Some(net), Some(error)) => Some(reading(net, error)),
-        _ => None,
-    };
-    Ok((report, reading))
-}
-
-fn reading(net: &NetworkEstimator, error: Option<(f64, usize)>) -> NetworkReading {
-    let (frames, frames_without_area) = net.frames();
-    NetworkReading {
-        mean_abs_error: error.map_or(f64::NAN, |e| e.0),
-        frames,
-        frames_without_area,
+    let (report, platform) =
+        trial.run_watching(perception.name(), &mut estimator, observers, watch);
+    if let Some(recording) = recording {
+        recording.log_band(&platform, 4)?;
+        recording.log_outcome(&report)?;
     }
+    let error = estimator.mean_abs_error();
+    drop(estimator);
+    let reading = network.map(|net| {
+        let (frames, frames_without_area) = net.frames();
+        NetworkReading {
+            mean_abs_error: error.map(|e| e.0),
+            frames,
+            frames_without_area,
+        }
+    });
+    Ok((report, reading))
 }
 
 pub fn run(args: &TrialArgs) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
-    if scenario.backend.kind == BackendKind::Real {
+    if let Backend::Real(_) = scenario.backend {
         return crate::real::run(args, &scenario);
     }
     if args.arm {
@@ -158,7 +133,7 @@ pub fn run(args: &TrialArgs) -> anyhow::Result<()> {
         (None, false) => None,
     };
     let recording = sink.map(Recording::open).transpose()?;
-    let (report, reading) = run_recorded(
+    let (report, reading) = run_trial(
         &scenario,
         args.seed,
         perception,
@@ -187,8 +162,8 @@ pub fn run(args: &TrialArgs) -> anyhow::Result<()> {
             report.seed,
             report.estimator,
             match report.outcome {
-                trepan_core::outcome::Outcome::Success => "success",
-                trepan_core::outcome::Outcome::Failure => "failure",
+                Outcome::Success => "success",
+                Outcome::Failure => "failure",
             },
             report
                 .cause
@@ -211,7 +186,9 @@ pub fn run(args: &TrialArgs) -> anyhow::Result<()> {
         if let Some(r) = reading {
             println!(
                 "  network: per-point completion {:.3} from the truth on average over {} frames ({} without a drilling area)",
-                r.mean_abs_error, r.frames, r.frames_without_area
+                r.mean_abs_error.unwrap_or(f64::NAN),
+                r.frames,
+                r.frames_without_area
             );
         }
     }

@@ -120,7 +120,15 @@ fn batches_are_identical_across_runs_and_job_counts() {
 #[test]
 fn network_batches_are_identical_across_job_counts() {
     let dir = tempfile::tempdir().unwrap();
-    let s = scenario(dir.path(), "n.toml", 0.2, true);
+    // 24 s with the burr starting on the shell (at the paper's 0.1 mm above it, it first
+    // touches after about 40 s).
+    let s = scenario(dir.path(), "n.toml", 0.4, true);
+    let text = std::fs::read_to_string(&s).unwrap();
+    std::fs::write(
+        &s,
+        text.replace("start_height_mm = 0.1", "start_height_mm = 0.0"),
+    )
+    .unwrap();
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     let Some(o) = trepan_with_camera(&[
         "batch",
@@ -141,7 +149,15 @@ fn network_batches_are_identical_across_job_counts() {
     assert_eq!(lines.len(), 2);
     for line in &lines {
         assert_eq!(line["estimator"], "network");
-        assert!(line["network"]["frames"].as_u64().unwrap() >= 50, "{line}");
+        // 24 s at 5 Hz; the burr cuts from the start, so once the groove shows (after about
+        // 15 s: trial 0 measured 79 frames without an area) the network finds the area and
+        // reads the points near the truth (0.0095). A network that finds nothing has 121.
+        let frames = line["network"]["frames"].as_u64().unwrap();
+        assert!((119..=121).contains(&frames), "{line}");
+        let without = line["network"]["frames_without_area"].as_u64().unwrap();
+        assert!(without + 20 <= frames, "{line}");
+        let error = line["network"]["mean_abs_error"].as_f64().unwrap();
+        assert!(error < 0.03, "{line}");
     }
     assert_eq!(results(&b), lines);
     assert!(summary(&a)["network_mean_abs_error"].as_f64().is_some());
@@ -330,4 +346,99 @@ fn trials_that_cannot_run_are_recorded_as_errors_and_the_batch_goes_on() {
     let o = batch(&s, &dir.path().join("none"), &["--shard", "2/2"]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("2/2"), "{}", stderr(&o));
+}
+
+/// A copy of the batch that trepan wrote before results lines were typed (the fixture's
+/// README), with its scenario, in `dir`.
+fn batch_before_typed_lines(dir: &Path) -> (PathBuf, PathBuf) {
+    let fixture = root().join("tests/fixtures/batch-before-typed-lines");
+    let out = dir.join("old");
+    std::fs::create_dir_all(&out).unwrap();
+    for file in ["batch.json", "results.jsonl"] {
+        std::fs::copy(fixture.join(file), out.join(file)).unwrap();
+    }
+    let scenario = dir.join("scenario.toml");
+    std::fs::copy(fixture.join("scenario.toml"), &scenario).unwrap();
+    (scenario, out)
+}
+
+#[test]
+fn a_batch_written_before_typed_lines_resumes_and_merges() {
+    let dir = tempfile::tempdir().unwrap();
+    let (s, old) = batch_before_typed_lines(dir.path());
+    let before = results(&old);
+    assert_eq!(before.len(), 3);
+    let o = batch(&s, &old, &["--trials", "4", "--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("1 trial(s) to run (3 already done)"),
+        "{}",
+        stderr(&o)
+    );
+    let after = results(&old);
+    assert_eq!(after.len(), 4);
+    // The old lines are kept as they were, and the new one is of the same kind.
+    assert_eq!(after[..3], before[..]);
+    assert_eq!(after[3]["trial"], 3);
+    assert_eq!(after[3]["cause"], "timeout");
+    assert_eq!(summary(&old)["trials"], 4);
+    // The fixture itself merges, and with the resumed batch.
+    let merged = dir.path().join("merged");
+    let fixture = root().join("tests/fixtures/batch-before-typed-lines");
+    let o = trepan(&[
+        "merge",
+        fixture.to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(results(&merged), before);
+    let o = trepan(&[
+        "merge",
+        fixture.to_str().unwrap(),
+        old.to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+        "--force",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(results(&merged), after);
+}
+
+#[test]
+fn an_old_batch_resumes_after_a_comment_changes_but_not_after_a_setting_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let (s, old) = batch_before_typed_lines(dir.path());
+    let text = std::fs::read_to_string(&s).unwrap();
+    // Another comment: the bytes differ, the settings do not; trial 0 runs again and
+    // reproduces, so the batch goes on.
+    std::fs::write(&s, format!("# Edited.\n{text}")).unwrap();
+    let o = batch(&s, &old, &["--trials", "4", "--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("reproduces bit for bit"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(results(&old).len(), 4);
+    let identity: Value =
+        serde_json::from_str(&std::fs::read_to_string(old.join("batch.json")).unwrap()).unwrap();
+    assert!(
+        identity["scenario_settings_fnv1a64"].is_string(),
+        "{identity}"
+    );
+    // A changed setting (a faster traverse) does not reproduce the old trial: refused.
+    let (s, old) = batch_before_typed_lines(&dir.path().join("second"));
+    std::fs::write(
+        &s,
+        text.replace(
+            "tangential_speed_mm_per_s = 2.0",
+            "tangential_speed_mm_per_s = 2.5",
+        ),
+    )
+    .unwrap();
+    let o = batch(&s, &old, &["--trials", "4", "--resume"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("holds another batch"), "{}", stderr(&o));
+    assert_eq!(results(&old).len(), 3, "nothing was written");
 }

@@ -36,7 +36,9 @@ fn fake(at_start: bool) -> FakeController {
     };
     if at_start {
         let s = Scenario::load(root().join("scenarios/real-cobotta.toml")).unwrap();
-        config.q0_deg = trepan_hw::real::start_pose(&s)
+        config.q0_deg = trepan_hw::real::RealSetup::new(&s)
+            .unwrap()
+            .start_pose()
             .unwrap()
             .map(f64::to_degrees);
     }

@@ -2,6 +2,12 @@
 
 use std::path::Path;
 
+use trepan_core::scenario::Scenario;
+use trepan_core::session::{CompletionEstimator, EstimatorError, Observation};
+use trepan_net::estimator::NetworkEstimator;
+use trepan_sim::render::or_skip_without_adapter;
+use trepan_sim::trial::Trial;
+
 use crate::{root, stderr, stdout, trepan, trepan_with_camera};
 
 /// The shipped model.
@@ -9,24 +15,29 @@ fn shipped() -> std::path::PathBuf {
     root().join("assets/models/completion-net-frame")
 }
 
-#[test]
-fn train_checkpoints_resumes_and_evaluates() {
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("data");
+/// `trepan dataset` of the paper scenario into `dir/data` with `args`; `None` where there is no
+/// graphics adapter (and none is required).
+fn dataset(dir: &Path, args: &[&str]) -> Option<std::path::PathBuf> {
+    let data = dir.join("data");
     let scenario = root().join("scenarios/paper-egg.toml");
-    let Some(made) = trepan_with_camera(&[
+    let mut all = vec![
         "dataset",
         scenario.to_str().unwrap(),
         "--out",
         data.to_str().unwrap(),
-        "--frames",
-        "6",
-        "--every",
-        "30",
-    ]) else {
+    ];
+    all.extend_from_slice(args);
+    let made = trepan_with_camera(&all)?;
+    assert!(made.status.success(), "{}", stderr(&made));
+    Some(data)
+}
+
+#[test]
+fn train_checkpoints_resumes_and_evaluates() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(data) = dataset(dir.path(), &["--frames", "6", "--every", "30"]) else {
         return;
     };
-    assert!(made.status.success(), "{}", stderr(&made));
     let model = dir.path().join("model");
     // A small network trained into `out`; the width comes from `extra`.
     let train_into = |out: &Path, extra: &[&str]| {
@@ -163,16 +174,68 @@ fn train_checkpoints_resumes_and_evaluates() {
     let config: serde_json::Value =
         serde_json::from_slice(&std::fs::read(framed.join("model.json")).unwrap()).unwrap();
     assert_eq!(config["refine_detail"], 2);
-    let m: serde_json::Value = serde_json::from_str(stdout(&eval_json(&framed)).trim()).unwrap();
-    assert!((0.0..=100.0).contains(&m["map50"].as_f64().unwrap()), "{m}");
-
-    let eval = eval_json(&model);
-    let m: serde_json::Value = serde_json::from_str(stdout(&eval).trim()).unwrap();
-    let map50 = m["map50"].as_f64().unwrap();
-    assert!((0.0..=100.0).contains(&map50), "{m}");
-    assert!(m["fps"].as_f64().unwrap() > 0.0, "{m}");
-    assert!(m.get("mape_percent").is_some(), "{m}");
+    let figures = |m: &Path| -> (f64, f64) {
+        let v: serde_json::Value = serde_json::from_str(stdout(&eval_json(m)).trim()).unwrap();
+        assert!(v["fps"].as_f64().unwrap() > 0.0, "{v}");
+        (
+            v["map50"].as_f64().unwrap(),
+            v["mape_percent"].as_f64().unwrap(),
+        )
+    };
+    // Trained for an epoch or three on six frames, the tiny networks have learnt next to
+    // nothing: the shipped model reads the same frames far better, both the box and the
+    // completion.
+    let (shipped_map, shipped_mape) = figures(&shipped());
+    for tiny in [&model, &framed] {
+        let (map50, mape) = figures(tiny);
+        assert!(
+            shipped_map > map50 && shipped_mape < mape,
+            "shipped {shipped_map:.1} / {shipped_mape:.1} %, {} {map50:.1} / {mape:.1} %",
+            tiny.display()
+        );
+    }
+    assert!(shipped_map >= 50.0, "{shipped_map}");
 }
+
+/// The shipped model's figures on a small fixed test set (the first frames of the paper
+/// scenario's test trials, 100000 on, rendered here): pinned when it was shipped, so that a
+/// change to the model, the crop, the metrics or the renderer that moves them is seen.
+#[test]
+fn the_shipped_model_keeps_its_figures_on_a_fixed_set() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(data) = dataset(dir.path(), &["--frames", "24", "--first-trial", "100000"]) else {
+        return;
+    };
+    let out = trepan(&[
+        "eval",
+        "--model",
+        shipped().to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let m: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
+    let (map50, mape) = (
+        m["map50"].as_f64().unwrap(),
+        m["mape_percent"].as_f64().unwrap(),
+    );
+    println!("shipped model on the fixed set: mAP@0.5 {map50:.2}, MAPE {mape:.2} %");
+    assert!(
+        (map50 - PINNED_MAP50).abs() <= 2.0,
+        "mAP@0.5 {map50:.2}, pinned {PINNED_MAP50}"
+    );
+    assert!(
+        (mape - PINNED_MAPE).abs() <= 1.0,
+        "MAPE {mape:.2} %, pinned {PINNED_MAPE} %"
+    );
+}
+
+/// The shipped model on the fixed set of [`the_shipped_model_keeps_its_figures_on_a_fixed_set`]
+/// (the tolerances there are the spread of a software renderer between Mesa versions, and of
+/// a few frames' boxes at the IoU threshold).
+const PINNED_MAP50: f64 = 83.75;
+const PINNED_MAPE: f64 = 14.16;
 
 #[test]
 fn corrupt_truncated_and_mismatched_weights_name_the_file() {
@@ -226,14 +289,18 @@ fn corrupt_truncated_and_mismatched_weights_name_the_file() {
     assert!(!e.contains("panicked"), "{e}");
 }
 
-/// A few seconds of a network-driven trial: the camera renders, the network reads every frame.
+/// The first 30 s of a network-driven trial, through the command line, with the burr starting
+/// on the shell's highest point (`start_height_mm = 0`; at the paper's 0.1 mm it first touches
+/// after about 40 s): the camera renders, the network reads every frame (5 Hz), and once the
+/// groove shows it finds the drilling area.
 #[test]
 fn network_trial_reads_frames() {
     let dir = tempfile::tempdir().unwrap();
     let text = std::fs::read_to_string(root().join("scenarios/paper-egg.toml"))
         .unwrap()
-        .replace("max_time_min = 60.0", "max_time_min = 0.05");
-    assert!(text.contains("max_time_min = 0.05"));
+        .replace("max_time_min = 60.0", "max_time_min = 0.5")
+        .replace("start_height_mm = 0.1", "start_height_mm = 0.0");
+    assert!(text.contains("max_time_min = 0.5") && text.contains("start_height_mm = 0.0"));
     let scenario = dir.path().join("short.toml");
     std::fs::write(&scenario, text).unwrap();
     let Some(out) = trepan_with_camera(&[
@@ -251,29 +318,152 @@ fn network_trial_reads_frames() {
     let report: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
     assert_eq!(report["estimator"], "network");
     assert_eq!(report["cause"], "timeout");
-    // 3 s at the scenario's 5 Hz.
-    let frames = report["network"]["frames"].as_u64().unwrap();
-    assert!((14..=16).contains(&frames), "{report}");
+    // 30 s at the scenario's 5 Hz.
+    let network = &report["network"];
+    let frames = network["frames"].as_u64().unwrap();
+    assert!((149..=151).contains(&frames), "{report}");
+    let without = network["frames_without_area"].as_u64().unwrap();
+    assert!(without <= MAX_FRAMES_BEFORE_THE_CUT_SHOWS, "{report}");
+    // Measured 0.013 (the groove is shallow yet, the truth small).
     assert!(
-        report["network"]["mean_abs_error"].as_f64().unwrap() < 0.15,
+        network["mean_abs_error"].as_f64().unwrap() < 0.03,
         "{report}"
     );
 }
 
-/// The whole paper trial with the network (minutes): `cargo test --release -- --ignored network_drives`.
+/// Frames of seed 0's first 30 s in which the shipped network finds no drilling area: those
+/// before the groove shows. Measured 48 (the first 10 s); a network that finds nothing has 151.
+const MAX_FRAMES_BEFORE_THE_CUT_SHOWS: u64 = 60;
+
+/// Keeps what the estimator it wraps said at each observation beside the truth.
+struct Watched<E> {
+    inner: E,
+    seen: Vec<Seen>,
+}
+
+/// One observation: the truth at the points, the estimate, and whether it came from a box
+/// the network trusted.
+struct Seen {
+    truth: Vec<f64>,
+    estimate: Vec<f64>,
+    read: bool,
+}
+
+impl<E: CompletionEstimator> CompletionEstimator for Watched<E> {
+    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
+        let c = self.inner.estimate(observation)?;
+        self.seen.push(Seen {
+            truth: observation
+                .true_completion
+                .clone()
+                .expect("the simulator's truth"),
+            estimate: c.clone(),
+            read: self.inner.inspection().is_some_and(|i| i.accepted),
+        });
+        Ok(c)
+    }
+}
+
+/// The shipped network over the first 40 s of the paper trial of seed 1 (the burr starting on
+/// the shell), frame by frame: where the truth shows a cut, the network finds the area and
+/// reads the points close to the truth.
 #[test]
-#[ignore = "a whole network trial takes minutes; run with --ignored"]
+fn the_network_reads_the_cut_where_there_is_one() {
+    let mut scenario = Scenario::load(root().join("scenarios/paper-egg.toml")).unwrap();
+    scenario.sim.max_time_min = 40.0 / 60.0;
+    scenario.planner.start_height_mm = 0.0;
+    let mut trial = Trial::new(&scenario, 1).unwrap();
+    if or_skip_without_adapter(trial.attach_camera()).is_none() {
+        return;
+    }
+    trial.platform_mut().observe_frames(true);
+    let net = NetworkEstimator::open(&shipped(), 8e-3, 30).unwrap();
+    let mut watched = Watched {
+        inner: net,
+        seen: Vec::new(),
+    };
+    let report = trial.run("network", &mut watched, Vec::new()).0;
+    assert_eq!(
+        report.cause,
+        Some(trepan_core::outcome::Cause::Timeout),
+        "{}",
+        report.detail
+    );
+    let cut: Vec<&Seen> = watched
+        .seen
+        .iter()
+        .filter(|s| s.truth.iter().copied().fold(0.0, f64::max) >= 0.2)
+        .collect();
+    let read: Vec<&&Seen> = cut.iter().filter(|s| s.read).collect();
+    let values: usize = read.iter().map(|s| s.truth.len()).sum();
+    let error = read
+        .iter()
+        .flat_map(|s| s.estimate.iter().zip(&s.truth))
+        .map(|(c, t)| (c - t).abs())
+        .sum::<f64>()
+        / values.max(1) as f64;
+    println!(
+        "{} observations, {} with a cut, {} of them read; mean |c − truth| there {error:.4}",
+        watched.seen.len(),
+        cut.len(),
+        read.len()
+    );
+    // Measured: 137 observations with a cut, 124 read (91 %), mean error 0.066 there.
+    assert!(
+        cut.len() >= 120,
+        "only {} observations with a cut",
+        cut.len()
+    );
+    assert!(
+        read.len() * 100 >= cut.len() * 85,
+        "the area was found in {} of {} observations with a cut",
+        read.len(),
+        cut.len()
+    );
+    assert!(
+        error < 0.08,
+        "mean |c − truth| {error:.4} where there is a cut"
+    );
+}
+
+/// The whole paper trial of seed 1 with the network against the oracle on the same egg
+/// (minutes; `scripts/long-tests.sh`). The oracle drills it; the network ends it too, by the
+/// stop rule or by over-drilling where it under-reads (the paper's second failure kind), never
+/// by the time limit or an error, in about the oracle's time, with its per-point reading
+/// close to the truth.
+#[test]
+#[ignore = "two whole trials, one with the network: minutes; scripts/long-tests.sh runs it"]
 fn network_drives_a_whole_trial_close_to_the_oracle() {
-    let out = trepan(&[
-        "trial",
-        root().join("scenarios/paper-egg.toml").to_str().unwrap(),
-        "--seed",
-        "1",
-        "--json",
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let report: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
-    assert_eq!(report["estimator"], "network");
-    let error = report["network"]["mean_abs_error"].as_f64().unwrap();
-    assert!(error <= 0.15, "{report}");
+    let run = |perception: &str| -> serde_json::Value {
+        let out = trepan(&[
+            "trial",
+            root().join("scenarios/paper-egg.toml").to_str().unwrap(),
+            "--seed",
+            "1",
+            "--perception",
+            perception,
+            "--json",
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        serde_json::from_str(stdout(&out).trim()).unwrap()
+    };
+    let oracle = run("oracle");
+    let network = run("network");
+    assert_eq!(network["egg"], oracle["egg"], "the same egg");
+    assert_eq!(oracle["outcome"], "success", "{oracle}");
+    match network["cause"].as_str() {
+        None => {}
+        Some("membrane_ruptured") => assert_eq!(network["rupture"]["kind"], "penetration"),
+        Some(other) => panic!("the network's trial ended by {other}: {network}"),
+    }
+    let (t_net, t_oracle) = (
+        network["drilling_time_s"].as_f64().unwrap(),
+        oracle["drilling_time_s"].as_f64().unwrap(),
+    );
+    assert!(
+        (t_net / t_oracle - 1.0).abs() <= 0.2,
+        "network {t_net:.1} s against the oracle's {t_oracle:.1} s"
+    );
+    let error = network["network"]["mean_abs_error"].as_f64().unwrap();
+    assert!(error <= 0.1, "{network}");
 }

@@ -1,24 +1,45 @@
-//! `trepan trial --save`: the .rrd file opens with rerun's own decoder and holds the entities
-//! docs/recording.md lists.
+//! `trepan trial --save`: the .rrd file opens with rerun's own decoder, holds the entities
+//! `src/record.rs` lists and the layout it sends, and recording changes nothing in the trial.
 
 use std::collections::BTreeSet;
 
 use re_log_encoding::DecoderApp;
+use rerun::StoreKind;
 use rerun::log::{Chunk, LogMsg};
 
-use crate::{root, stderr, trepan_with_camera};
+use crate::{root, stderr, stdout, trepan, trepan_with_camera};
 
-/// Entity paths in an .rrd file, read with rerun's decoder.
-fn entities(path: &std::path::Path) -> BTreeSet<String> {
+/// What an .rrd file holds, read with rerun's decoder.
+#[derive(Default)]
+struct Contents {
+    /// Entity paths of the recording.
+    entities: BTreeSet<String>,
+    /// Entity paths of its blueprint (the layout).
+    blueprint: BTreeSet<String>,
+    /// Blueprint activations: (make active, make default).
+    activations: Vec<(bool, bool)>,
+}
+
+fn contents(path: &std::path::Path) -> Contents {
     let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
-    let mut paths = BTreeSet::new();
+    let mut c = Contents::default();
     for message in DecoderApp::decode_lazy(file) {
-        if let LogMsg::ArrowMsg(_, arrow) = message.unwrap() {
-            let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
-            paths.insert(chunk.entity_path().to_string());
+        match message.unwrap() {
+            LogMsg::ArrowMsg(store, arrow) => {
+                let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
+                let path = chunk.entity_path().to_string();
+                match store.kind() {
+                    StoreKind::Blueprint => c.blueprint.insert(path),
+                    StoreKind::Recording => c.entities.insert(path),
+                };
+            }
+            LogMsg::BlueprintActivationCommand(a) => {
+                c.activations.push((a.make_active, a.make_default))
+            }
+            _ => {}
         }
     }
-    paths
+    c
 }
 
 #[test]
@@ -47,7 +68,8 @@ fn a_recorded_network_trial_holds_every_entity() {
         return;
     };
     assert!(out.status.success(), "{}", stderr(&out));
-    let found = entities(&rrd);
+    let c = contents(&rrd);
+    let found = c.entities;
     let mut wanted = vec![
         "/world",
         "/world/camera",
@@ -74,4 +96,50 @@ fn a_recorded_network_trial_holds_every_entity() {
     wanted.push("/world/arm/J1/visual_0".into());
     let missing: Vec<&String> = wanted.iter().filter(|w| !found.contains(*w)).collect();
     assert!(missing.is_empty(), "missing {missing:?} in {found:?}");
+    // The layout: a viewport, its five containers and eight views, activated and the default.
+    assert!(c.blueprint.contains("/viewport"), "{:?}", c.blueprint);
+    let views = c
+        .blueprint
+        .iter()
+        .filter(|p| p.starts_with("/view/") && p.matches('/').count() == 2)
+        .count();
+    assert_eq!(views, 8, "{:?}", c.blueprint);
+    let containers = c
+        .blueprint
+        .iter()
+        .filter(|p| p.starts_with("/container/"))
+        .count();
+    assert_eq!(containers, 5, "{:?}", c.blueprint);
+    assert_eq!(c.activations, [(true, true)]);
+}
+
+/// A trial recorded for rerun is the same trial as one not recorded (the recording's
+/// estimator and observer only read): the same JSON, wall time aside.
+#[test]
+fn recording_a_trial_changes_nothing_in_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(root().join("scenarios/paper-egg-oracle.toml"))
+        .unwrap()
+        .replace("max_time_min = 60.0", "max_time_min = 0.25");
+    let scenario = dir.path().join("short.toml");
+    std::fs::write(&scenario, text).unwrap();
+    let json = |extra: &[&str]| -> Option<serde_json::Value> {
+        let mut args = vec!["trial", scenario.to_str().unwrap(), "--seed", "2", "--json"];
+        args.extend_from_slice(extra);
+        let out = if extra.is_empty() {
+            trepan(&args)
+        } else {
+            trepan_with_camera(&args)?
+        };
+        assert!(out.status.success(), "{}", stderr(&out));
+        let mut v: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
+        v.as_object_mut().unwrap().remove("wall_time_s");
+        Some(v)
+    };
+    let rrd = dir.path().join("t.rrd");
+    let Some(recorded) = json(&["--save", rrd.to_str().unwrap()]) else {
+        return;
+    };
+    assert_eq!(recorded, json(&[]).unwrap());
+    assert!(std::fs::metadata(&rrd).unwrap().len() > 10_000);
 }

@@ -1,6 +1,6 @@
 //! `trepan spline`: the figure and its data.
 
-use crate::{stdout, trepan};
+use crate::{stderr, stdout, trepan};
 
 #[test]
 fn spline_writes_the_figure_and_the_csv() {
@@ -41,13 +41,18 @@ fn spline_writes_the_figure_and_the_csv() {
 
 #[test]
 fn spline_rejects_bad_arguments() {
-    for args in [
-        &["spline", "--n", "2"][..],
-        &["spline", "--samples", "10"],
-        &["spline", "--depth-um", "-1"],
+    // Each refused with a message that names the argument and its range: clap's own for the
+    // counts, the command's for the lengths (negative numbers reach it).
+    for (args, said) in [
+        (&["spline", "--n", "2"][..], "3..=100000"),
+        (&["spline", "--samples", "10"], "1000..=10000000"),
+        (&["spline", "--depth-um", "-1"], "--depth-um must be > 0"),
+        (&["spline", "--depth-um", "0"], "--depth-um must be > 0"),
+        (&["spline", "--radius-mm", "-8"], "--radius-mm must be > 0"),
     ] {
         let out = trepan(args);
         assert!(!out.status.success(), "{args:?} accepted");
+        assert!(stderr(&out).contains(said), "{args:?}: {}", stderr(&out));
     }
 }
 

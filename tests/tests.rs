@@ -37,10 +37,17 @@ fn stdout(output: &Output) -> String {
 }
 
 /// Runs a `trepan` command that needs the camera; `None` (with the reason printed) where the
-/// machine has no graphics adapter at all.
+/// machine has no graphics adapter at all. Where one is required
+/// (`TREPAN_REQUIRE_ADAPTER`, which CI sets), its absence fails the test instead.
 fn trepan_with_camera(args: &[&str]) -> Option<Output> {
     let out = trepan(args);
     if stderr(&out).contains("no graphics adapter") {
+        assert!(
+            !trepan_sim::render::adapter_required(),
+            "a graphics adapter is required ({}) and there is none: {}",
+            trepan_sim::render::REQUIRE_ADAPTER_ENV,
+            stderr(&out)
+        );
         println!("skipped: {}", stderr(&out));
         return None;
     }

@@ -2,11 +2,14 @@
 //! determinism.
 
 use serde_json::Value;
-use trepan_core::outcome::{Cause, Outcome};
+use trepan_core::outcome::{Cause, Outcome, TrialReport};
 use trepan_core::scenario::Scenario;
-use trepan_core::session::{CompletionEstimator, EstimatorError, Observation, OracleEstimator};
+use trepan_core::session::{
+    Agreement, CompletionEstimator, EstimatorError, Observation, Observer, OracleEstimator,
+    TickRecord,
+};
 use trepan_sim::egg::EggParams;
-use trepan_sim::trial::{Trial, TrialReport};
+use trepan_sim::trial::Trial;
 
 use crate::{root, stderr, stdout, trepan};
 
@@ -174,39 +177,74 @@ fn same_seed_gives_bit_identical_trials() {
     }
 }
 
+/// Counts the ticks it sees and the largest completion they carry.
+#[derive(Default)]
+struct Counting {
+    ticks: u64,
+    last_tick: Option<u64>,
+    max_completion: f64,
+}
+
+impl Observer for Counting {
+    fn on_tick(&mut self, record: &TickRecord<'_>) {
+        self.ticks += 1;
+        self.last_tick = Some(record.tick);
+        self.max_completion = record
+            .completion
+            .iter()
+            .fold(self.max_completion, |m, &c| m.max(c));
+    }
+}
+
 #[test]
-fn trials_in_rayon_pools_of_one_and_two_threads_agree() {
+fn observers_and_decorators_leave_the_trial_as_it_is() {
     let scenario = paper();
-    let run_in = |threads: usize| -> Vec<String> {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
-            use rayon::prelude::*;
-            [5u64, 6]
-                .par_iter()
-                .map(|&seed| {
-                    let trial = Trial::new(&scenario, seed).unwrap();
-                    let mut report = trial.run("oracle", &mut OracleEstimator, Vec::new()).0;
-                    report.wall_time_s = 0.0;
-                    serde_json::to_string(&report).unwrap()
-                })
-                .collect()
-        })
+    let plain = {
+        let mut r = Trial::new(&scenario, 5)
+            .unwrap()
+            .run("oracle", &mut OracleEstimator, Vec::new())
+            .0;
+        r.wall_time_s = 0.0;
+        r
     };
-    assert_eq!(run_in(1), run_in(2));
+    let mut counting = Counting::default();
+    let mut measured = Agreement::new(Agreement::new(OracleEstimator));
+    let (mut watched, _) = Trial::new(&scenario, 5).unwrap().run_watching(
+        "oracle",
+        &mut measured,
+        vec![&mut counting],
+        |_| {},
+    );
+    watched.wall_time_s = 0.0;
+    assert_eq!(watched, plain);
+    // The observer saw every tick, in order, the last one just before the stop rule held.
+    let ticks = (plain.drilling_time_s * scenario.planner.control_hz).round() as u64;
+    assert_eq!(counting.ticks, ticks);
+    assert_eq!(counting.last_tick, Some(ticks - 1));
+    assert!(counting.max_completion >= scenario.planner.stop_completion);
+    // The oracle agrees with the truth exactly.
+    assert_eq!(measured.mean_abs_error().map(|e| e.0), Some(0.0));
 }
 
 #[test]
 fn trial_cli_names_bad_input() {
+    // Every error prints its cause once: the message, then each cause after ": ".
+    let once = |text: &str, cause: &str| {
+        assert_eq!(
+            text.matches(cause).count(),
+            1,
+            "{cause:?} not once in: {text}"
+        );
+    };
     let out = trepan(&["trial", "/no/such/scenario.toml", "--perception", "oracle"]);
     assert!(!out.status.success());
-    assert!(
-        stderr(&out).contains("/no/such/scenario.toml"),
-        "{}",
-        stderr(&out)
+    assert_eq!(
+        stderr(&out).trim(),
+        "error: /no/such/scenario.toml: cannot read scenario: No such file or directory (os error 2)"
     );
+    let out = trepan(&["check", "/no/such/scenario.toml"]);
+    assert_eq!(out.status.code(), Some(2));
+    once(&stderr(&out), "No such file or directory");
     let paper = root().join("scenarios/paper-egg.toml");
     let out = trepan(&[
         "trial",
@@ -222,6 +260,7 @@ fn trial_cli_names_bad_input() {
         "{}",
         stderr(&out)
     );
+    once(&stderr(&out), "No such file or directory");
     let out = trepan(&[
         "trial",
         paper.to_str().unwrap(),

@@ -175,7 +175,19 @@ mod tests {
         arm.command(&[0.5, 0.5]).unwrap();
         for bad in [&[2.0, 0.0][..], &[f64::NAN, 0.0], &[0.1]] {
             arm.command(&[0.5, 0.5]).unwrap();
-            assert!(arm.command(bad).is_err());
+            let e = arm.command(bad).unwrap_err();
+            let expected = match bad.len() {
+                1 => matches!(
+                    e,
+                    ArmError::WrongDof {
+                        expected: 2,
+                        got: 1
+                    }
+                ),
+                _ if bad[0].is_nan() => matches!(e, ArmError::NotFinite { joint: 0, .. }),
+                _ => matches!(e, ArmError::VelocityLimit { joint: 0, .. }),
+            };
+            assert!(expected, "{bad:?}: {e}");
             assert_eq!(arm.velocity(), &[0.0, 0.0]);
         }
         arm.command(&[0.0, 0.0]).unwrap();

@@ -1,4 +1,4 @@
-//! Monte Carlo batches: which trials a shard runs, what each results line must hold, and the
+//! Monte Carlo batches: which trials a shard runs, the results line of one trial, and the
 //! summary of many trials (success rate with its Wilson interval, causes, drilling times).
 
 use std::collections::BTreeMap;
@@ -7,7 +7,7 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use crate::outcome::{Cause, Outcome};
+use crate::outcome::{Cause, Outcome, TrialReport};
 
 /// The two-sided 95 % normal quantile.
 pub const Z95: f64 = 1.959_963_984_540_054;
@@ -72,42 +72,161 @@ impl FromStr for Shard {
     }
 }
 
-/// The fields of a results line that a summary reads (a line holds more; unknown fields are
-/// ignored so that older and newer lines summarise alike).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct TrialLine {
+/// How the network read a trial's frames (`"network"` in a results line and in
+/// `trepan trial --json`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct NetworkReading {
+    /// Mean |c_i − truth_i| of the planner's monotone completion, over points and frames;
+    /// `null` when no frame was read.
+    pub mean_abs_error: Option<f64>,
+    /// Frames read.
+    pub frames: usize,
+    /// Frames in which the network found no drilling area (the last estimate was kept).
+    pub frames_without_area: usize,
+}
+
+/// One line of a batch's `results.jsonl`: the trial's index, what the trial gave, and how
+/// the network read it (network batches). Written once when the trial ends, read once when
+/// a batch resumes, merges or is summarised.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BatchLine {
     /// Index of the trial in the batch, from 0.
     pub trial: u64,
+    /// The trial's report, or why it could not run.
+    #[serde(flatten)]
+    pub result: TrialResult,
+    /// The network's reading (network batches whose trial ran).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub network: Option<NetworkReading>,
+}
+
+/// What a trial gave: its full report, or, when it could not run (set-up failed, it
+/// panicked), why. In the file the two differ by their fields (a report has the egg).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum TrialResult {
+    /// The trial ran and was judged.
+    Ran(Box<TrialReport>),
+    /// The trial could not run.
+    NotRun(NotRun),
+}
+
+/// A trial that could not run: a failure with cause `error`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "NotRunFields", into = "NotRunFields")]
+pub struct NotRun {
     /// The trial seed.
     pub seed: u64,
+    /// The estimator's name.
+    pub estimator: String,
+    /// What went wrong, with its causes.
+    pub detail: String,
+    /// Wall-clock time until it failed, seconds.
+    pub wall_time_s: f64,
+}
+
+/// [`NotRun`] as written: it carries the outcome and cause of every line. (Lines written
+/// before this type also carry `null` drilling time, penetration and egg; they are ignored.)
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct NotRunFields {
+    seed: u64,
+    estimator: String,
+    outcome: Outcome,
+    cause: Option<Cause>,
+    detail: String,
+    wall_time_s: f64,
+}
+
+impl TryFrom<NotRunFields> for NotRun {
+    type Error = String;
+
+    fn try_from(f: NotRunFields) -> Result<Self, String> {
+        if (f.outcome, f.cause) != (Outcome::Failure, Some(Cause::Error)) {
+            return Err(format!(
+                "a line without a trial report must be a failure with cause error, not {:?} with {:?}",
+                f.outcome, f.cause
+            ));
+        }
+        Ok(NotRun {
+            seed: f.seed,
+            estimator: f.estimator,
+            detail: f.detail,
+            wall_time_s: f.wall_time_s,
+        })
+    }
+}
+
+impl From<NotRun> for NotRunFields {
+    fn from(n: NotRun) -> Self {
+        NotRunFields {
+            seed: n.seed,
+            estimator: n.estimator,
+            outcome: Outcome::Failure,
+            cause: Some(Cause::Error),
+            detail: n.detail,
+            wall_time_s: n.wall_time_s,
+        }
+    }
+}
+
+impl BatchLine {
+    /// The trial seed.
+    pub fn seed(&self) -> u64 {
+        match &self.result {
+            TrialResult::Ran(r) => r.seed,
+            TrialResult::NotRun(n) => n.seed,
+        }
+    }
+
     /// Success or failure.
-    pub outcome: Outcome,
-    /// Why it failed.
-    pub cause: Option<Cause>,
-    /// Drilling time, seconds (absent when the trial could not run).
-    pub drilling_time_s: Option<f64>,
-    /// How the membrane broke, when it did.
-    #[serde(default)]
-    pub rupture: Option<RuptureLine>,
-    /// The egg drawn (absent when the trial could not be set up).
-    #[serde(default)]
-    pub egg: Option<EggLine>,
-}
+    pub fn outcome(&self) -> Outcome {
+        match &self.result {
+            TrialResult::Ran(r) => r.outcome,
+            TrialResult::NotRun(_) => Outcome::Failure,
+        }
+    }
 
-/// The rupture fields a summary reads.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct RuptureLine {
-    /// `penetration` or `rubbing`.
-    pub kind: String,
-}
+    /// Why it failed (`None` on success).
+    pub fn cause(&self) -> Option<Cause> {
+        match &self.result {
+            TrialResult::Ran(r) => r.cause,
+            TrialResult::NotRun(_) => Some(Cause::Error),
+        }
+    }
 
-/// The egg fields a summary and its plots read.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-pub struct EggLine {
-    /// Angle between the egg axis and the vertical, degrees.
-    pub tilt_deg: f64,
-    /// Mean shell thickness, mm.
-    pub shell_thickness_mm: f64,
+    /// The judge's words, or what went wrong.
+    pub fn detail(&self) -> &str {
+        match &self.result {
+            TrialResult::Ran(r) => &r.detail,
+            TrialResult::NotRun(n) => &n.detail,
+        }
+    }
+
+    /// The report, when the trial ran.
+    pub fn report(&self) -> Option<&TrialReport> {
+        match &self.result {
+            TrialResult::Ran(r) => Some(r),
+            TrialResult::NotRun(_) => None,
+        }
+    }
+
+    /// Wall-clock time, seconds.
+    pub fn wall_time_s(&self) -> f64 {
+        match &self.result {
+            TrialResult::Ran(r) => r.wall_time_s,
+            TrialResult::NotRun(n) => n.wall_time_s,
+        }
+    }
+
+    /// The same line with its wall time (the only field that differs between reruns) zeroed.
+    pub fn without_wall_time(&self) -> BatchLine {
+        let mut line = self.clone();
+        match &mut line.result {
+            TrialResult::Ran(r) => r.wall_time_s = 0.0,
+            TrialResult::NotRun(n) => n.wall_time_s = 0.0,
+        }
+        line
+    }
 }
 
 /// Mean, median and 90th percentile of a sample.
@@ -189,25 +308,25 @@ pub struct Summary {
 
 impl Summary {
     /// Summarises `lines` (each trial once).
-    pub fn of(lines: &[TrialLine]) -> Summary {
+    pub fn of(lines: &[BatchLine]) -> Summary {
         let trials = lines.len() as u64;
         let successes = lines
             .iter()
-            .filter(|l| l.outcome == Outcome::Success)
+            .filter(|l| l.outcome() == Outcome::Success)
             .count() as u64;
         let mut causes = BTreeMap::new();
         let mut ruptures = BTreeMap::new();
-        for line in lines.iter().filter(|l| l.outcome == Outcome::Failure) {
-            let cause = line.cause.unwrap_or(Cause::Error);
+        for line in lines.iter().filter(|l| l.outcome() == Outcome::Failure) {
+            let cause = line.cause().unwrap_or(Cause::Error);
             *causes.entry(cause.name().to_owned()).or_insert(0) += 1;
-            if let Some(r) = &line.rupture {
-                *ruptures.entry(r.kind.clone()).or_insert(0) += 1;
+            if let Some(r) = line.report().and_then(|r| r.rupture) {
+                *ruptures.entry(r.kind.name().to_owned()).or_insert(0) += 1;
             }
         }
         let times: Vec<f64> = lines
             .iter()
-            .filter(|l| l.outcome == Outcome::Success)
-            .filter_map(|l| l.drilling_time_s)
+            .filter(|l| l.outcome() == Outcome::Success)
+            .filter_map(|l| l.report().map(|r| r.drilling_time_s))
             .collect();
         let (wilson95_low, wilson95_high) = wilson_interval(successes, trials, Z95);
         Summary {
@@ -269,18 +388,89 @@ mod tests {
         }
     }
 
+    fn report(seed: u64, cause: Option<Cause>, time_s: f64) -> TrialReport {
+        TrialReport {
+            seed,
+            estimator: "oracle".into(),
+            outcome: if cause.is_none() {
+                Outcome::Success
+            } else {
+                Outcome::Failure
+            },
+            cause,
+            detail: String::new(),
+            drilling_time_s: time_s,
+            wall_time_s: 1.5,
+            max_membrane_penetration_um: 0.0,
+            max_force_mn: 0.0,
+            max_tracking_error_um: 0.0,
+            max_servo_error_um: 0.0,
+            max_residual_shell_um: 0.0,
+            completed_points: 0,
+            removed_volume_mm3: 0.0,
+            rupture: None,
+            egg: crate::outcome::EggReport {
+                length_mm: 57.0,
+                breadth_mm: 43.0,
+                asymmetry: 0.1,
+                offset_x_mm: 0.0,
+                offset_y_mm: 0.0,
+                tilt_x_deg: 1.0,
+                tilt_y_deg: 0.0,
+                tilt_deg: 1.0,
+                shell_thickness_mm: 0.3,
+                membrane_thickness_mm: 0.08,
+            },
+        }
+    }
+
+    fn lines() -> Vec<BatchLine> {
+        let mut ruptured = report(7, Some(Cause::MembraneRuptured), 50.0);
+        ruptured.rupture = Some(crate::outcome::Rupture {
+            kind: crate::outcome::RuptureKind::Rubbing,
+            time_s: 3.0,
+            x_m: 0.008,
+            y_m: 0.0,
+            angle_deg: 0.0,
+            penetration_m: 1e-6,
+            rub_s: 1.2,
+        });
+        vec![
+            BatchLine {
+                trial: 0,
+                result: TrialResult::Ran(Box::new(report(9, None, 100.0))),
+                network: None,
+            },
+            BatchLine {
+                trial: 1,
+                result: TrialResult::Ran(Box::new(report(8, None, 200.0))),
+                network: Some(NetworkReading {
+                    mean_abs_error: Some(0.05),
+                    frames: 10,
+                    frames_without_area: 1,
+                }),
+            },
+            BatchLine {
+                trial: 2,
+                result: TrialResult::Ran(Box::new(ruptured)),
+                network: None,
+            },
+            BatchLine {
+                trial: 3,
+                result: TrialResult::NotRun(NotRun {
+                    seed: 6,
+                    estimator: "network".into(),
+                    detail: "cannot open the network".into(),
+                    wall_time_s: 0.1,
+                }),
+                network: None,
+            },
+        ]
+    }
+
     #[test]
     fn summary_counts_causes_and_rupture_kinds() {
-        let lines: Vec<TrialLine> = [
-            r#"{"trial":0,"seed":9,"outcome":"success","cause":null,"drilling_time_s":100.0,"egg":{"tilt_deg":1.0,"shell_thickness_mm":0.3}}"#,
-            r#"{"trial":1,"seed":8,"outcome":"success","cause":null,"drilling_time_s":200.0,"extra":[1,2]}"#,
-            r#"{"trial":2,"seed":7,"outcome":"failure","cause":"membrane_ruptured","drilling_time_s":50.0,"rupture":{"kind":"rubbing","time_s":3.0}}"#,
-            r#"{"trial":3,"seed":6,"outcome":"failure","cause":"error","drilling_time_s":null}"#,
-        ]
-        .iter()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
-        let s = Summary::of(&lines);
+        let s = Summary::of(&lines());
         assert_eq!((s.trials, s.successes), (4, 2));
         assert_eq!(s.success_rate, 0.5);
         assert_eq!(s.causes["membrane_ruptured"], 1);
@@ -288,5 +478,44 @@ mod tests {
         assert_eq!(s.ruptures["rubbing"], 1);
         assert_eq!(s.drilling_time_s.unwrap().mean, 150.0);
         assert!(s.wilson95_low < 0.5 && s.wilson95_high > 0.5);
+    }
+
+    #[test]
+    fn lines_round_trip_through_json() {
+        for line in lines() {
+            let text = serde_json::to_string(&line).unwrap();
+            let back: BatchLine = serde_json::from_str(&text).unwrap();
+            assert_eq!(back, line, "{text}");
+        }
+    }
+
+    /// Lines as the batch wrote them before the typed line (keys sorted, a not-run trial
+    /// with null drilling time, penetration and egg; no network reading when none was made).
+    #[test]
+    fn lines_written_before_the_typed_line_are_read() {
+        let ran = r#"{"cause":null,"completed_points":27,"detail":"patch free after 174.4 s; at most 95 µm of shell left along the circle","drilling_time_s":174.4333333333,"egg":{"asymmetry":0.1,"breadth_mm":43.5,"length_mm":57.5,"membrane_thickness_mm":0.085,"offset_x_mm":0.1,"offset_y_mm":-0.2,"shell_thickness_mm":0.31,"tilt_deg":2.2,"tilt_x_deg":1.0,"tilt_y_deg":-2.0},"estimator":"network","max_force_mn":120.5,"max_membrane_penetration_um":12.0,"max_residual_shell_um":95.0,"max_servo_error_um":0.4,"max_tracking_error_um":3.0,"network":{"frames":815,"frames_without_area":3,"mean_abs_error":0.046},"outcome":"success","removed_volume_mm3":1.9,"rupture":null,"seed":42,"trial":0,"wall_time_s":70.2}"#;
+        let not_run = r#"{"cause":"error","detail":"cannot open the network in m: m/model.bpk: unusable weights","drilling_time_s":null,"egg":null,"estimator":"network","max_membrane_penetration_um":null,"outcome":"failure","seed":43,"trial":1,"wall_time_s":0.01}"#;
+        let a: BatchLine = serde_json::from_str(ran).unwrap();
+        assert_eq!((a.trial, a.seed(), a.outcome()), (0, 42, Outcome::Success));
+        assert_eq!(a.report().unwrap().completed_points, 27);
+        assert_eq!(a.network.unwrap().frames, 815);
+        let b: BatchLine = serde_json::from_str(not_run).unwrap();
+        assert_eq!((b.trial, b.seed(), b.cause()), (1, 43, Some(Cause::Error)));
+        assert!(b.detail().contains("model.bpk"));
+        assert!(b.report().is_none());
+        // A line that is neither a report nor an error is refused.
+        let bad = r#"{"trial":2,"seed":1,"estimator":"oracle","outcome":"success","cause":null,"detail":"","wall_time_s":1.0}"#;
+        assert!(serde_json::from_str::<BatchLine>(bad).is_err());
+    }
+
+    #[test]
+    fn without_wall_time_compares_reruns() {
+        let a = lines();
+        let mut b = lines();
+        if let TrialResult::Ran(r) = &mut b[0].result {
+            r.wall_time_s = 99.0;
+        }
+        assert_ne!(a[0], b[0]);
+        assert_eq!(a[0].without_wall_time(), b[0].without_wall_time());
     }
 }

@@ -1,4 +1,4 @@
-//! The task-space velocity controller (`../shared/DESIGN.md` §3): each period, the joint
+//! The task-space velocity controller (docs/design.md, "The method"): each period, the joint
 //! velocities u that solve
 //!
 //! ```text
@@ -595,7 +595,17 @@ mod tests {
             velocity_limit_fraction: 0.0,
             ..Default::default()
         };
-        assert!(Controller::new(SerialChain::cvr038(), config, T).is_err());
+        let e = Controller::new(SerialChain::cvr038(), config, T).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                ControlError::Config {
+                    field: "velocity_limit_fraction",
+                    ..
+                }
+            ),
+            "{e}"
+        );
     }
 
     fn start_and_target() -> impl Strategy<Value = ([f64; 6], [f64; 3], bool)> {

@@ -4,6 +4,14 @@
 //! A [`SerialChain`] is the path of joints from a base link to a tip link. Fixed joints fold
 //! into the transforms; revolute, continuous and prismatic joints are the degrees of freedom,
 //! in order from the base. Everything is in the base link's frame, metres and radians.
+//!
+//! The chain is written here rather than taken from the `k` crate (openrr/k), which does the
+//! same from a URDF: k's newest release, 0.32.0, is built on nalgebra 0.30, so it would compile
+//! a second nalgebra beside the workspace's 0.35 whose types do not mix with ours (every pose
+//! and Jacobian would be copied across), and it is slower here: at the CVR038's home pose, FK
+//! of the burr 389 ns against k's 503–556 ns, the geometric Jacobian 401–520 ns against
+//! 1962–2701 ns (release build, 10⁶ calls, best of 5, two runs on the 2-core development
+//! machine; both agree to the last digit).
 
 use std::path::Path;
 
@@ -334,6 +342,16 @@ impl SerialChain {
         Ok(self.walk(q, |_, _| {}))
     }
 
+    /// The tip's origin (the burr centre) in `frame` (a pose in the base frame) at joints `q`.
+    pub fn tip_in_frame(
+        &self,
+        q: &[f64],
+        frame: &Isometry3<f64>,
+    ) -> Result<nalgebra::Point3<f64>, KinematicsError> {
+        let tip = self.forward(q)?;
+        Ok(frame.inverse_transform_point(&nalgebra::Point3::from(tip.translation.vector)))
+    }
+
     /// Pose of any link on the chain in the base frame.
     pub fn link_pose(&self, q: &[f64], link: &str) -> Result<Isometry3<f64>, KinematicsError> {
         self.check_dof(q)?;
@@ -444,7 +462,8 @@ mod tests {
     fn flange_matches_the_facts_file() {
         let chain = flange_chain();
         assert_eq!(chain.dof(), 6);
-        // ../shared/reference/specimen-and-hardware.md §1.1, FK sanity values (given to 0.1 mm
+        // Flange positions worked out by hand from the joint table of DENSO's COBOTTA URDF
+        // (docs/hardware.md, "The arm"; given to 0.1 mm
         // or 10 µm there; the table itself is exact, so the exact values are checked to 1e-6).
         let cases = [
             (
@@ -461,7 +480,7 @@ mod tests {
         ];
         for (deg, position, z_sign) in cases {
             let pose = chain.forward(&poses::radians(deg)).unwrap();
-            // The facts file rounds HOME_POSE to 10 µm.
+            // docs/hardware.md's table rounds HOME_POSE to 10 µm.
             let tol = if deg == poses::HOME_DEG { 5e-6 } else { 1e-6 };
             assert_close(pose.translation.vector, position, tol);
             let z = pose.rotation * Vector3::z();
@@ -534,7 +553,10 @@ mod tests {
                 got: 5
             })
         ));
-        assert!(chain.link_pose(&[0.0; 6], "world").is_err());
+        assert!(matches!(
+            chain.link_pose(&[0.0; 6], "world"),
+            Err(KinematicsError::UnknownLink { link, .. }) if link == "world"
+        ));
         let bad_axis = CVR038_URDF.replacen("<axis xyz=\"0 0 1\"/>", "<axis xyz=\"0 0 0\"/>", 1);
         let e = SerialChain::from_urdf_str(&bad_axis, CVR038_BASE, CVR038_DRILL_TIP).unwrap_err();
         assert!(e.to_string().contains("joint_1"), "{e}");

@@ -1,12 +1,16 @@
 //! trepan-core: the drilling method, independent of any platform.
 //!
 //! The scenario format ([`scenario`]), the trajectory planner ([`planner`]) and its closed
-//! splines ([`spline`]). See `../shared/DESIGN.md` §3 for the method made precise.
+//! splines ([`spline`]), the arm's kinematics ([`kinematics`]) and task-space controller
+//! ([`control`]), the perception's data ([`perception`]), the closed loop and its set-up
+//! ([`session`]), and what a trial and a batch report ([`outcome`], [`batch`]). It knows
+//! nothing of rapier, wgpu, burn or b-CAP. docs/design.md has the method as built.
 
 pub mod arm;
 pub mod batch;
 pub mod camera;
 pub mod control;
+pub mod error;
 pub mod kinematics;
 pub mod outcome;
 pub mod perception;

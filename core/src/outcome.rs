@@ -37,3 +37,105 @@ impl Cause {
         }
     }
 }
+
+/// How the membrane broke.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RuptureKind {
+    /// The burr reached deeper than the tolerance below the membrane's top (over-drilling).
+    Penetration,
+    /// The burr rubbed one place for longer than the limit (the paper's tilt failure).
+    Rubbing,
+}
+
+impl RuptureKind {
+    /// The name used in results files.
+    pub fn name(self) -> &'static str {
+        match self {
+            RuptureKind::Penetration => "penetration",
+            RuptureKind::Rubbing => "rubbing",
+        }
+    }
+}
+
+/// Where and when the membrane broke.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Rupture {
+    /// How.
+    pub kind: RuptureKind,
+    /// Sim time, seconds.
+    pub time_s: f64,
+    /// Where, drilling frame, metres.
+    pub x_m: f64,
+    /// Where, drilling frame, metres.
+    pub y_m: f64,
+    /// Angle of that place around the circle, degrees in [0, 360).
+    pub angle_deg: f64,
+    /// Penetration there, metres.
+    pub penetration_m: f64,
+    /// Rubbing there, seconds.
+    pub rub_s: f64,
+}
+
+/// The egg a trial drew, in the units of the scenario file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EggReport {
+    /// Length, mm.
+    pub length_mm: f64,
+    /// Breadth, mm.
+    pub breadth_mm: f64,
+    /// Asymmetry.
+    pub asymmetry: f64,
+    /// Offset, mm.
+    pub offset_x_mm: f64,
+    /// Offset, mm.
+    pub offset_y_mm: f64,
+    /// Tilt about x, degrees.
+    pub tilt_x_deg: f64,
+    /// Tilt about y, degrees.
+    pub tilt_y_deg: f64,
+    /// Angle between the egg axis and the vertical, degrees.
+    pub tilt_deg: f64,
+    /// Mean shell thickness, mm.
+    pub shell_thickness_mm: f64,
+    /// Membrane thickness, mm.
+    pub membrane_thickness_mm: f64,
+}
+
+/// Everything a simulated trial produced, as `trepan trial --json` prints it and a batch's
+/// results line holds it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialReport {
+    /// The trial seed.
+    pub seed: u64,
+    /// The estimator's name.
+    pub estimator: String,
+    /// Success or failure.
+    pub outcome: Outcome,
+    /// Why it failed (`null` on success).
+    pub cause: Option<Cause>,
+    /// The judge's words.
+    pub detail: String,
+    /// Sim time from the start to the end of drilling, seconds.
+    pub drilling_time_s: f64,
+    /// Wall-clock time of the trial, seconds (the only field that differs between reruns).
+    pub wall_time_s: f64,
+    /// Deepest reach of the burr below the membrane's top, µm.
+    pub max_membrane_penetration_um: f64,
+    /// Largest contact force, mN.
+    pub max_force_mn: f64,
+    /// Largest burr distance from the planner's target after the first lap, µm.
+    pub max_tracking_error_um: f64,
+    /// Largest distance between the simulated burr and an ideal arm's, µm.
+    pub max_servo_error_um: f64,
+    /// Thinnest-shell-across-the-groove, at the worst angle, µm.
+    pub max_residual_shell_um: f64,
+    /// Points at or above the stop completion at the end.
+    pub completed_points: usize,
+    /// Shell volume removed, mm³.
+    pub removed_volume_mm3: f64,
+    /// How the membrane broke, if it did.
+    pub rupture: Option<Rupture>,
+    /// The egg drawn.
+    pub egg: EggReport,
+}

@@ -1,4 +1,4 @@
-//! Training data for the completion network (paper §IV-B.2, `../shared/DESIGN.md` §3): the
+//! Training data for the completion network (paper §IV-B.2, docs/design.md): the
 //! 2-channel targets (drill mask, completion) cropped by the drilling area's box and resized,
 //! the paper's annotation pipeline for hand-labelled real images, and augmentation applied
 //! consistently to an image and its label maps.
@@ -605,7 +605,7 @@ pub fn error_by_level(predicted: &[f32], truth: &[f32]) -> Vec<LevelError> {
         .collect()
 }
 
-/// The progress bar of DESIGN §3: for each of `bins` angles around the circle (centre
+/// The progress bar (docs/design.md, "The method"): for each of `bins` angles around the circle (centre
 /// `centre_px`, radius `radius_px` in the image), the deepest completion within `half_width_px`
 /// of the circle along that angle — the same reading the oracle makes of the ground truth. The
 /// map is `width` wide; angles run counter-clockwise in the drilling frame, which is clockwise

@@ -1,4 +1,4 @@
-//! The drilling trajectory planner (paper §III-A, `../shared/DESIGN.md` §3).
+//! The drilling trajectory planner (paper §III-A; docs/design.md).
 //!
 //! All quantities are SI and expressed in the drilling frame F_R1: origin at the circle centre,
 //! z up. The planner keeps n points on a circle of radius R, lowers each at
@@ -601,9 +601,16 @@ mod tests {
 
     #[test]
     fn stop_rule_rejects_bad_fractions() {
-        assert!(StopRule::new(0.0, 0.5).is_err());
-        assert!(StopRule::new(1.5, 0.5).is_err());
-        assert!(StopRule::new(0.5, f64::NAN).is_err());
+        for (fraction, completion, bad) in
+            [(0.0, 0.5, 0.0), (1.5, 0.5, 1.5), (0.5, f64::NAN, f64::NAN)]
+        {
+            match StopRule::new(fraction, completion) {
+                Err(PlannerError::NotAFraction { value, .. }) => {
+                    assert!(value == bad || (value.is_nan() && bad.is_nan()), "{value}")
+                }
+                other => panic!("({fraction}, {completion}): {other:?}"),
+            }
+        }
         assert!(StopRule::new(1.0, 1.0).is_ok());
     }
 
@@ -693,10 +700,25 @@ mod tests {
         ));
         p = params(30);
         p.radius_m = -1.0;
-        assert!(Planner::new(p, 0.0).is_err());
+        assert!(matches!(
+            Planner::new(p, 0.0),
+            Err(PlannerError::NotPositive { value: -1.0, .. })
+        ));
         p = params(30);
         p.period_s = 0.0;
-        assert!(Planner::new(p, 0.0).is_err());
-        assert!(Planner::new(params(30), f64::NAN).is_err());
+        assert!(matches!(
+            Planner::new(p, 0.0),
+            Err(PlannerError::NotPositive {
+                name: "control period",
+                ..
+            })
+        ));
+        assert!(matches!(
+            Planner::new(params(30), f64::NAN),
+            Err(PlannerError::NotFinite {
+                name: "start z",
+                ..
+            })
+        ));
     }
 }

@@ -2,7 +2,7 @@
 //!
 //! The n trajectory points sit at the angles θ_i = 2πi/n. Between neighbours i and i+1 (with
 //! n+1 ≡ 1, so the curve closes) each segment is a cubic Hermite polynomial in the segment
-//! parameter u ∈ [0, 1], with the paper's coefficients (§III-A, `../shared/DESIGN.md` §3):
+//! parameter u ∈ [0, 1], with the paper's coefficients (§III-A; docs/design.md):
 //!
 //! ```text
 //! s_i(u) = a + b·u + c·u² + d·u³,   a = z_i,  b = m_i,

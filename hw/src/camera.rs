@@ -295,7 +295,13 @@ mod tests {
             .to_string();
         assert!(err.contains("no PNG or JPEG"), "{err}");
         std::fs::remove_dir_all(&empty).unwrap();
-        assert!(FolderCamera::open(Path::new("/nonexistent/frames"), 10.0, model()).is_err());
+        let err = FolderCamera::open(Path::new("/nonexistent/frames"), 10.0, model())
+            .err()
+            .unwrap();
+        assert!(
+            matches!(&err, CameraError::Unavailable(m) if m.contains("/nonexistent/frames")),
+            "{err}"
+        );
     }
 
     #[test]

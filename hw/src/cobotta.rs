@@ -1,5 +1,5 @@
-//! The COBOTTA over b-CAP in slave mode (`../shared/reference/specimen-and-hardware.md`
-//! §2.3–2.4): [`CobottaLink`] makes SmartArmStack's call sequence, and [`CobottaArm`] runs the
+//! The COBOTTA over b-CAP in slave mode (docs/hardware.md, "The protocol as trepan speaks
+//! it"): [`CobottaLink`] makes SmartArmStack's call sequence, and [`CobottaArm`] runs the
 //! slave-mode cycle on its own thread, integrating joint velocity commands into `slvMove`
 //! targets under the safety envelope and a command watchdog.
 
@@ -8,6 +8,7 @@ use std::thread::{self, JoinHandle};
 use std::time::{Duration, Instant};
 
 use trepan_core::arm::{Arm, ArmError, check_command};
+use trepan_core::error::chain;
 
 use crate::bcap::{Array, BcapError, Client, ClientConfig, Hresult, Variant};
 use crate::safety::{Envelope, SafetyViolation};
@@ -38,7 +39,7 @@ pub enum DriverError {
     #[error(transparent)]
     Bcap(#[from] BcapError),
     /// A target would have left the safety envelope; it was not sent.
-    #[error("safety: {0}")]
+    #[error("safety")]
     Safety(#[from] SafetyViolation),
     /// The controller kept refusing targets with a full buffer.
     #[error("the controller answered E_BUF_FULL {streak} cycles in a row")]
@@ -215,7 +216,7 @@ impl CobottaLink {
         let mut step = |name: &str, result: Result<Option<Variant>, BcapError>| {
             report
                 .steps
-                .push((name.to_owned(), result.map(drop).map_err(|e| e.to_string())));
+                .push((name.to_owned(), result.map(drop).map_err(|e| chain(&e))));
         };
         if let Some(robot) = self.robot {
             if self.slave {
@@ -434,7 +435,7 @@ impl Arm for CobottaArm {
     fn command(&mut self, u: &[f64]) -> Result<(), ArmError> {
         let checked = check_command(u, &self.velocity_limits);
         let mut s = lock(&self.state);
-        if let Some(fault) = s.fault.as_ref().map(|f| f.to_string()) {
+        if let Some(fault) = s.fault.as_deref().map(|f| chain(f)) {
             s.u = [0.0; DOF];
             return Err(ArmError::Link(fault));
         }

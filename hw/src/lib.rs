@@ -1,6 +1,6 @@
 //! The real platform: the b-CAP protocol, the COBOTTA slave-mode driver, cameras, the safety
-//! envelope, and a fake b-CAP controller for tests and dry runs (`../shared/DESIGN.md` §5,
-//! `docs/hardware.md`).
+//! envelope, the set-up of a real run from its scenario, and a fake b-CAP controller for tests
+//! and dry runs (docs/hardware.md).
 
 pub mod bcap;
 pub mod camera;

@@ -1,19 +1,19 @@
-//! The real platform from a scenario's `[backend.real]`: the b-CAP link, the safety envelope,
-//! the camera, and [`RealPlatform`], which runs core's loop in real time.
+//! The real platform from a scenario's `[backend.real]`: the set-up built once
+//! ([`RealSetup`]: the loop's parts, the safety envelope, the camera's model, the link's
+//! settings) and [`RealPlatform`], which runs core's loop in real time.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nalgebra::Isometry3;
 use trepan_core::arm::{Arm, ArmError};
-use trepan_core::camera::{Camera, CameraError};
-use trepan_core::control::{Controller, ToolGoal};
-use trepan_core::kinematics::{SerialChain, poses};
-use trepan_core::planner::Planner;
+use trepan_core::camera::{Camera, CameraError, CameraModel};
+use trepan_core::error::chain;
+use trepan_core::kinematics::KinematicsError;
 use trepan_core::scenario::{RealCameraConfig, RealConfig, Scenario, TransportKind};
-use trepan_core::session::{Observation, Platform, PlatformError, SessionTiming, reach};
+use trepan_core::session::{LoopParts, LoopSetupError, Observation, Platform, PlatformError};
 
 use crate::bcap::{Client, ClientConfig, Protocol};
 use crate::camera::FolderCamera;
@@ -24,14 +24,17 @@ use crate::safety::Envelope;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum SetupError {
-    /// The scenario has no `[backend.real]`.
-    #[error("the scenario has no [backend.real] table")]
-    NotReal,
-    /// Planner or controller parameters.
-    #[error("{0}")]
-    Parameters(String),
+    /// The scenario's backend is not the real one.
+    #[error("the scenario's backend is \"{0}\", not \"real\"")]
+    NotReal(&'static str),
+    /// The loop's parts (planner, controller, the start of the path).
+    #[error(transparent)]
+    Loop(#[from] LoopSetupError),
+    /// The arm's kinematics refused the joints read.
+    #[error("kinematics")]
+    Kinematics(#[from] KinematicsError),
     /// The camera.
-    #[error("camera: {0}")]
+    #[error("camera")]
     Camera(#[from] CameraError),
     /// The link.
     #[error(transparent)]
@@ -54,178 +57,164 @@ pub enum SetupError {
     },
 }
 
-/// The scenario's `[backend.real]`.
-pub fn real_config(scenario: &Scenario) -> Result<&RealConfig, SetupError> {
-    scenario.backend.real.as_ref().ok_or(SetupError::NotReal)
+/// Everything a real run needs from its scenario, built and checked once.
+#[derive(Debug, Clone)]
+pub struct RealSetup {
+    real: RealConfig,
+    parts: LoopParts,
+    envelope: Envelope,
+    camera_model: CameraModel,
 }
 
-/// The drilling frame in the arm's base frame: at the configured circle centre, axes along
-/// the base frame's.
-pub fn drilling_frame(real: &RealConfig) -> Isometry3<f64> {
-    let c = real.circle_centre_mm;
-    Isometry3::from_parts(
-        Translation3::new(c[0] * 1e-3, c[1] * 1e-3, c[2] * 1e-3),
-        UnitQuaternion::identity(),
-    )
-}
-
-/// The planner, the controller and the loop timing of a scenario.
-pub fn loop_parts(scenario: &Scenario) -> Result<(Planner, Controller, SessionTiming), SetupError> {
-    let real = real_config(scenario)?;
-    let params = scenario
-        .planner
-        .params()
-        .map_err(|e| SetupError::Parameters(format!("planner: {e}")))?;
-    let controller = Controller::new(
-        SerialChain::cvr038(),
-        scenario.controller.clone(),
-        params.period_s,
-    )
-    .map_err(|e| SetupError::Parameters(format!("controller: {e}")))?;
-    let planner = Planner::new(params, scenario.planner.start_z_m())
-        .map_err(|e| SetupError::Parameters(format!("planner: {e}")))?;
-    let timing = SessionTiming {
-        perception_hz: scenario.perception.perception_hz,
-        max_time_s: real.max_time_min * 60.0,
-    };
-    Ok((planner, controller, timing))
-}
-
-/// Where the burr starts: the planner's first target, base frame.
-pub fn start_goal(scenario: &Scenario) -> Result<ToolGoal, SetupError> {
-    let (planner, _, _) = loop_parts(scenario)?;
-    Ok(first_goal(real_config(scenario)?, &planner))
-}
-
-fn first_goal(real: &RealConfig, planner: &Planner) -> ToolGoal {
-    ToolGoal::from_target(&drilling_frame(real), &planner.target())
-}
-
-/// Joints that put the burr at the start of the path with the drill along its axis (what the
-/// operator jogs the arm to; a fake controller starts there).
-pub fn start_pose(scenario: &Scenario) -> Result<[f64; 6], SetupError> {
-    let (planner, controller, _) = loop_parts(scenario)?;
-    let goal = first_goal(real_config(scenario)?, &planner);
-    let home = poses::radians(poses::HOME_DEG);
-    let (q, error) = reach(&controller, &home, goal.position_m, goal.axis, 5000);
-    if error > 1e-6 {
-        return Err(SetupError::Parameters(format!(
-            "the arm cannot reach the start of the path ({:.1} µm short)",
-            error * 1e6
-        )));
+impl RealSetup {
+    /// The set-up of a scenario whose backend is `"real"`: the loop's parts over the
+    /// configured drilling frame, the box and depth limit around the circle, and the
+    /// camera's model (from `[camera]`) in the arm's base frame.
+    pub fn new(scenario: &Scenario) -> Result<Self, SetupError> {
+        let real = scenario
+            .backend
+            .real()
+            .ok_or(SetupError::NotReal(scenario.backend.name()))?
+            .clone();
+        let frame = real.drilling_frame();
+        let parts = LoopParts::from_scenario(scenario, frame)?;
+        let envelope = Envelope::new(
+            parts.chain().clone(),
+            frame,
+            (scenario.planner.radius_mm + real.workspace_margin_mm) * 1e-3,
+            real.clearance_mm * 1e-3,
+            real.depth_limit_mm * 1e-3,
+        );
+        let mut camera_model = scenario.camera.model_in_drilling_frame().ok_or_else(|| {
+            CameraError::Unavailable("the camera offset puts it in the drilling plane".into())
+        })?;
+        camera_model.pose = frame * camera_model.pose;
+        Ok(Self {
+            real,
+            parts,
+            envelope,
+            camera_model,
+        })
     }
-    let mut out = [0.0; 6];
-    out.copy_from_slice(&q);
-    Ok(out)
-}
 
-/// The box and depth limit around the circle.
-pub fn envelope(scenario: &Scenario) -> Result<Envelope, SetupError> {
-    let real = real_config(scenario)?;
-    Ok(Envelope::new(
-        SerialChain::cvr038(),
-        drilling_frame(real),
-        (scenario.planner.radius_mm + real.workspace_margin_mm) * 1e-3,
-        real.clearance_mm * 1e-3,
-        real.depth_limit_mm * 1e-3,
-    ))
-}
-
-/// The controller's socket address.
-pub fn controller_addr(real: &RealConfig) -> SocketAddr {
-    SocketAddr::new(real.address, real.port)
-}
-
-/// Opens the b-CAP session (no motion, no arm taken).
-pub fn connect(real: &RealConfig) -> Result<CobottaLink, DriverError> {
-    let protocol = match real.protocol {
-        TransportKind::Udp => Protocol::Udp,
-        TransportKind::Tcp => Protocol::Tcp,
-    };
-    // Set-up calls may take seconds (motor power); short timeouts come with slave mode.
-    let client = Client::connect(controller_addr(real), protocol, ClientConfig::default())?;
-    CobottaLink::open(
-        client,
-        &LinkConfig {
-            controller_watchdog_ms: real.controller_watchdog_ms,
-            invoke_timeout_ms: 180_000,
-            ext_speed_percent: real.ext_speed_percent as f32,
-            settle: Duration::from_millis(real.settle_ms),
-        },
-    )
-}
-
-/// How far the burr at joints `q` is from the start of the path, metres.
-pub fn distance_from_start(scenario: &Scenario, q: &[f64]) -> Result<f64, SetupError> {
-    distance_to(&start_goal(scenario)?, q)
-}
-
-fn distance_to(goal: &ToolGoal, q: &[f64]) -> Result<f64, SetupError> {
-    let tip = SerialChain::cvr038()
-        .forward(q)
-        .map_err(|e| SetupError::Parameters(e.to_string()))?;
-    Ok((tip.translation.vector - goal.position_m).norm())
-}
-
-/// Refuses to start unless the burr is within the start tolerance.
-pub fn check_at_start(scenario: &Scenario, q: &[f64]) -> Result<(), SetupError> {
-    let real = real_config(scenario)?;
-    let goal = start_goal(scenario)?;
-    let d = distance_to(&goal, q)?;
-    if d * 1e3 > real.start_tolerance_mm {
-        let p = goal.position_m * 1e3;
-        return Err(SetupError::NotAtStart {
-            distance_mm: d * 1e3,
-            tolerance_mm: real.start_tolerance_mm,
-            x: p.x,
-            y: p.y,
-            z: p.z,
-        });
+    /// The scenario's `[backend.real]`.
+    pub fn config(&self) -> &RealConfig {
+        &self.real
     }
-    Ok(())
-}
 
-/// The scenario's camera, its model in the arm's base frame from `[camera]`.
-pub fn open_camera(scenario: &Scenario) -> Result<Box<dyn Camera>, SetupError> {
-    let real = real_config(scenario)?;
-    let model = scenario.camera.model_in_drilling_frame().ok_or_else(|| {
-        CameraError::Unavailable("the camera offset puts it in the drilling plane".into())
-    })?;
-    let mut model = model;
-    model.pose = drilling_frame(real) * model.pose;
-    match &real.camera {
-        RealCameraConfig::Folder { path, fps } => {
-            Ok(Box::new(FolderCamera::open(path, *fps, model)?))
+    /// The loop's parts (the planner fresh).
+    pub fn parts(&self) -> &LoopParts {
+        &self.parts
+    }
+
+    /// The drilling frame in the arm's base frame.
+    pub fn drilling_frame(&self) -> Isometry3<f64> {
+        self.parts.drilling_frame
+    }
+
+    /// The box and depth limit around the circle.
+    pub fn envelope(&self) -> &Envelope {
+        &self.envelope
+    }
+
+    /// Joints that put the burr at the start of the path with the drill along its axis (what
+    /// the operator jogs the arm to; a fake controller starts there).
+    pub fn start_pose(&self) -> Result<[f64; 6], SetupError> {
+        let q = self.parts.start_pose()?;
+        let mut out = [0.0; 6];
+        out.copy_from_slice(&q);
+        Ok(out)
+    }
+
+    /// How far the burr at joints `q` is from the start of the path, metres.
+    pub fn distance_from_start(&self, q: &[f64]) -> Result<f64, SetupError> {
+        Ok(self.parts.distance_from_start(q)?)
+    }
+
+    /// Refuses to start unless the burr at joints `q` is within the start tolerance.
+    pub fn check_at_start(&self, q: &[f64]) -> Result<(), SetupError> {
+        let d = self.distance_from_start(q)?;
+        if d * 1e3 > self.real.start_tolerance_mm {
+            let p = self.parts.start_goal().position_m * 1e3;
+            return Err(SetupError::NotAtStart {
+                distance_mm: d * 1e3,
+                tolerance_mm: self.real.start_tolerance_mm,
+                x: p.x,
+                y: p.y,
+                z: p.z,
+            });
         }
-        #[cfg(feature = "v4l2")]
-        RealCameraConfig::V4l2 {
-            device,
-            fourcc,
-            width_px,
-            height_px,
-        } => Ok(Box::new(crate::camera::V4l2Camera::open(
-            device, *width_px, *height_px, fourcc, model,
-        )?)),
-        #[cfg(not(feature = "v4l2"))]
-        RealCameraConfig::V4l2 { device, .. } => Err(CameraError::Unavailable(format!(
-            "{} is a V4L2 camera: build trepan with `--features v4l2`",
-            device.display()
-        ))
-        .into()),
+        Ok(())
     }
-}
 
-/// The slave-mode cycle settings.
-pub fn cycle_config(real: &RealConfig) -> CycleConfig {
-    CycleConfig {
-        cycle: Duration::from_secs_f64(real.cycle_ms * 1e-3),
-        command_deadline: Duration::from_secs_f64(real.command_deadline_ms * 1e-3),
-        max_buf_full: real.max_buf_full,
-        client: ClientConfig {
-            timeout: Duration::from_secs_f64(real.reply_timeout_ms * 1e-3),
-            retries: real.retries,
-            invoke_timeout: Duration::from_secs_f64(real.command_deadline_ms * 1e-3),
-        },
+    /// The controller's socket address.
+    pub fn controller_addr(&self) -> SocketAddr {
+        SocketAddr::new(self.real.address, self.real.port)
+    }
+
+    /// The controller as `udp:IP:PORT` or `tcp:IP:PORT`.
+    pub fn controller_name(&self) -> String {
+        format!("{}:{}", self.real.protocol.name(), self.controller_addr())
+    }
+
+    /// Opens the b-CAP session (no motion, no arm taken).
+    pub fn connect(&self) -> Result<CobottaLink, DriverError> {
+        let real = &self.real;
+        let protocol = match real.protocol {
+            TransportKind::Udp => Protocol::Udp,
+            TransportKind::Tcp => Protocol::Tcp,
+        };
+        // Set-up calls may take seconds (motor power); short timeouts come with slave mode.
+        let client = Client::connect(self.controller_addr(), protocol, ClientConfig::default())?;
+        CobottaLink::open(
+            client,
+            &LinkConfig {
+                controller_watchdog_ms: real.controller_watchdog_ms,
+                invoke_timeout_ms: 180_000,
+                ext_speed_percent: real.ext_speed_percent as f32,
+                settle: Duration::from_millis(real.settle_ms),
+            },
+        )
+    }
+
+    /// The configured camera, with its model in the arm's base frame.
+    pub fn open_camera(&self) -> Result<Box<dyn Camera>, SetupError> {
+        let model = self.camera_model;
+        match &self.real.camera {
+            RealCameraConfig::Folder { path, fps } => {
+                Ok(Box::new(FolderCamera::open(path, *fps, model)?))
+            }
+            #[cfg(feature = "v4l2")]
+            RealCameraConfig::V4l2 {
+                device,
+                fourcc,
+                width_px,
+                height_px,
+            } => Ok(Box::new(crate::camera::V4l2Camera::open(
+                device, *width_px, *height_px, fourcc, model,
+            )?)),
+            #[cfg(not(feature = "v4l2"))]
+            RealCameraConfig::V4l2 { device, .. } => Err(CameraError::Unavailable(format!(
+                "{} is a V4L2 camera: build trepan with `--features v4l2`",
+                device.display()
+            ))
+            .into()),
+        }
+    }
+
+    /// The slave-mode cycle settings.
+    pub fn cycle_config(&self) -> CycleConfig {
+        let real = &self.real;
+        CycleConfig {
+            cycle: Duration::from_secs_f64(real.cycle_ms * 1e-3),
+            command_deadline: Duration::from_secs_f64(real.command_deadline_ms * 1e-3),
+            max_buf_full: real.max_buf_full,
+            client: ClientConfig {
+                timeout: Duration::from_secs_f64(real.reply_timeout_ms * 1e-3),
+                retries: real.retries,
+                invoke_timeout: Duration::from_secs_f64(real.command_deadline_ms * 1e-3),
+            },
+        }
     }
 }
 
@@ -265,11 +254,7 @@ impl RealPlatform {
 }
 
 impl Platform for RealPlatform {
-    fn arm(&self) -> &dyn Arm {
-        &self.arm
-    }
-
-    fn arm_mut(&mut self) -> &mut dyn Arm {
+    fn arm(&mut self) -> &mut dyn Arm {
         &mut self.arm
     }
 
@@ -277,15 +262,11 @@ impl Platform for RealPlatform {
         self.started.elapsed().as_secs_f64()
     }
 
-    fn drilling_frame(&self) -> Isometry3<f64> {
-        self.frame
-    }
-
     fn observe(&mut self) -> Result<Observation, PlatformError> {
         let frame = self
             .camera
             .capture()
-            .map_err(|e| PlatformError::Other(format!("camera: {e}")))?;
+            .map_err(|e| PlatformError::Camera(Box::new(e)))?;
         Ok(Observation {
             time_s: self.time_s(),
             true_completion: None,
@@ -302,7 +283,7 @@ impl Platform for RealPlatform {
             std::thread::sleep(due - now);
         }
         match self.arm.fault() {
-            Some(fault) => Err(PlatformError::Arm(ArmError::Link(fault.to_string()))),
+            Some(fault) => Err(PlatformError::Arm(ArmError::Link(chain(&*fault)))),
             None => Ok(()),
         }
     }

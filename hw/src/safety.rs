@@ -101,13 +101,9 @@ impl Envelope {
 
     /// The burr centre in the drilling frame at joints `q` (rad).
     pub fn burr_in_frame(&self, q: &[f64]) -> Result<Point3<f64>, SafetyViolation> {
-        let tip = self
-            .chain
-            .forward(q)
-            .map_err(|e| SafetyViolation::BadTarget(e.to_string()))?;
-        Ok(self
-            .frame
-            .inverse_transform_point(&Point3::from(tip.translation.vector)))
+        self.chain
+            .tip_in_frame(q, &self.frame)
+            .map_err(|e| SafetyViolation::BadTarget(e.to_string()))
     }
 
     /// Checks a position target alone (rad): joint range, box and depth.
@@ -209,6 +205,9 @@ mod tests {
             env.check_step(&q, &jump, 0.008),
             Err(SafetyViolation::StepTooLarge { joint: 5, .. })
         ));
-        assert!(env.check_position(&[f64::NAN; 6]).is_err());
+        assert!(matches!(
+            env.check_position(&[f64::NAN; 6]),
+            Err(SafetyViolation::BadTarget(_))
+        ));
     }
 }

@@ -11,16 +11,19 @@ use trepan_core::scenario::Scenario;
 use trepan_hw::bcap::{BcapError, Client, ClientConfig, Hresult, Protocol};
 use trepan_hw::cobotta::{CobottaArm, CobottaLink, DriverError, LinkConfig};
 use trepan_hw::fake::{FakeConfig, FakeController, Fault, FaultRule};
-use trepan_hw::real::{cycle_config, envelope, real_config, start_pose};
+use trepan_hw::real::RealSetup;
 
-fn scenario() -> Scenario {
-    Scenario::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/real-cobotta.toml"))
-        .unwrap()
+fn scenario() -> RealSetup {
+    let s = Scenario::load(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/real-cobotta.toml"),
+    )
+    .unwrap();
+    RealSetup::new(&s).unwrap()
 }
 
 /// A fake with the arm at the scenario's start pose, on a free port.
-fn fake(s: &Scenario) -> FakeController {
-    let q = start_pose(s).unwrap();
+fn fake(s: &RealSetup) -> FakeController {
+    let q = s.start_pose().unwrap();
     FakeController::start(FakeConfig {
         port: 0,
         q0_deg: q.map(f64::to_degrees),
@@ -29,7 +32,7 @@ fn fake(s: &Scenario) -> FakeController {
     .unwrap()
 }
 
-fn engaged_arm(s: &Scenario, fake: &FakeController, protocol: Protocol) -> CobottaArm {
+fn engaged_arm(s: &RealSetup, fake: &FakeController, protocol: Protocol) -> CobottaArm {
     let client = Client::connect(
         fake.addr(),
         protocol,
@@ -54,9 +57,9 @@ fn engaged_arm(s: &Scenario, fake: &FakeController, protocol: Protocol) -> Cobot
     let chain = trepan_core::kinematics::SerialChain::cvr038();
     CobottaArm::start(
         link,
-        envelope(s).unwrap(),
+        s.envelope().clone(),
         &chain.velocity_limits(),
-        cycle_config(real_config(s).unwrap()),
+        s.cycle_config(),
     )
     .map_err(|(e, _)| e)
     .unwrap()
@@ -91,7 +94,7 @@ fn whole_session(protocol: Protocol) {
         later.count("slvMove") > moves + 5,
         "targets keep coming while held"
     );
-    assert!(arm.joint_positions()[0].to_degrees() - held[0] < 1e-9);
+    assert!((arm.joint_positions()[0].to_degrees() - held[0]).abs() < 1e-9);
     let (report, stats, fault) = arm.finish();
     assert!(fault.is_none(), "{fault:?}");
     assert!(report.complete(), "{report:?}");
@@ -150,8 +153,14 @@ fn with_fault(protocol: Protocol, rule: &str) -> FaultResult {
     // Held: no slvMove after the fault, whatever the loop still commands.
     for _ in 0..10 {
         let refused = arm.command(&[0.01, 0.0, 0.0, 0.0, 0.0, 0.0]);
-        if arm.fault().is_some() {
-            assert!(refused.is_err());
+        if let Some(fault) = arm.fault() {
+            // The arm's own error, naming the fault that stopped it.
+            match refused {
+                Err(trepan_core::arm::ArmError::Link(m)) => {
+                    assert!(m.starts_with(&fault.to_string()), "{m} vs {fault}")
+                }
+                other => panic!("a held arm took a command: {other:?}"),
+            }
         }
         sleep(Duration::from_millis(10));
     }
@@ -259,6 +268,14 @@ fn transient_faults_are_ridden_out() {
         let f = fake.stop();
         assert!(f.faults_applied >= 1, "{rule}: fault never applied");
         assert!(stats.slv_moves > 20, "{rule}: {stats:?}");
+        // The fake ran each call once: every target the driver counts as taken, and each one
+        // refused with E_BUF_FULL (which the driver sends again as a new call). The lost
+        // reply's retry was answered from the fake's cache, not run a second time.
+        assert_eq!(
+            f.count("slvMove"),
+            stats.slv_moves + stats.buf_full,
+            "{rule}: {stats:?}"
+        );
     }
 }
 

@@ -20,7 +20,7 @@ use crate::loss::signed_distance;
 #[non_exhaustive]
 pub enum DataError {
     /// A file could not be read.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The file.
         path: PathBuf,
@@ -36,7 +36,7 @@ pub enum DataError {
         why: String,
     },
     /// An image or target could not be decoded.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Image {
         /// The file.
         path: PathBuf,

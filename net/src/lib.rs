@@ -1,4 +1,4 @@
-//! The completion network of the paper (§IV-B, `../shared/DESIGN.md` §3) in burn: the model,
+//! The completion network of the paper (§IV-B; docs/network.md) in burn: the model,
 //! its default boxes, the losses, datasets and augmentation, training with checkpoints,
 //! evaluation, and the estimator that drives the drill from camera images.
 //!

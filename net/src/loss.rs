@@ -1,4 +1,4 @@
-//! The training loss of DESIGN §3: L = L_bb + L_drill + L_com.
+//! The training loss (paper §IV-B; docs/network.md): L = L_bb + L_drill + L_com.
 //!
 //! - L_bb = (L_loc + L_conf) / N: smooth-L1 localisation over the N default boxes matched to a
 //!   truth (N = 1 when none is), cross-entropy confidence over the matched boxes and the

@@ -46,11 +46,12 @@ impl Predictor {
         Ok(Self::new(net, config, device))
     }
 
-    /// From a network (put into inference mode) on `device`.
+    /// From a network on `device`, put into inference mode with its batch norms folded into
+    /// the convolutions once ([`CompletionNet::for_inference`]).
     pub fn new(net: CompletionNet, config: CompletionNetConfig, device: Device) -> Self {
         Self {
             priors: config.default_boxes(),
-            net: net.valid(),
+            net: net.valid().for_inference(),
             config,
             device,
         }

@@ -20,7 +20,7 @@ pub const WEIGHTS_FILE: &str = "model.bpk";
 #[non_exhaustive]
 pub enum ModelError {
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The file.
         path: PathBuf,

@@ -18,7 +18,8 @@
 //! sphere per substep, their layer (shell or membrane) and a partial integrity per voxel;
 //! parry's voxel queries return voxels (no materials, no integrity), its `contact`/`distance`
 //! are unsupported for voxels, and rapier contacts against sub-millimetre voxels in a metre
-//! world are unreliable (stack notes §1, §8). `benches/voxel_removal.rs` measures both.
+//! world are unreliable (tried on the pinned rapier 0.36: at 0.25 mm voxels in metres, shapes
+//! dropped on a voxel plate rest 69 µm too deep or fall through, depending on where they land). `benches/voxel_removal.rs` measures both.
 
 use nalgebra::Vector3;
 

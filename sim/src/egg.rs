@@ -98,7 +98,7 @@ impl EggParams {
         }
     }
 
-    /// The nominal egg of the facts file: L 57 mm, B 43 mm, asymmetry 0.1, centred, untilted,
+    /// The nominal egg (docs/simulator.md, "Sources"): L 57 mm, B 43 mm, asymmetry 0.1, centred, untilted,
     /// a uniform 0.33 mm shell and a 0.085 mm membrane.
     pub fn nominal() -> Self {
         Self {

@@ -1,11 +1,13 @@
-//! trepan-sim: the simulated platform (`../shared/DESIGN.md` §4).
+//! trepan-sim: the simulated platform (docs/simulator.md).
 //!
 //! The parametric egg ([`egg`]), the voxel band of shell and membrane with material removal
 //! ([`band`]), the rapier scene with the arm ([`scene`]), the platform that steps them together
-//! ([`platform`]) and one judged trial ([`trial`]). Depends only on `trepan-core`.
+//! ([`platform`]), the offscreen camera ([`render`]), the judge that decides a trial
+//! ([`judge`]) and one judged trial ([`trial`]). Depends only on `trepan-core`.
 
 pub mod band;
 pub mod egg;
+pub mod judge;
 pub mod platform;
 pub mod render;
 pub mod scene;

@@ -3,9 +3,10 @@
 
 use std::f64::consts::TAU;
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Vector3};
 use trepan_core::arm::{Arm, ArmError, HeldVelocity};
 use trepan_core::kinematics::SerialChain;
+use trepan_core::outcome::{Rupture, RuptureKind};
 use trepan_core::session::{Observation, Platform, PlatformError};
 
 use rand::SeedableRng;
@@ -71,35 +72,6 @@ impl Arm for SimArm {
     fn command(&mut self, u: &[f64]) -> Result<(), ArmError> {
         self.held.set(u)
     }
-}
-
-/// How the membrane broke.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RuptureKind {
-    /// The burr reached deeper than the tolerance below the membrane's top.
-    Penetration,
-    /// The burr rubbed one place for longer than the limit.
-    Rubbing,
-}
-
-/// Where and when the membrane broke.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct Rupture {
-    /// How.
-    pub kind: RuptureKind,
-    /// Sim time, seconds.
-    pub time_s: f64,
-    /// Where, drilling frame, metres.
-    pub x_m: f64,
-    /// Where, drilling frame, metres.
-    pub y_m: f64,
-    /// Angle of that place around the circle, degrees in [0, 360).
-    pub angle_deg: f64,
-    /// Penetration there, metres.
-    pub penetration_m: f64,
-    /// Rubbing there, seconds.
-    pub rub_s: f64,
 }
 
 /// Limits of the membrane's damage model.
@@ -222,11 +194,11 @@ impl SimPlatform {
     }
 
     fn tip_in_frame(&self) -> Result<Isometry3<f64>, RenderError> {
-        Ok(self.frame.inverse()
-            * self
-                .chain
-                .forward(&self.arm.q)
-                .map_err(|e| RenderError::Readback(e.to_string()))?)
+        let tip = self
+            .chain
+            .forward(&self.arm.q)
+            .map_err(|e| RenderError::Pose(e.to_string()))?;
+        Ok(self.frame.inverse() * tip)
     }
 
     /// The camera's defocus and noise, and the pose in the arm's base frame.
@@ -262,7 +234,7 @@ impl SimPlatform {
         }
         let rendered = self
             .render()
-            .map_err(|e| PlatformError::Other(e.to_string()))?;
+            .map_err(|e| PlatformError::Camera(Box::new(e)))?;
         let points = self.true_completion();
         let recording = self.recording.as_mut().expect("checked above");
         recording.next_s += recording.every_s;
@@ -284,16 +256,17 @@ impl SimPlatform {
         &self.stats
     }
 
+    /// The drilling frame in the arm's base frame.
+    pub fn drilling_frame(&self) -> Isometry3<f64> {
+        self.frame
+    }
+
     /// The burr centre in the drilling frame at joint positions `q`.
     fn burr_in_frame(&self, q: &[f64]) -> Result<Vector3<f64>, PlatformError> {
-        let tip = self
-            .chain
-            .forward(q)
-            .map_err(|e| PlatformError::Other(e.to_string()))?;
-        Ok(self
-            .frame
-            .inverse_transform_point(&Point3::from(tip.translation.vector))
-            .coords)
+        self.chain
+            .tip_in_frame(q, &self.frame)
+            .map(|p| p.coords)
+            .map_err(|e| PlatformError::Other(e.to_string()))
     }
 
     /// The exact completion at every planner point.
@@ -332,28 +305,12 @@ impl SimPlatform {
 }
 
 impl Platform for SimPlatform {
-    fn arm(&self) -> &dyn Arm {
-        &self.arm
-    }
-
-    fn arm_mut(&mut self) -> &mut dyn Arm {
-        &mut self.arm
-    }
-
-    fn time_s(&self) -> f64 {
-        self.time_s
-    }
-
-    fn drilling_frame(&self) -> Isometry3<f64> {
-        self.frame
-    }
-
     fn observe(&mut self) -> Result<Observation, PlatformError> {
         self.record_if_due()?;
         let frame = if self.frames_in_observations {
             let frame = self
                 .render_image()
-                .map_err(|e| PlatformError::Other(format!("camera: {e}")))?;
+                .map_err(|e| PlatformError::Camera(Box::new(e)))?;
             Some(frame)
         } else {
             None
@@ -391,6 +348,14 @@ impl Platform for SimPlatform {
         Ok(())
     }
 
+    fn arm(&mut self) -> &mut dyn Arm {
+        &mut self.arm
+    }
+
+    fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
     fn halted(&self) -> Option<String> {
         self.rupture.map(|r| {
             format!(
@@ -402,13 +367,15 @@ impl Platform for SimPlatform {
 }
 
 fn no_camera() -> RenderError {
-    RenderError::NoAdapter("no camera attached to this platform".into())
+    RenderError::NoCamera
 }
 
 impl Camera for SimPlatform {
     fn capture(&mut self) -> Result<Frame, CameraError> {
         self.render_image().map_err(|e| match e {
-            RenderError::NoAdapter(m) => CameraError::Unavailable(m),
+            e @ (RenderError::NoAdapter(_) | RenderError::NoCamera) => {
+                CameraError::Unavailable(e.to_string())
+            }
             other => CameraError::Capture(other.to_string()),
         })
     }

@@ -1,5 +1,6 @@
-//! One simulated trial from a scenario and a seed: draw the egg, build the scene and the band,
-//! run the closed loop, judge the result.
+//! One simulated trial from a scenario and a seed: draw the egg, build the scene and the band
+//! around the loop's parts, run the closed loop, and have the [judge](crate::judge) say how it
+//! went.
 
 use std::f64::consts::TAU;
 use std::time::Instant;
@@ -7,19 +8,17 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
-use trepan_core::control::{ControlError, Controller, ToolGoal};
-use trepan_core::kinematics::{CVR038_URDF, SerialChain, poses};
-use trepan_core::outcome::{Cause, Outcome};
-use trepan_core::planner::{Planner, PlannerError};
+use trepan_core::kinematics::CVR038_URDF;
+use trepan_core::outcome::{EggReport, TrialReport};
 use trepan_core::scenario::{CameraConfig, Scenario};
 use trepan_core::session::{
-    CompletionEstimator, DrillingSession, Observer, SessionEnd, SessionTiming, reach,
+    CompletionEstimator, DrillingSession, LoopParts, LoopSetupError, Observer,
 };
 
 use crate::band::{Band, BandError, BandParams};
 use crate::egg::{Egg, EggParams};
-use crate::platform::{MembraneLimits, Rupture, SimCamera, SimPlatform};
+use crate::judge::Judge;
+use crate::platform::{MembraneLimits, SimCamera, SimPlatform};
 use crate::render::{DrillShape, Look, RenderError, Renderer};
 use crate::scene::{Fixtures, Scene, SceneError, ServoParams};
 
@@ -43,12 +42,9 @@ pub const EGG_CENTRE_Z_M: f64 = 0.0295;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum TrialError {
-    /// Planner parameters.
-    #[error("planner: {0}")]
-    Planner(#[from] PlannerError),
-    /// Controller parameters.
-    #[error("controller: {0}")]
-    Controller(#[from] ControlError),
+    /// The loop's parts (planner, controller, the start of the path).
+    #[error(transparent)]
+    Loop(#[from] LoopSetupError),
     /// The band.
     #[error(transparent)]
     Band(#[from] BandError),
@@ -61,91 +57,22 @@ pub enum TrialError {
         /// Circle radius.
         radius_mm: f64,
     },
-    /// The arm cannot reach the start of the path.
-    #[error("the arm cannot reach the start of the path ({error_um:.1} µm short)")]
-    Unreachable {
-        /// Remaining error.
-        error_um: f64,
-    },
 }
 
 /// The drawn egg in the units of the scenario file.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct EggReport {
-    /// Length, mm.
-    pub length_mm: f64,
-    /// Breadth, mm.
-    pub breadth_mm: f64,
-    /// Asymmetry.
-    pub asymmetry: f64,
-    /// Offset, mm.
-    pub offset_x_mm: f64,
-    /// Offset, mm.
-    pub offset_y_mm: f64,
-    /// Tilt about x, degrees.
-    pub tilt_x_deg: f64,
-    /// Tilt about y, degrees.
-    pub tilt_y_deg: f64,
-    /// Angle between the egg axis and the vertical, degrees.
-    pub tilt_deg: f64,
-    /// Mean shell thickness, mm.
-    pub shell_thickness_mm: f64,
-    /// Membrane thickness, mm.
-    pub membrane_thickness_mm: f64,
-}
-
-impl From<&EggParams> for EggReport {
-    fn from(p: &EggParams) -> Self {
-        Self {
-            length_mm: p.length_m * 1e3,
-            breadth_mm: p.breadth_m * 1e3,
-            asymmetry: p.asymmetry,
-            offset_x_mm: p.offset_x_m * 1e3,
-            offset_y_mm: p.offset_y_m * 1e3,
-            tilt_x_deg: p.tilt_x_rad.to_degrees(),
-            tilt_y_deg: p.tilt_y_rad.to_degrees(),
-            tilt_deg: p.tilt_rad().to_degrees(),
-            shell_thickness_mm: p.shell_thickness_m * 1e3,
-            membrane_thickness_mm: p.membrane_thickness_m * 1e3,
-        }
+pub fn egg_report(p: &EggParams) -> EggReport {
+    EggReport {
+        length_mm: p.length_m * 1e3,
+        breadth_mm: p.breadth_m * 1e3,
+        asymmetry: p.asymmetry,
+        offset_x_mm: p.offset_x_m * 1e3,
+        offset_y_mm: p.offset_y_m * 1e3,
+        tilt_x_deg: p.tilt_x_rad.to_degrees(),
+        tilt_y_deg: p.tilt_y_rad.to_degrees(),
+        tilt_deg: p.tilt_rad().to_degrees(),
+        shell_thickness_mm: p.shell_thickness_m * 1e3,
+        membrane_thickness_mm: p.membrane_thickness_m * 1e3,
     }
-}
-
-/// Everything a trial produced, as written to results files.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct TrialReport {
-    /// The trial seed.
-    pub seed: u64,
-    /// The estimator's name.
-    pub estimator: String,
-    /// Success or failure.
-    pub outcome: Outcome,
-    /// Why it failed (`null` on success).
-    pub cause: Option<Cause>,
-    /// The judge's words.
-    pub detail: String,
-    /// Sim time from the start to the end of drilling, seconds.
-    pub drilling_time_s: f64,
-    /// Wall-clock time of the trial, seconds (the only field that differs between reruns).
-    pub wall_time_s: f64,
-    /// Deepest reach of the burr below the membrane's top, µm.
-    pub max_membrane_penetration_um: f64,
-    /// Largest contact force, mN.
-    pub max_force_mn: f64,
-    /// Largest burr distance from the planner's target after the first lap, µm.
-    pub max_tracking_error_um: f64,
-    /// Largest distance between the simulated burr and an ideal arm's, µm.
-    pub max_servo_error_um: f64,
-    /// Thinnest-shell-across-the-groove, at the worst angle, µm.
-    pub max_residual_shell_um: f64,
-    /// Points at or above the stop completion at the end.
-    pub completed_points: usize,
-    /// Shell volume removed, mm³.
-    pub removed_volume_mm3: f64,
-    /// How the membrane broke, if it did.
-    pub rupture: Option<Rupture>,
-    /// The egg drawn.
-    pub egg: EggReport,
 }
 
 /// A trial, set up and ready to run.
@@ -156,10 +83,8 @@ pub struct Trial {
     placed_egg: Egg,
     camera: CameraConfig,
     platform: SimPlatform,
-    planner: Planner,
-    controller: Controller,
-    timing: SessionTiming,
-    residual_limit_m: f64,
+    parts: LoopParts,
+    judge: Judge,
     stop_completion: f64,
     burr_radius_m: f64,
 }
@@ -179,12 +104,7 @@ impl Trial {
         egg_params: EggParams,
     ) -> Result<Self, TrialError> {
         let sim = &scenario.sim;
-        let params = scenario.planner.params()?;
-        let chain = SerialChain::cvr038();
-        let controller =
-            Controller::new(chain.clone(), scenario.controller.clone(), params.period_s)?;
-        let planner = Planner::new(params, scenario.planner.start_z_m())?;
-        let radius = params.radius_m;
+        let radius = scenario.planner.radius_mm * 1e-3;
 
         // The egg in clamp coordinates (origin on the clamp axis at the egg centre's height).
         let mut egg = Egg::new(egg_params);
@@ -209,6 +129,7 @@ impl Trial {
             Translation3::new(CLAMP_XY_M[0], CLAMP_XY_M[1], EGG_CENTRE_Z_M + top),
             UnitQuaternion::identity(),
         );
+        let parts = LoopParts::from_scenario(scenario, frame)?;
 
         let half_width = sim.band_half_width_mm * 1e-3;
         let band = Band::new(
@@ -231,23 +152,18 @@ impl Trial {
         )?;
 
         // Bring the burr to the start of the path (the paper's operator did this by hand).
-        let first = ToolGoal::from_target(&frame, &planner.target());
-        let home = poses::radians(poses::HOME_DEG);
-        let (q0, error) = reach(&controller, &home, first.position_m, first.axis, 3000);
-        if error > 1e-6 {
-            return Err(TrialError::Unreachable {
-                error_um: error * 1e6,
-            });
-        }
+        let q0 = parts.start_pose()?;
+        let period_s = parts.planner.params().period_s;
         let substeps = (sim.substep_hz / scenario.planner.control_hz)
             .round()
             .max(1.0) as u32;
+        let chain = parts.chain().clone();
         let joint_names: Vec<&str> = chain.joints().iter().map(|j| j.name.as_str()).collect();
         let mut scene = Scene::new(
             CVR038_URDF,
             &joint_names,
             &q0,
-            params.period_s / substeps as f64,
+            period_s / substeps as f64,
             ServoParams {
                 stiffness_per_s2: sim.servo_stiffness_per_s2,
                 damping_per_s: sim.servo_damping_per_s,
@@ -261,9 +177,8 @@ impl Trial {
         )?;
         // A real arm has settled before drilling starts.
         scene.settle(2.0);
-        let angles = (0..params.n_points)
-            .map(|i| planner.circle().angle(i))
-            .collect();
+        let circle = parts.planner.circle();
+        let angles = (0..circle.len()).map(|i| circle.angle(i)).collect();
         let platform = SimPlatform::new(
             scene,
             chain,
@@ -284,13 +199,10 @@ impl Trial {
             placed_egg,
             camera: scenario.camera.clone(),
             platform,
-            planner,
-            controller,
-            timing: SessionTiming {
-                perception_hz: scenario.perception.perception_hz,
-                max_time_s: sim.max_time_min * 60.0,
+            parts,
+            judge: Judge {
+                residual_limit_m: sim.residual_shell_um * 1e-6,
             },
-            residual_limit_m: sim.residual_shell_um * 1e-6,
             burr_radius_m: sim.burr_radius_mm * 1e-3,
             stop_completion: scenario.planner.stop_completion,
         })
@@ -339,10 +251,15 @@ impl Trial {
         &self.platform
     }
 
-    /// The loop's parts, for driving the platform tick by tick (benches, tools): the planner,
-    /// the controller, the platform and the loop timing.
-    pub fn into_parts(self) -> (Planner, Controller, SimPlatform, SessionTiming) {
-        (self.planner, self.controller, self.platform, self.timing)
+    /// The drilling frame in the arm's base frame.
+    pub fn drilling_frame(&self) -> Isometry3<f64> {
+        self.parts.drilling_frame
+    }
+
+    /// The loop's parts and the platform, for driving the platform tick by tick (benches,
+    /// tools).
+    pub fn into_parts(self) -> (LoopParts, SimPlatform) {
+        (self.parts, self.platform)
     }
 
     /// Runs the trial to its end and judges it.
@@ -365,80 +282,33 @@ impl Trial {
         watch: impl FnMut(&SimPlatform),
     ) -> (TrialReport, SimPlatform) {
         let started = Instant::now();
-        let mut session =
-            DrillingSession::new(self.planner, &self.controller, estimator, self.timing);
+        let mut session = DrillingSession::new(self.parts, estimator);
         for observer in observers {
             session = session.observe_with(observer);
         }
         let report = session.run_watching(&mut self.platform, watch);
         let platform = self.platform;
         let band = platform.band();
-        let worst_residual = (0..720)
-            .map(|k| band.residual_at_angle(TAU * k as f64 / 720.0))
-            .enumerate()
-            .max_by(|a, b| a.1.total_cmp(&b.1))
-            .map(|(k, r)| (k as f64 * 0.5, r))
-            .unwrap_or((0.0, f64::INFINITY));
-        let (outcome, cause, detail) = match (&report.end, platform.rupture()) {
-            (_, Some(r)) => (
-                Outcome::Failure,
-                Some(Cause::MembraneRuptured),
-                format!(
-                    "membrane ruptured by {} at {:.1}° (x {:.3} mm, y {:.3} mm) after {:.1} s: penetration {:.1} µm, rubbing {:.2} s",
-                    match r.kind {
-                        crate::platform::RuptureKind::Penetration => "penetration",
-                        crate::platform::RuptureKind::Rubbing => "rubbing",
-                    },
-                    r.angle_deg,
-                    r.x_m * 1e3,
-                    r.y_m * 1e3,
-                    r.time_s,
-                    r.penetration_m * 1e6,
-                    r.rub_s
-                ),
-            ),
-            (SessionEnd::Error(e), None) | (SessionEnd::Halted(e), None) => {
-                (Outcome::Failure, Some(Cause::Error), e.clone())
-            }
-            (SessionEnd::Timeout, None) => (
-                Outcome::Failure,
-                Some(Cause::Timeout),
-                format!("stop rule not met after {:.0} s", report.drilling_time_s),
-            ),
-            (SessionEnd::StopRule, None) if worst_residual.1 > self.residual_limit_m => (
-                Outcome::Failure,
-                Some(Cause::PatchNotRemovable),
-                format!(
-                    "{:.0} µm of shell left at {:.1}° (limit {:.0} µm)",
-                    worst_residual.1 * 1e6,
-                    worst_residual.0,
-                    self.residual_limit_m * 1e6
-                ),
-            ),
-            (SessionEnd::StopRule, None) => (
-                Outcome::Success,
-                None,
-                format!(
-                    "patch free after {:.1} s; at most {:.0} µm of shell left along the circle",
-                    report.drilling_time_s,
-                    worst_residual.1 * 1e6
-                ),
-            ),
-        };
+        let verdict = self.judge.judge(
+            &report.end,
+            report.drilling_time_s,
+            band,
+            platform.rupture(),
+        );
         let stats = platform.stats();
         let trial = TrialReport {
             seed: self.seed,
             estimator: estimator_name.to_owned(),
-            outcome,
-            cause,
-            detail,
+            outcome: verdict.outcome,
+            cause: verdict.cause,
+            detail: verdict.detail,
             drilling_time_s: report.drilling_time_s,
             wall_time_s: started.elapsed().as_secs_f64(),
             max_membrane_penetration_um: stats.max_penetration_m * 1e6,
             max_force_mn: stats.max_force_n * 1e3,
             max_tracking_error_um: report.max_tracking_error_m * 1e6,
             max_servo_error_um: stats.max_servo_error_m * 1e6,
-            max_residual_shell_um: worst_residual.1 * 1e6,
+            max_residual_shell_um: verdict.max_residual_shell_m * 1e6,
             completed_points: report
                 .completion
                 .iter()
@@ -446,7 +316,7 @@ impl Trial {
                 .count(),
             removed_volume_mm3: band.removed_volume_m3() * 1e9,
             rupture: platform.rupture().copied(),
-            egg: EggReport::from(&self.egg),
+            egg: egg_report(&self.egg),
         };
         (trial, platform)
     }

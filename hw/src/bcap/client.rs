@@ -44,7 +44,7 @@ impl Default for ClientConfig {
 #[non_exhaustive]
 pub enum BcapError {
     /// The controller could not be reached.
-    #[error("cannot connect to the b-CAP controller at {addr}: {source}")]
+    #[error("cannot connect to the b-CAP controller at {addr}")]
     Connect {
         /// Its address.
         addr: SocketAddr,
@@ -78,7 +78,7 @@ pub enum BcapError {
         hresult: Hresult,
     },
     /// A reply that is not a b-CAP packet.
-    #[error("{call}: malformed reply: {source}")]
+    #[error("{call}: malformed reply")]
     Malformed {
         /// The call.
         call: String,
@@ -108,7 +108,7 @@ pub enum BcapError {
         len: usize,
     },
     /// The socket failed.
-    #[error("{call}: {source}")]
+    #[error("{call}")]
     Io {
         /// The call.
         call: String,

@@ -1,4 +1,4 @@
-//! HRESULTs and function IDs (`../shared/reference/specimen-and-hardware.md` §2.2).
+//! HRESULTs and function IDs (docs/hardware.md, "The protocol as trepan speaks it").
 
 use std::fmt;
 

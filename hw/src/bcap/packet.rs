@@ -1,5 +1,5 @@
 //! b-CAP packets: `SOH | len | serial | reserve | id | argc | args… | EOT`, little-endian
-//! (`../shared/reference/specimen-and-hardware.md` §2.2). TCP and UDP carry no CRC.
+//! (docs/hardware.md, "The protocol as trepan speaks it"). TCP and UDP carry no CRC.
 
 use super::variant::{Reader, Variant};
 

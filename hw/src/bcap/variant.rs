@@ -1,5 +1,5 @@
 //! b-CAP VARIANTs: the typed values that travel as call arguments and return values
-//! (`../shared/reference/specimen-and-hardware.md` §2.2), and their little-endian encoding.
+//! (docs/hardware.md, "The protocol as trepan speaks it"), and their little-endian encoding.
 
 use super::CodecError;
 

@@ -8,8 +8,14 @@
 //! Geometry lives in the drilling frame (metres, f32 is plenty over a 24 mm view). The groove is
 //! not meshed: each shell fragment looks up the completion of the band column under it in a
 //! texture with one texel per column, so the label equals the simulator's ground truth.
+//!
+//! The rooms: the device, pipeline and targets ([`gpu`]), the shell and drill meshes
+//! ([`mesh`]), and the sensor's noise and blur ([`sensor`]); here, the renderer that joins
+//! them for one trial's scene.
 
-use std::sync::mpsc;
+mod gpu;
+mod mesh;
+mod sensor;
 
 use nalgebra::{Isometry3, Matrix4, Point3, Vector3};
 use rand::{Rng, RngExt};
@@ -17,6 +23,37 @@ use trepan_core::camera::{CameraModel, Frame};
 use trepan_core::perception::{PixelBox, Target, bbox_of_nonzero, target};
 
 use crate::band::Band;
+use gpu::{COLOR_FORMAT, DEPTH_FORMAT, Gpu, LABEL_FORMAT, RenderTarget, Uniforms, texture_2d};
+pub use mesh::DrillShape;
+use mesh::{Vertex, drill_mesh, shell_grid};
+pub use sensor::{add_noise, box_blur};
+
+/// The environment variable that makes a missing graphics adapter a failure, not a skip, in
+/// tests and benches that render. CI sets it: it installs Mesa's software renderer, so an
+/// adapter must be there.
+pub const REQUIRE_ADAPTER_ENV: &str = "TREPAN_REQUIRE_ADAPTER";
+
+/// Whether [`REQUIRE_ADAPTER_ENV`] is set (to anything but `0` or nothing).
+pub fn adapter_required() -> bool {
+    std::env::var_os(REQUIRE_ADAPTER_ENV).is_some_and(|v| !v.is_empty() && v != "0")
+}
+
+/// For tests and benches that render: the value, or `None` (the reason printed) where the
+/// machine has no graphics adapter at all and none is required.
+///
+/// # Panics
+/// On any other rendering error, and on a missing adapter where one is required
+/// ([`adapter_required`]).
+pub fn or_skip_without_adapter<T>(result: Result<T, RenderError>) -> Option<T> {
+    match result {
+        Ok(value) => Some(value),
+        Err(RenderError::NoAdapter(e)) if !adapter_required() => {
+            println!("skipped: no graphics adapter ({e})");
+            None
+        }
+        Err(e) => panic!("{e}"),
+    }
+}
 
 /// Why rendering failed.
 #[derive(Debug, thiserror::Error)]
@@ -33,6 +70,12 @@ pub enum RenderError {
     /// Reading the image back failed.
     #[error("reading the frame back: {0}")]
     Readback(String),
+    /// The platform has no camera to render with.
+    #[error("no camera attached to this platform")]
+    NoCamera,
+    /// The drill's pose could not be found (the arm's kinematics refused the joints).
+    #[error("the drill's pose: {0}")]
+    Pose(String),
 }
 
 /// The randomisable look of a trial's egg and light.
@@ -101,7 +144,7 @@ impl Labels {
         bbox_of_nonzero(&self.completion, self.width)
     }
 
-    /// The training target of DESIGN §3: the drill mask and the completion cropped by the box
+    /// The training target (docs/design.md, "Annotation pipeline"): the drill mask and the completion cropped by the box
     /// and resized to `size`×`size`.
     pub fn training_target(&self, size: u32) -> Option<Target> {
         let drill: Vec<f32> = self.drill.iter().map(|&d| d as f32).collect();
@@ -116,146 +159,6 @@ pub struct Rendered {
     pub frame: Frame,
     /// Ground truth from the same camera.
     pub labels: Labels,
-}
-
-#[repr(C)]
-#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Vertex {
-    pos: [f32; 3],
-    normal: [f32; 3],
-    material: f32,
-}
-
-#[repr(C)]
-#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Uniforms {
-    view_proj: [[f32; 4]; 4],
-    state: [f32; 4],
-    shell: [f32; 4],
-    light: [f32; 4],
-}
-
-const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
-// Float targets are not renderable on Mesa's desktop GL without an extension override; the
-// completion travels as its f32 bits in an unsigned integer target instead.
-const LABEL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rg32Uint;
-const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-
-/// Dimensions of the drill as drawn, metres, along the tip frame's −z from the burr centre.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DrillShape {
-    /// Burr radius.
-    pub burr_radius_m: f64,
-    /// Radius and length of the neck behind the burr.
-    pub neck: (f64, f64),
-    /// Radius and length of the shank.
-    pub shank: (f64, f64),
-    /// Radius and length of the handpiece.
-    pub handpiece: (f64, f64),
-}
-
-impl DrillShape {
-    /// The drill of `assets/cvr038.urdf`: 0.5 mm burr on a thin neck, 1.2 mm shank, 21 mm
-    /// handpiece; 115 mm from the burr centre to the flange.
-    pub fn cvr038(burr_radius_m: f64) -> Self {
-        Self {
-            burr_radius_m,
-            neck: (0.1e-3, 3e-3),
-            shank: (0.6e-3, 17e-3),
-            handpiece: (10.5e-3, 95e-3),
-        }
-    }
-}
-
-/// A single-level 2D texture.
-fn texture_2d(
-    device: &wgpu::Device,
-    label: &str,
-    (width, height): (u32, u32),
-    format: wgpu::TextureFormat,
-    usage: wgpu::TextureUsages,
-) -> wgpu::Texture {
-    device.create_texture(&wgpu::TextureDescriptor {
-        label: Some(label),
-        size: wgpu::Extent3d {
-            width,
-            height,
-            depth_or_array_layers: 1,
-        },
-        mip_level_count: 1,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D2,
-        format,
-        usage,
-        view_formats: &[],
-    })
-}
-
-/// A color or label target with its padded readback buffer.
-struct RenderTarget {
-    texture: wgpu::Texture,
-    view: wgpu::TextureView,
-    readback: wgpu::Buffer,
-    bytes_per_pixel: u32,
-    padded_row: u32,
-}
-
-impl RenderTarget {
-    fn new(
-        device: &wgpu::Device,
-        format: wgpu::TextureFormat,
-        bytes_per_pixel: u32,
-        w: u32,
-        h: u32,
-    ) -> Self {
-        let texture = texture_2d(
-            device,
-            "target",
-            (w, h),
-            format,
-            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-        );
-        let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-        let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let padded_row = (w * bytes_per_pixel).div_ceil(align) * align;
-        let readback = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: (padded_row * h) as u64,
-            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-            mapped_at_creation: false,
-        });
-        Self {
-            texture,
-            view,
-            readback,
-            bytes_per_pixel,
-            padded_row,
-        }
-    }
-
-    fn copy(&self, encoder: &mut wgpu::CommandEncoder, w: u32, h: u32) {
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &self.texture,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &self.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(self.padded_row),
-                    rows_per_image: Some(h),
-                },
-            },
-            wgpu::Extent3d {
-                width: w,
-                height: h,
-                depth_or_array_layers: 1,
-            },
-        );
-    }
 }
 
 /// The offscreen renderer for one trial's scene.
@@ -294,138 +197,14 @@ impl Renderer {
         drill: DrillShape,
         look: Look,
     ) -> Result<Self, RenderError> {
-        let instance =
-            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-            power_preference: wgpu::PowerPreference::HighPerformance,
-            force_fallback_adapter: false,
-            compatible_surface: None,
-            apply_limit_buckets: false,
-        }))
-        .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
-        let info = adapter.get_info();
-        let adapter_name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("trepan camera"),
-            required_features: wgpu::Features::empty(),
-            required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
-            experimental_features: wgpu::ExperimentalFeatures::disabled(),
-            memory_hints: wgpu::MemoryHints::Performance,
-            trace: wgpu::Trace::Off,
-        }))
-        .map_err(|e| RenderError::Device(e.to_string()))?;
-
+        let Gpu {
+            device,
+            queue,
+            adapter: adapter_name,
+        } = Gpu::open()?;
         let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
-        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("render.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("render.wgsl").into()),
-        });
-        let layout_entries = [
-            wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: wgpu::BufferSize::new(size_of::<Uniforms>() as u64),
-                },
-                count: None,
-            },
-            wgpu::BindGroupLayoutEntry {
-                binding: 1,
-                visibility: wgpu::ShaderStages::FRAGMENT,
-                ty: wgpu::BindingType::Texture {
-                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
-                    view_dimension: wgpu::TextureViewDimension::D2,
-                    multisampled: false,
-                },
-                count: None,
-            },
-        ];
-        let bind_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("scene"),
-            entries: &layout_entries,
-        });
-        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("scene"),
-            bind_group_layouts: &[Some(&bind_layout)],
-            immediate_size: 0,
-        });
-        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32];
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("scene"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: size_of::<Vertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &attributes,
-                })],
-            },
-            primitive: wgpu::PrimitiveState {
-                topology: wgpu::PrimitiveTopology::TriangleList,
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[
-                    Some(wgpu::ColorTargetState {
-                        format: COLOR_FORMAT,
-                        blend: None,
-                        write_mask: wgpu::ColorWrites::ALL,
-                    }),
-                    Some(wgpu::ColorTargetState {
-                        format: LABEL_FORMAT,
-                        blend: None,
-                        write_mask: wgpu::ColorWrites::ALL,
-                    }),
-                ],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-
-        // The shell: a grid over what the camera sees of the drilling plane, 0.25 mm apart.
-        let view_half = 0.5 * w.max(h) as f64 / camera.intrinsics.fx.min(camera.intrinsics.fy)
-            * camera.pose.translation.vector.z.abs()
-            * 1.1;
-        let centre = camera.pose.translation.vector;
-        let cells = ((2.0 * view_half / 0.25e-3).ceil() as u32).clamp(8, 400);
-        let mut shell = Vec::with_capacity(((cells + 1) * (cells + 1)) as usize);
-        for j in 0..=cells {
-            for i in 0..=cells {
-                let x = centre.x - view_half + 2.0 * view_half * i as f64 / cells as f64;
-                let y = centre.y - view_half + 2.0 * view_half * j as f64 / cells as f64;
-                let (z, n) = surface(x, y).unwrap_or((-0.05, Vector3::z()));
-                shell.push(Vertex {
-                    pos: [x as f32, y as f32, z as f32],
-                    normal: [n.x as f32, n.y as f32, n.z as f32],
-                    material: 0.0,
-                });
-            }
-        }
-        let mut shell_index = Vec::with_capacity((cells * cells * 6) as usize);
-        for j in 0..cells {
-            for i in 0..cells {
-                let a = j * (cells + 1) + i;
-                let (b, c, d) = (a + 1, a + cells + 1, a + cells + 2);
-                shell_index.extend_from_slice(&[a, b, d, a, d, c]);
-            }
-        }
+        let (pipeline, bind_layout) = gpu::scene_pipeline(&device);
+        let (shell, shell_index) = shell_grid(&camera, surface);
         use wgpu::util::DeviceExt;
         let shell_vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("shell vertices"),
@@ -698,54 +477,14 @@ impl Renderer {
             self.labels.copy(&mut encoder, w, h);
         }
         self.queue.submit([encoder.finish()]);
-        self.read_back(w, h, with_labels)
-    }
-
-    fn read_back(
-        &self,
-        w: u32,
-        h: u32,
-        with_labels: bool,
-    ) -> Result<(Vec<u8>, Vec<u8>), RenderError> {
         let targets: &[&RenderTarget] = if with_labels {
             &[&self.color, &self.labels]
         } else {
             &[&self.color]
         };
-        let (tx, rx) = mpsc::channel();
-        for (k, target) in targets.iter().enumerate() {
-            let tx = tx.clone();
-            target
-                .readback
-                .map_async(wgpu::MapMode::Read, .., move |r| {
-                    let _ = tx.send((k, r));
-                });
-        }
-        drop(tx);
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
-        for (_, r) in rx.iter() {
-            r.map_err(|e| RenderError::Readback(e.to_string()))?;
-        }
-        let mut out = [Vec::new(), Vec::new()];
-        for (target, out) in targets.iter().zip(&mut out) {
-            let row = (w * target.bytes_per_pixel) as usize;
-            out.reserve(row * h as usize);
-            {
-                let mapped = target
-                    .readback
-                    .get_mapped_range(..)
-                    .map_err(|e| RenderError::Readback(e.to_string()))?;
-                for y in 0..h as usize {
-                    let start = y * target.padded_row as usize;
-                    out.extend_from_slice(&mapped[start..start + row]);
-                }
-            }
-            target.readback.unmap();
-        }
-        let [color, labels] = out;
-        Ok((color, labels))
+        let mut images = gpu::read_back(&self.device, targets, w, h)?.into_iter();
+        let color = images.next().expect("the colour target is read back");
+        Ok((color, images.next().unwrap_or_default()))
     }
 }
 
@@ -770,108 +509,6 @@ fn view_projection(camera: &CameraModel) -> [[f32; 4]; 4] {
         }
     }
     out
-}
-
-/// The drill in its tip frame: burr (sphere at the origin, part 1), then along −z the neck,
-/// shank and handpiece (cylinders, part 2).
-fn drill_mesh(d: &DrillShape) -> (Vec<Vertex>, Vec<u32>) {
-    let mut vertices = Vec::new();
-    let mut indices = Vec::new();
-    let (rings, segments) = (10u32, 16u32);
-    for i in 0..=rings {
-        let theta = std::f64::consts::PI * i as f64 / rings as f64;
-        for j in 0..segments {
-            let phi = std::f64::consts::TAU * j as f64 / segments as f64;
-            let n = Vector3::new(
-                theta.sin() * phi.cos(),
-                theta.sin() * phi.sin(),
-                theta.cos(),
-            );
-            let p = n * d.burr_radius_m;
-            vertices.push(Vertex {
-                pos: [p.x as f32, p.y as f32, p.z as f32],
-                normal: [n.x as f32, n.y as f32, n.z as f32],
-                material: 1.0,
-            });
-        }
-    }
-    for i in 0..rings {
-        for j in 0..segments {
-            let a = i * segments + j;
-            let b = i * segments + (j + 1) % segments;
-            indices.extend_from_slice(&[a, b, a + segments, b, b + segments, a + segments]);
-        }
-    }
-    let mut z = 0.0;
-    for (radius, length) in [d.neck, d.shank, d.handpiece] {
-        let base = vertices.len() as u32;
-        for end in [z, z - length] {
-            for j in 0..segments {
-                let phi = std::f64::consts::TAU * j as f64 / segments as f64;
-                let n = Vector3::new(phi.cos(), phi.sin(), 0.0);
-                vertices.push(Vertex {
-                    pos: [(radius * n.x) as f32, (radius * n.y) as f32, end as f32],
-                    normal: [n.x as f32, n.y as f32, 0.0],
-                    material: 2.0,
-                });
-            }
-        }
-        for j in 0..segments {
-            let (a, b) = (base + j, base + (j + 1) % segments);
-            indices.extend_from_slice(&[a, b, a + segments, b, b + segments, a + segments]);
-        }
-        z -= length;
-    }
-    (vertices, indices)
-}
-
-/// Blurs an RGB image with a box of radius `r` pixels (separable, edges clamped): defocus.
-pub fn box_blur(rgb: &mut [u8], width: u32, height: u32, r: u32) {
-    if r == 0 {
-        return;
-    }
-    let (w, h, r) = (width as usize, height as usize, r as i64);
-    let mut tmp = vec![0u8; rgb.len()];
-    let pass = |src: &[u8], dst: &mut [u8], horizontal: bool| {
-        for y in 0..h {
-            for x in 0..w {
-                for c in 0..3 {
-                    let mut sum = 0u32;
-                    for d in -r..=r {
-                        let (sx, sy) = if horizontal {
-                            ((x as i64 + d).clamp(0, w as i64 - 1) as usize, y)
-                        } else {
-                            (x, (y as i64 + d).clamp(0, h as i64 - 1) as usize)
-                        };
-                        sum += src[3 * (sy * w + sx) + c] as u32;
-                    }
-                    dst[3 * (y * w + x) + c] = (sum as f64 / (2 * r + 1) as f64).round() as u8;
-                }
-            }
-        }
-    };
-    pass(rgb, &mut tmp, true);
-    pass(&tmp, rgb, false);
-}
-
-/// Adds zero-mean noise of standard deviation `std` (fraction of full scale) to an RGB image.
-///
-/// The noise is the sum of four uniform bytes of one random word per value (Irwin–Hall, close
-/// to Gaussian and several times cheaper than a normal draw, which counts at 60 frames a
-/// second).
-pub fn add_noise(rgb: &mut [u8], std: f64, rng: &mut impl Rng) {
-    if std <= 0.0 {
-        return;
-    }
-    // Four uniforms on 0..=255 sum to mean 510 with variance 4 · (256² − 1) / 12.
-    let scale = std * 255.0 / (4.0 * (256.0f64 * 256.0 - 1.0) / 12.0).sqrt();
-    for v in rgb {
-        let word: u32 = rng.random();
-        let sum = (word & 0xff) + ((word >> 8) & 0xff) + ((word >> 16) & 0xff) + (word >> 24);
-        *v = (*v as f64 + (sum as f64 - 510.0) * scale)
-            .round()
-            .clamp(0.0, 255.0) as u8;
-    }
 }
 
 #[cfg(test)]
@@ -908,25 +545,18 @@ mod tests {
         Scene { egg, band, camera }
     }
 
-    /// A renderer, or `None` (with the reason printed) where no adapter exists at all.
+    /// A renderer, or `None` (with the reason printed) where no adapter exists at all and
+    /// none is required ([`REQUIRE_ADAPTER_ENV`]).
     fn renderer(s: &Scene) -> Option<Renderer> {
-        match Renderer::new(
+        let r = or_skip_without_adapter(Renderer::new(
             s.camera,
             |x, y| s.egg.surface(x, y),
             &s.band,
             DrillShape::cvr038(0.25e-3),
             Look::nominal(),
-        ) {
-            Ok(r) => {
-                println!("adapter: {}", r.adapter());
-                Some(r)
-            }
-            Err(RenderError::NoAdapter(e)) => {
-                println!("skipped: no graphics adapter at all ({e})");
-                None
-            }
-            Err(e) => panic!("{e}"),
-        }
+        ))?;
+        println!("adapter: {}", r.adapter());
+        Some(r)
     }
 
     /// Cuts a dimple with the burr's bottom `depth` below the surface at (x, y).
@@ -1120,42 +750,5 @@ mod tests {
         println!("mean luminance by completion decile: {means:.1?}");
         assert!(means.len() >= 6, "{sums:?}");
         assert!(means.windows(2).all(|w| w[1] < w[0]), "{means:?}");
-    }
-}
-
-#[cfg(test)]
-mod image_tests {
-    use super::*;
-    use rand::SeedableRng;
-
-    #[test]
-    fn noise_has_the_asked_spread_and_no_bias() {
-        let mut img = vec![128u8; 300_000];
-        add_noise(
-            &mut img,
-            0.02,
-            &mut rand_chacha::ChaCha8Rng::seed_from_u64(1),
-        );
-        let n = img.len() as f64;
-        let mean = img.iter().map(|&v| v as f64).sum::<f64>() / n;
-        let sd = (img.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n).sqrt();
-        assert!((mean - 128.0).abs() < 0.05, "{mean}");
-        assert!((sd - 0.02 * 255.0).abs() < 0.15, "{sd}");
-    }
-
-    #[test]
-    fn box_blur_spreads_a_point_and_keeps_flat_regions() {
-        let (w, h) = (9u32, 9u32);
-        let mut img = vec![0u8; (w * h * 3) as usize];
-        let centre = 3 * (4 * w + 4) as usize;
-        img[centre] = 255;
-        box_blur(&mut img, w, h, 1);
-        // 255 spread over a 3×3 box.
-        assert_eq!(img[centre], 28);
-        assert_eq!(img[3 * (3 * w + 3) as usize], 28);
-        assert_eq!(img[3 * (2 * w + 2) as usize], 0);
-        let mut flat = vec![77u8; (w * h * 3) as usize];
-        box_blur(&mut flat, w, h, 2);
-        assert!(flat.iter().all(|&v| v == 77));
     }
 }

@@ -1,0 +1,261 @@
+//! The scenario file: typed TOML, validated after parsing.
+//!
+//! A scenario says which platform runs (`[backend]`), how the planner drills (`[planner]`),
+//! which eggs are drawn (`[egg]`), how completion is estimated (`[perception]`) and how many
+//! trials run from which seed (`[trials]`). Fields carry their unit in their name
+//! (`radius_mm`); [`PlannerConfig::params`] and friends convert to SI for the code.
+//!
+//! Loading never half-succeeds: [`Scenario::load`] returns a [`Scenario`] whose every field has
+//! been checked, or a [`ScenarioError`] that names the file, the field path (`planner.radius_mm`)
+//! and, where the TOML gives it, the line and column. Path fields are resolved relative to the
+//! directory of the scenario file.
+//!
+//! The commented default scenario is `scenarios/paper-egg.toml`, the paper's experiment; it is
+//! embedded here as [`DEFAULT_SCENARIO_TOML`].
+//!
+//! The rooms: the sections' types ([`sections`]), the real backend's settings ([`real`]), the
+//! checks of values and relations (`validate`) and the errors with their file locations
+//! ([`error`]).
+
+mod error;
+pub mod real;
+pub mod sections;
+#[cfg(test)]
+mod tests;
+mod validate;
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::ControllerConfig;
+
+pub use error::{FieldProblem, Location, ScenarioError};
+pub use real::{RealCameraConfig, RealConfig, TransportKind};
+pub use sections::{
+    CameraConfig, Dist, EggConfig, PerceptionConfig, PerceptionKind, PlannerConfig, SimConfig,
+    TrialsConfig,
+};
+
+use error::{SpanIndex, backticked, join, location_of};
+
+/// The commented default scenario (the paper's 20-egg experiment), as TOML text.
+pub const DEFAULT_SCENARIO_TOML: &str = include_str!("../../../scenarios/paper-egg.toml");
+
+/// A complete, validated scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Free text: what this scenario is for.
+    #[serde(default)]
+    pub description: String,
+    /// Which platform runs the trials.
+    pub backend: Backend,
+    /// The trajectory planner.
+    pub planner: PlannerConfig,
+    /// The distributions eggs are drawn from (used by the simulator; the paper's eggs when
+    /// the section is left out).
+    #[serde(default)]
+    pub egg: EggConfig,
+    /// The task-space controller (defaults when the section is left out).
+    #[serde(default)]
+    pub controller: ControllerConfig,
+    /// How completion is estimated.
+    pub perception: PerceptionConfig,
+    /// The simulator (defaults when the section is left out).
+    #[serde(default)]
+    pub sim: SimConfig,
+    /// The camera above the egg (defaults when the section is left out).
+    #[serde(default)]
+    pub camera: CameraConfig,
+    /// How many trials, from which seed.
+    pub trials: TrialsConfig,
+}
+
+/// `[backend]`: which platform runs. In the file, `kind = "sim"`, or `kind = "real"` with its
+/// `[backend.real]` table; a real backend without its table, or a simulator with one, is an
+/// error when the file is read.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "BackendTable", into = "BackendTable")]
+pub enum Backend {
+    /// The simulated arm, egg and camera.
+    Sim,
+    /// The real COBOTTA over b-CAP and a real camera.
+    Real(Box<RealConfig>),
+}
+
+impl Backend {
+    /// The name of the kind in the scenario file.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Backend::Sim => "sim",
+            Backend::Real(_) => "real",
+        }
+    }
+
+    /// The real backend's settings, if this is the real backend.
+    pub fn real(&self) -> Option<&RealConfig> {
+        match self {
+            Backend::Sim => None,
+            Backend::Real(real) => Some(real),
+        }
+    }
+}
+
+/// `[backend]` as written in the file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BackendTable {
+    kind: BackendKind,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    real: Option<RealConfig>,
+}
+
+/// `[backend] kind`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum BackendKind {
+    Sim,
+    Real,
+}
+
+impl TryFrom<BackendTable> for Backend {
+    type Error = String;
+
+    fn try_from(table: BackendTable) -> Result<Self, String> {
+        match (table.kind, table.real) {
+            (BackendKind::Sim, None) => Ok(Backend::Sim),
+            (BackendKind::Real, Some(real)) => Ok(Backend::Real(Box::new(real))),
+            // serde's own words for a missing field, so that the field is named `backend.real`.
+            (BackendKind::Real, None) => Err(
+                "missing field `real`: kind = \"real\" needs a [backend.real] table (address, circle_centre_mm, depth_limit_mm, camera)".into(),
+            ),
+            (BackendKind::Sim, Some(_)) => Err(
+                "a [backend.real] table is given but kind = \"sim\": set kind = \"real\" or remove the table".into(),
+            ),
+        }
+    }
+}
+
+impl From<Backend> for BackendTable {
+    fn from(backend: Backend) -> Self {
+        match backend {
+            Backend::Sim => BackendTable {
+                kind: BackendKind::Sim,
+                real: None,
+            },
+            Backend::Real(real) => BackendTable {
+                kind: BackendKind::Real,
+                real: Some(*real),
+            },
+        }
+    }
+}
+
+impl Scenario {
+    /// Reads, parses and validates a scenario file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        Self::from_toml_str(&text, path, base)
+    }
+
+    /// The default scenario: the paper's experiment, with paths relative to `base_dir`.
+    pub fn default_with_base(base_dir: &Path) -> Self {
+        Self::from_toml_str(
+            DEFAULT_SCENARIO_TOML,
+            Path::new("scenarios/paper-egg.toml"),
+            base_dir,
+        )
+        .expect("the embedded default scenario is valid (tested)")
+    }
+
+    /// Parses and validates scenario text. `origin` names the text in errors; relative path
+    /// fields are resolved against `base_dir`.
+    pub fn from_toml_str(
+        text: &str,
+        origin: &Path,
+        base_dir: &Path,
+    ) -> Result<Self, ScenarioError> {
+        let document = toml::de::DeTable::parse(text).map_err(|e| ScenarioError::Syntax {
+            path: origin.to_owned(),
+            location: e.span().map(|s| location_of(text, s.start)),
+            message: e.message().trim().to_owned(),
+        })?;
+        let spans = SpanIndex {
+            text,
+            root: document.get_ref(),
+        };
+        let invalid = |problems| ScenarioError::Invalid {
+            path: origin.to_owned(),
+            problems,
+        };
+
+        let deserializer = toml::de::Deserializer::from(document.clone());
+        let mut scenario: Scenario =
+            serde_path_to_error::deserialize(deserializer).map_err(|e| {
+                let mut field = e.path().to_string();
+                if field == "." {
+                    field.clear();
+                }
+                let inner = e.into_inner();
+                let message = inner.message().trim().to_owned();
+                // serde names a missing field only in its message; put it in the path.
+                if let Some(name) = backticked(&message, "missing field `") {
+                    field = join(&field, name);
+                }
+                let location = inner
+                    .span()
+                    .map(|s| location_of(text, s.start))
+                    .or_else(|| spans.locate(&field));
+                invalid(vec![FieldProblem {
+                    field,
+                    message,
+                    location,
+                }])
+            })?;
+
+        let mut problems = scenario.validate();
+        for p in &mut problems {
+            p.location = spans.locate(&p.field);
+        }
+        // File order; problems with fields the file leaves out (defaults) last.
+        problems.sort_by_key(|p| p.location.map_or((usize::MAX, 0), |l| (l.line, l.column)));
+        if !problems.is_empty() {
+            return Err(invalid(problems));
+        }
+        if let Some(model) = &mut scenario.perception.model
+            && model.is_relative()
+        {
+            *model = base_dir.join(&*model);
+        }
+        if let Backend::Real(real) = &mut scenario.backend
+            && let RealCameraConfig::Folder { path, .. } = &mut real.camera
+            && path.is_relative()
+        {
+            *path = base_dir.join(&*path);
+        }
+        Ok(scenario)
+    }
+
+    /// The settings of scenario text without its comments and layout: the TOML document
+    /// written back canonically (tables and keys in sorted order). Two files with the same
+    /// settings give the same text; `None` if the text is not TOML.
+    pub fn settings_text(text: &str) -> Option<String> {
+        let table: toml::Table = text.parse().ok()?;
+        toml::to_string(&table).ok()
+    }
+
+    /// The backend's time limit for one session, seconds: `[sim] max_time_min` in the
+    /// simulator, `[backend.real] max_time_min` on the real arm.
+    pub fn max_time_s(&self) -> f64 {
+        match &self.backend {
+            Backend::Sim => self.sim.max_time_min * 60.0,
+            Backend::Real(real) => real.max_time_min * 60.0,
+        }
+    }
+}

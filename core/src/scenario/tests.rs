@@ -1,0 +1,276 @@
+//! The scenario format's tests: parsing, every check, locations, the shipped files.
+
+use super::*;
+
+fn parse(text: &str) -> Result<Scenario, ScenarioError> {
+    Scenario::from_toml_str(text, Path::new("t.toml"), Path::new("/base"))
+}
+
+fn edited(from: &str, to: &str) -> String {
+    assert!(
+        DEFAULT_SCENARIO_TOML.contains(from),
+        "{from:?} not in default"
+    );
+    DEFAULT_SCENARIO_TOML.replacen(from, to, 1)
+}
+
+fn problem(text: &str) -> FieldProblem {
+    match parse(text) {
+        Err(ScenarioError::Invalid { problems, .. }) => problems[0].clone(),
+        other => panic!("expected invalid fields, got {other:?}"),
+    }
+}
+
+#[test]
+fn default_scenario_is_the_papers_experiment() {
+    let s = Scenario::default_with_base(Path::new("/base/scenarios"));
+    assert_eq!(s.backend, Backend::Sim);
+    assert_eq!(s.planner.v0_um_per_s, 6.0);
+    assert_eq!(s.planner.radius_mm, 8.0);
+    assert_eq!(s.planner.control_hz, 30.0);
+    assert_eq!(s.planner.stop_point_fraction, 0.8);
+    assert_eq!(s.planner.stop_completion, 0.85);
+    assert_eq!(s.trials.count, 20);
+    assert_eq!(s.perception.kind, PerceptionKind::Network);
+    let params = s.planner.params().unwrap();
+    assert!((params.period_s - 1.0 / 30.0).abs() < 1e-15);
+    assert!((params.radius_m - 8e-3).abs() < 1e-15);
+    assert!((params.v0_m_per_s - 6e-6).abs() < 1e-18);
+}
+
+#[test]
+fn relative_paths_resolve_against_the_scenario_directory() {
+    let s = Scenario::default_with_base(Path::new("/base/scenarios"));
+    let model = s.perception.model.unwrap();
+    assert!(model.starts_with("/base/scenarios"), "{model:?}");
+    let abs = edited("model = \"../assets/", "model = \"/abs/");
+    let s = parse(&abs).unwrap();
+    assert!(s.perception.model.unwrap().starts_with("/abs"));
+}
+
+#[test]
+fn unknown_field_names_its_path_and_line() {
+    let p = problem(&edited("radius_mm =", "radius_cm ="));
+    assert!(p.field.starts_with("planner"), "{p:?}");
+    assert!(p.message.contains("radius_cm"), "{p:?}");
+    let line = DEFAULT_SCENARIO_TOML
+        .lines()
+        .position(|l| l.starts_with("radius_mm"))
+        .unwrap()
+        + 1;
+    assert_eq!(p.location.map(|l| l.line), Some(line), "{p:?}");
+}
+
+#[test]
+fn missing_field_is_named() {
+    let text: String = DEFAULT_SCENARIO_TOML
+        .lines()
+        .filter(|l| !l.starts_with("v0_um_per_s"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let p = problem(&text);
+    assert_eq!(p.field, "planner.v0_um_per_s", "{p:?}");
+}
+
+#[test]
+fn wrong_type_is_named() {
+    let p = problem(&edited("n_points = 30", "n_points = \"thirty\""));
+    assert_eq!(p.field, "planner.n_points", "{p:?}");
+    assert!(p.location.is_some());
+}
+
+#[test]
+fn validation_reports_every_problem_with_its_location() {
+    let text = edited("radius_mm = 8.0", "radius_mm = -8.0").replacen(
+        "stop_completion = 0.85",
+        "stop_completion = 1.5",
+        1,
+    );
+    let err = parse(&text).unwrap_err();
+    let fields: Vec<&str> = err.problems().iter().map(|p| p.field.as_str()).collect();
+    assert_eq!(fields, ["planner.radius_mm", "planner.stop_completion"]);
+    assert!(err.problems().iter().all(|p| p.location.is_some()));
+    let shown = err.to_string();
+    assert!(shown.contains("t.toml:"), "{shown}");
+    assert!(shown.contains("must be > 0, got -8"), "{shown}");
+}
+
+#[test]
+fn distributions_are_checked() {
+    let p = problem(&edited(
+        "tilt_x_deg = { dist = \"normal\", mean = 0.0, std = 2.0, min = -10.0, max = 10.0 }",
+        "tilt_x_deg = { dist = \"normal\", mean = 0.0, std = 2.0 }",
+    ));
+    assert_eq!(p.field, "egg.tilt_x_deg.min", "{p:?}");
+    let p = problem(&edited(
+        "dist = \"normal\", mean = 0.0, std = 2.0",
+        "dist = \"normal\", mean = 0.0, std = -2.0",
+    ));
+    assert!(p.field.ends_with(".std"), "{p:?}");
+    let p = problem(&edited(
+        "dist = \"uniform\", min = 0.07, max = 0.1",
+        "dist = \"uniform\", min = 0.1, max = 0.07",
+    ));
+    assert_eq!(p.field, "egg.membrane_thickness_mm.max", "{p:?}");
+    let p = problem(&edited(
+        "dist = \"uniform\", min = 0.07",
+        "dist = \"triangular\", min = 0.07",
+    ));
+    assert!(p.field.starts_with("egg.membrane_thickness_mm"), "{p:?}");
+    assert!(p.message.contains("triangular"), "{p:?}");
+}
+
+#[test]
+fn relations_between_fields_are_checked() {
+    let p = problem(&edited("radius_mm = 8.0", "radius_mm = 30.0"));
+    assert_eq!(p.field, "planner.radius_mm", "{p:?}");
+    let p = problem(&edited("perception_hz = 5.0", "perception_hz = 60.0"));
+    assert_eq!(p.field, "perception.perception_hz", "{p:?}");
+    let text: String = DEFAULT_SCENARIO_TOML
+        .lines()
+        .filter(|l| !l.starts_with("model"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert_eq!(problem(&text).field, "perception.model");
+}
+
+#[test]
+fn controller_gains_are_checked_against_the_control_period() {
+    let p = problem(&edited(
+        "position_gain_per_s = 10.0",
+        "position_gain_per_s = 45.0",
+    ));
+    assert_eq!(p.field, "controller.position_gain_per_s", "{p:?}");
+    assert!(p.location.is_some());
+    let text: String = DEFAULT_SCENARIO_TOML
+        .lines()
+        .take_while(|l| !l.starts_with("[controller]"))
+        .chain(
+            DEFAULT_SCENARIO_TOML
+                .lines()
+                .skip_while(|l| !l.starts_with("[perception]")),
+        )
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let s = parse(&text).unwrap();
+    assert_eq!(s.controller, ControllerConfig::default());
+}
+
+#[test]
+fn syntax_errors_have_a_location() {
+    match parse("[planner\nn_points = 3") {
+        Err(ScenarioError::Syntax { location, .. }) => assert_eq!(location.unwrap().line, 1),
+        other => panic!("{other:?}"),
+    }
+}
+
+const REAL: &str = include_str!("../../../scenarios/real-cobotta.toml");
+
+fn real_problem(from: &str, to: &str) -> FieldProblem {
+    assert!(REAL.contains(from), "{from:?} not in real-cobotta.toml");
+    problem(&REAL.replacen(from, to, 1))
+}
+
+#[test]
+fn real_backend_is_validated() {
+    let s = parse(REAL).unwrap();
+    let real = s.backend.real().unwrap();
+    assert_eq!(real.address.to_string(), "127.0.0.1");
+    assert_eq!(real.protocol, TransportKind::Udp);
+    // The replay folder resolves against the scenario's directory; [egg] defaults.
+    match &real.camera {
+        RealCameraConfig::Folder { path, .. } => assert!(path.starts_with("/base")),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(s.egg, Scenario::default_with_base(Path::new("")).egg);
+    for (from, to, field) in [
+        ("cycle_ms = 8.0", "cycle_ms = 10.0", "backend.real.cycle_ms"),
+        ("retries = 3", "retries = 9", "backend.real.retries"),
+        (
+            "controller_watchdog_ms = 400",
+            "controller_watchdog_ms = 50",
+            "backend.real.controller_watchdog_ms",
+        ),
+        (
+            "command_deadline_ms = 100.0",
+            "command_deadline_ms = 2.0",
+            "backend.real.command_deadline_ms",
+        ),
+        (
+            "ext_speed_percent = 20.0",
+            "ext_speed_percent = 150.0",
+            "backend.real.ext_speed_percent",
+        ),
+        (
+            "depth_limit_mm = 2.0",
+            "depth_limit_mm = -1.0",
+            "backend.real.depth_limit_mm",
+        ),
+        (
+            "clearance_mm = 10.0",
+            "clearance_mm = 0.05",
+            "backend.real.clearance_mm",
+        ),
+        ("fps = 1.5", "fps = 0.0", "backend.real.camera.fps"),
+    ] {
+        let p = real_problem(from, to);
+        assert_eq!(p.field, field, "{p:?}");
+        assert!(p.location.is_some(), "{p:?}");
+    }
+    let p = real_problem("address = \"127.0.0.1\"", "address = \"cobotta\"");
+    assert!(p.field.contains("address"), "{p:?}");
+    let p = real_problem("kind = \"folder\"", "kind = \"webcam\"");
+    assert!(p.field.starts_with("backend.real.camera"), "{p:?}");
+    let p = problem(&edited("kind = \"sim\"", "kind = \"real\""));
+    assert_eq!(p.field, "backend.real", "{p:?}");
+}
+
+#[test]
+fn empty_document_is_missing_its_sections() {
+    let p = problem("");
+    assert_eq!(p.field, "backend", "{p:?}");
+}
+
+#[test]
+fn round_trips_through_serialization() {
+    // Every section, the real backend's tagged table included (paths are absolute by then,
+    // so they come back as they went).
+    for s in [
+        Scenario::default_with_base(Path::new("/base")),
+        parse(REAL).unwrap(),
+    ] {
+        let text = toml::to_string(&s).unwrap();
+        assert_eq!(parse(&text).unwrap(), s, "{text}");
+    }
+}
+
+#[test]
+fn the_backend_table_matches_its_kind() {
+    // A simulator with a [backend.real] table is refused: it would be ignored.
+    let p = real_problem("kind = \"real\"", "kind = \"sim\"");
+    assert_eq!(p.field, "backend", "{p:?}");
+    assert!(p.message.contains("kind = \"sim\""), "{p:?}");
+    assert!(p.location.is_some(), "{p:?}");
+    let s = parse(REAL).unwrap();
+    assert_eq!(s.backend.name(), "real");
+    assert_eq!(
+        s.max_time_s(),
+        s.backend.real().unwrap().max_time_min * 60.0
+    );
+}
+
+#[test]
+fn settings_text_ignores_comments_and_layout() {
+    let plain = Scenario::settings_text(DEFAULT_SCENARIO_TOML).unwrap();
+    let commented = format!("# Another comment.\n\n{DEFAULT_SCENARIO_TOML}");
+    assert_eq!(Scenario::settings_text(&commented).unwrap(), plain);
+    let changed = edited("v0_um_per_s = 6.0", "v0_um_per_s = 6.5");
+    assert_ne!(Scenario::settings_text(&changed).unwrap(), plain);
+    assert!(Scenario::settings_text("[planner").is_none());
+}
+
+#[test]
+fn locations_count_characters_from_one() {
+    assert_eq!(location_of("a\nbc", 3), Location { line: 2, column: 2 });
+    assert_eq!(location_of("é = 1", 3), Location { line: 1, column: 3 });
+}

@@ -1,0 +1,510 @@
+//! Every value and relation check of a parsed scenario: each problem names its dotted field;
+//! [`super::error`] then finds it in the file.
+
+use crate::scenario::error::FieldProblem;
+use crate::scenario::{Backend, Dist, PerceptionKind, RealCameraConfig, Scenario};
+
+impl Scenario {
+    fn validate_backend(&self, v: &mut Validator) {
+        let Backend::Real(r) = &self.backend else {
+            return;
+        };
+        let f = |name: &str| format!("backend.real.{name}");
+        if v.finite(&f("cycle_ms"), r.cycle_ms) && !(4.0..=8.0).contains(&r.cycle_ms) {
+            v.fail(
+                &f("cycle_ms"),
+                format!(
+                    "must lie in [4, 8] (the COBOTTA needs a target every 8 ms), got {}",
+                    r.cycle_ms
+                ),
+            );
+        }
+        v.positive(&f("reply_timeout_ms"), r.reply_timeout_ms);
+        if !(1..=7).contains(&r.retries) {
+            v.fail(
+                &f("retries"),
+                format!("must lie in 1..=7, got {}", r.retries),
+            );
+        }
+        if v.finite(&f("command_deadline_ms"), r.command_deadline_ms)
+            && r.command_deadline_ms < r.cycle_ms
+        {
+            v.fail(
+                &f("command_deadline_ms"),
+                format!(
+                    "must be ≥ cycle_ms ({}), got {}",
+                    r.cycle_ms, r.command_deadline_ms
+                ),
+            );
+        }
+        if r.controller_watchdog_ms < 80 {
+            v.fail(
+                &f("controller_watchdog_ms"),
+                format!(
+                    "must be ≥ 80 (the controller's minimum), got {}",
+                    r.controller_watchdog_ms
+                ),
+            );
+        }
+        if v.finite(&f("ext_speed_percent"), r.ext_speed_percent)
+            && !(r.ext_speed_percent > 0.0 && r.ext_speed_percent <= 100.0)
+        {
+            v.fail(
+                &f("ext_speed_percent"),
+                format!("must lie in (0, 100], got {}", r.ext_speed_percent),
+            );
+        }
+        for (k, x) in r.circle_centre_mm.iter().enumerate() {
+            v.finite(&format!("backend.real.circle_centre_mm[{k}]"), *x);
+        }
+        v.positive(&f("start_tolerance_mm"), r.start_tolerance_mm);
+        v.positive(&f("workspace_margin_mm"), r.workspace_margin_mm);
+        v.positive(&f("clearance_mm"), r.clearance_mm);
+        v.positive(&f("depth_limit_mm"), r.depth_limit_mm);
+        v.positive(&f("max_time_min"), r.max_time_min);
+        if r.clearance_mm.is_finite() && r.clearance_mm <= self.planner.start_height_mm {
+            v.fail(
+                &f("clearance_mm"),
+                format!(
+                    "must be above planner.start_height_mm ({} mm), got {}",
+                    self.planner.start_height_mm, r.clearance_mm
+                ),
+            );
+        }
+        match &r.camera {
+            RealCameraConfig::Folder { fps, .. } => v.positive("backend.real.camera.fps", *fps),
+            RealCameraConfig::V4l2 {
+                fourcc,
+                width_px,
+                height_px,
+                ..
+            } => {
+                if fourcc != "YUYV" && fourcc != "MJPG" {
+                    v.fail(
+                        "backend.real.camera.fourcc",
+                        format!("must be \"YUYV\" or \"MJPG\", got {fourcc:?}"),
+                    );
+                }
+                if *width_px == 0 || *height_px == 0 || !width_px.is_multiple_of(2) {
+                    v.fail(
+                        "backend.real.camera.width_px",
+                        format!(
+                            "{width_px}x{height_px} is not a capture size (width even, both > 0)"
+                        ),
+                    );
+                }
+            }
+        }
+    }
+
+    /// Every value and relation check; returns the problems found (empty when valid).
+    pub(super) fn validate(&self) -> Vec<FieldProblem> {
+        let mut v = Validator::default();
+        self.validate_backend(&mut v);
+        let p = &self.planner;
+        if p.n_points < 3 {
+            v.fail(
+                "planner.n_points",
+                format!("must be ≥ 3, got {}", p.n_points),
+            );
+        } else if p.n_points > 100_000 {
+            v.fail(
+                "planner.n_points",
+                format!("must be ≤ 100000, got {}", p.n_points),
+            );
+        }
+        v.positive("planner.radius_mm", p.radius_mm);
+        v.positive("planner.v0_um_per_s", p.v0_um_per_s);
+        v.positive("planner.control_hz", p.control_hz);
+        v.positive(
+            "planner.tangential_speed_mm_per_s",
+            p.tangential_speed_mm_per_s,
+        );
+        v.fraction("planner.stop_point_fraction", p.stop_point_fraction);
+        v.fraction("planner.stop_completion", p.stop_completion);
+        v.at_least("planner.start_height_mm", p.start_height_mm, 0.0);
+        if v.finite("planner.tool_tilt_deg", p.tool_tilt_deg)
+            && !(0.0..=60.0).contains(&p.tool_tilt_deg)
+        {
+            v.fail(
+                "planner.tool_tilt_deg",
+                format!("must lie in [0, 60], got {}", p.tool_tilt_deg),
+            );
+        }
+
+        let e = &self.egg;
+        let length = v.dist("egg.length_mm", &e.length_mm, Range::positive());
+        let breadth = v.dist("egg.breadth_mm", &e.breadth_mm, Range::positive());
+        v.dist("egg.asymmetry", &e.asymmetry, Range::half_open(0.0, 0.5));
+        v.dist("egg.offset_x_mm", &e.offset_x_mm, Range::finite());
+        v.dist("egg.offset_y_mm", &e.offset_y_mm, Range::finite());
+        v.dist("egg.tilt_x_deg", &e.tilt_x_deg, Range::closed(-45.0, 45.0));
+        v.dist("egg.tilt_y_deg", &e.tilt_y_deg, Range::closed(-45.0, 45.0));
+        let shell = v.dist(
+            "egg.shell_thickness_mm",
+            &e.shell_thickness_mm,
+            Range::positive(),
+        );
+        v.at_least(
+            "egg.shell_thickness_variation_mm",
+            e.shell_thickness_variation_mm,
+            0.0,
+        );
+        v.positive(
+            "egg.shell_correlation_length_mm",
+            e.shell_correlation_length_mm,
+        );
+        v.dist(
+            "egg.membrane_thickness_mm",
+            &e.membrane_thickness_mm,
+            Range::positive(),
+        );
+        if let (Some((l_min, _)), Some((_, b_max))) = (length, breadth)
+            && b_max > l_min
+        {
+            v.fail(
+                "egg.breadth_mm",
+                format!("can reach {b_max} mm, more than the smallest length {l_min} mm"),
+            );
+        }
+        if let Some((b_min, _)) = breadth
+            && p.radius_mm.is_finite()
+            && p.radius_mm >= 0.5 * b_min
+        {
+            v.fail(
+                "planner.radius_mm",
+                format!(
+                    "{} mm does not fit on an egg as narrow as egg.breadth_mm allows ({b_min} mm)",
+                    p.radius_mm
+                ),
+            );
+        }
+        if let Some((s_min, _)) = shell
+            && e.shell_thickness_variation_mm.is_finite()
+            && e.shell_thickness_variation_mm >= s_min
+        {
+            v.fail(
+                "egg.shell_thickness_variation_mm",
+                format!(
+                    "{} mm must be smaller than the thinnest mean shell ({s_min} mm)",
+                    e.shell_thickness_variation_mm
+                ),
+            );
+        }
+
+        if p.control_hz.is_finite() && p.control_hz > 0.0 {
+            for (field, message) in self.controller.problems(1.0 / p.control_hz) {
+                v.fail(&format!("controller.{field}"), message);
+            }
+        }
+
+        let sim = &self.sim;
+        for (field, value) in [
+            ("sim.substep_hz", sim.substep_hz),
+            ("sim.voxel_um", sim.voxel_um),
+            ("sim.band_half_width_mm", sim.band_half_width_mm),
+            ("sim.burr_radius_mm", sim.burr_radius_mm),
+            ("sim.removal_rate_per_s", sim.removal_rate_per_s),
+            (
+                "sim.contact_stiffness_n_per_mm3",
+                sim.contact_stiffness_n_per_mm3,
+            ),
+            ("sim.membrane_tolerance_um", sim.membrane_tolerance_um),
+            ("sim.rub_limit_s", sim.rub_limit_s),
+            ("sim.residual_shell_um", sim.residual_shell_um),
+            ("sim.max_time_min", sim.max_time_min),
+            ("sim.servo_stiffness_per_s2", sim.servo_stiffness_per_s2),
+            ("sim.servo_damping_per_s", sim.servo_damping_per_s),
+            ("sim.servo_integral_per_s", sim.servo_integral_per_s),
+        ] {
+            v.positive(field, value);
+        }
+        if sim.voxel_um.is_finite() && sim.voxel_um > 20.0 {
+            v.fail(
+                "sim.voxel_um",
+                format!(
+                    "must be ≤ 20 (a 300 µm shell then spans ≥ 15 voxels), got {}",
+                    sim.voxel_um
+                ),
+            );
+        }
+        if sim.substep_hz.is_finite() && p.control_hz.is_finite() && p.control_hz > 0.0 {
+            let ratio = sim.substep_hz / p.control_hz;
+            if ratio < 1.0 || (ratio - ratio.round()).abs() > 1e-9 {
+                v.fail(
+                    "sim.substep_hz",
+                    format!(
+                        "{} Hz must be a whole multiple of planner.control_hz ({} Hz)",
+                        sim.substep_hz, p.control_hz
+                    ),
+                );
+            }
+        }
+        if sim.band_half_width_mm.is_finite()
+            && sim.burr_radius_mm.is_finite()
+            && sim.band_half_width_mm <= sim.burr_radius_mm
+        {
+            v.fail(
+                "sim.band_half_width_mm",
+                format!(
+                    "{} mm must exceed sim.burr_radius_mm ({} mm) so the burr stays in the band",
+                    sim.band_half_width_mm, sim.burr_radius_mm
+                ),
+            );
+        }
+
+        let cam = &self.camera;
+        for (field, px) in [
+            ("camera.width_px", cam.width_px),
+            ("camera.height_px", cam.height_px),
+        ] {
+            if !(16..=4096).contains(&px) {
+                v.fail(field, format!("must lie in [16, 4096], got {px}"));
+            }
+        }
+        v.positive("camera.distance_mm", cam.distance_mm);
+        for (k, o) in cam.offset_mm.iter().enumerate() {
+            let field = format!("camera.offset_mm[{k}]");
+            if v.finite(&field, *o) && cam.distance_mm.is_finite() && o.abs() > cam.distance_mm {
+                v.fail(
+                    &field,
+                    format!("{o} mm is more than the camera's height: it would look sideways"),
+                );
+            }
+        }
+        if cam.blur_px > 8 {
+            v.fail(
+                "camera.blur_px",
+                format!("must be at most 8, got {}", cam.blur_px),
+            );
+        }
+        v.positive("camera.view_mm", cam.view_mm);
+        if v.finite("camera.noise_std", cam.noise_std) && !(0.0..=0.5).contains(&cam.noise_std) {
+            v.fail(
+                "camera.noise_std",
+                format!("must lie in [0, 0.5], got {}", cam.noise_std),
+            );
+        }
+        let circle = 2.0 * (p.radius_mm + sim.band_half_width_mm);
+        if cam.view_mm.is_finite()
+            && circle.is_finite()
+            && cam.view_mm * (cam.height_px.min(cam.width_px) as f64 / cam.width_px.max(1) as f64)
+                < circle
+        {
+            v.fail(
+                "camera.view_mm",
+                format!(
+                    "{} mm does not show the whole {circle} mm band around the circle",
+                    cam.view_mm
+                ),
+            );
+        }
+
+        let q = &self.perception;
+        v.positive("perception.perception_hz", q.perception_hz);
+        if q.perception_hz.is_finite() && p.control_hz.is_finite() && q.perception_hz > p.control_hz
+        {
+            v.fail(
+                "perception.perception_hz",
+                format!(
+                    "{} Hz is faster than planner.control_hz ({} Hz)",
+                    q.perception_hz, p.control_hz
+                ),
+            );
+        }
+        match (q.kind, &q.model) {
+            (PerceptionKind::Network, None) => v.fail(
+                "perception.model",
+                "is required when perception.kind = \"network\"".into(),
+            ),
+            (_, Some(m)) if m.as_os_str().is_empty() => {
+                v.fail("perception.model", "must not be empty".into())
+            }
+            _ => {}
+        }
+
+        if self.trials.count == 0 {
+            v.fail("trials.count", "must be ≥ 1, got 0".into());
+        }
+        v.problems
+    }
+}
+
+/// The allowed range of a quantity, for checking a distribution's support.
+#[derive(Debug, Clone, Copy)]
+struct Range {
+    min: f64,
+    max: f64,
+    min_inclusive: bool,
+    max_inclusive: bool,
+}
+
+impl Range {
+    fn positive() -> Self {
+        Self::half_open(0.0, f64::INFINITY).exclusive_min()
+    }
+    fn finite() -> Self {
+        Self::closed(f64::MIN, f64::MAX)
+    }
+    fn closed(min: f64, max: f64) -> Self {
+        Self {
+            min,
+            max,
+            min_inclusive: true,
+            max_inclusive: true,
+        }
+    }
+    fn half_open(min: f64, max: f64) -> Self {
+        Self {
+            max_inclusive: false,
+            ..Self::closed(min, max)
+        }
+    }
+    fn exclusive_min(self) -> Self {
+        Self {
+            min_inclusive: false,
+            ..self
+        }
+    }
+    fn admits_min(&self, x: f64) -> bool {
+        if self.min_inclusive {
+            x >= self.min
+        } else {
+            x > self.min
+        }
+    }
+    fn admits_max(&self, x: f64) -> bool {
+        if self.max_inclusive {
+            x <= self.max
+        } else {
+            x < self.max
+        }
+    }
+    fn describe(&self) -> String {
+        let lo = if self.min_inclusive { '[' } else { '(' };
+        let hi = if self.max_inclusive { ']' } else { ')' };
+        let fmt = |x: f64| {
+            if x >= f64::MAX {
+                "∞".to_owned()
+            } else if x <= f64::MIN {
+                "-∞".to_owned()
+            } else {
+                x.to_string()
+            }
+        };
+        format!("{lo}{}, {}{hi}", fmt(self.min), fmt(self.max))
+    }
+}
+
+#[derive(Default)]
+struct Validator {
+    problems: Vec<FieldProblem>,
+}
+
+impl Validator {
+    fn fail(&mut self, field: &str, message: String) {
+        self.problems.push(FieldProblem {
+            field: field.to_owned(),
+            message,
+            location: None,
+        });
+    }
+
+    fn finite(&mut self, field: &str, x: f64) -> bool {
+        if !x.is_finite() {
+            self.fail(field, format!("must be a finite number, got {x}"));
+        }
+        x.is_finite()
+    }
+
+    fn positive(&mut self, field: &str, x: f64) {
+        if self.finite(field, x) && x <= 0.0 {
+            self.fail(field, format!("must be > 0, got {x}"));
+        }
+    }
+
+    fn at_least(&mut self, field: &str, x: f64, min: f64) {
+        if self.finite(field, x) && x < min {
+            self.fail(field, format!("must be ≥ {min}, got {x}"));
+        }
+    }
+
+    fn fraction(&mut self, field: &str, x: f64) {
+        if self.finite(field, x) && !(x > 0.0 && x <= 1.0) {
+            self.fail(field, format!("must lie in (0, 1], got {x}"));
+        }
+    }
+
+    /// Checks a distribution's parameters and that its support lies in `allowed`; returns the
+    /// support when valid.
+    fn dist(&mut self, field: &str, dist: &Dist, allowed: Range) -> Option<(f64, f64)> {
+        let before = self.problems.len();
+        let sub = |name: &str| format!("{field}.{name}");
+        match *dist {
+            Dist::Fixed { value } => {
+                self.finite(&sub("value"), value);
+            }
+            Dist::Uniform { min, max } => {
+                if self.finite(&sub("min"), min) & self.finite(&sub("max"), max) && min > max {
+                    self.fail(&sub("max"), format!("must be ≥ min ({min}), got {max}"));
+                }
+            }
+            Dist::Normal {
+                mean,
+                std,
+                min,
+                max,
+            } => {
+                self.finite(&sub("mean"), mean);
+                if self.finite(&sub("std"), std) && std < 0.0 {
+                    self.fail(&sub("std"), format!("must be ≥ 0, got {std}"));
+                }
+                let lo = min.is_none_or(|x| self.finite(&sub("min"), x));
+                let hi = max.is_none_or(|x| self.finite(&sub("max"), x));
+                if lo && hi {
+                    if let (Some(lo), Some(hi)) = (min, max)
+                        && lo >= hi
+                    {
+                        self.fail(&sub("max"), format!("must be > min ({lo}), got {hi}"));
+                    } else if min.is_some_and(|lo| lo > mean) || max.is_some_and(|hi| hi < mean) {
+                        self.fail(
+                            &sub("mean"),
+                            format!("{mean} lies outside its truncation bounds"),
+                        );
+                    }
+                }
+            }
+        }
+        if self.problems.len() > before {
+            return None;
+        }
+        let (lo, hi) = dist.support();
+        let (lo_name, hi_name) = match dist {
+            Dist::Fixed { .. } => ("value", "value"),
+            _ => ("min", "max"),
+        };
+        if !allowed.admits_min(lo) {
+            let message = if lo == f64::NEG_INFINITY {
+                format!(
+                    "an untruncated normal can go below the allowed range {}: set min",
+                    allowed.describe()
+                )
+            } else {
+                format!("{lo} is outside the allowed range {}", allowed.describe())
+            };
+            self.fail(&sub(lo_name), message);
+        }
+        if !allowed.admits_max(hi) {
+            let message = if hi == f64::INFINITY {
+                format!(
+                    "an untruncated normal can go above the allowed range {}: set max",
+                    allowed.describe()
+                )
+            } else {
+                format!("{hi} is outside the allowed range {}", allowed.describe())
+            };
+            self.fail(&sub(hi_name), message);
+        }
+        (self.problems.len() == before).then_some((lo, hi))
+    }
+}

@@ -1,0 +1,463 @@
+//! The closed loop (docs/design.md, "The loop"): every control period the estimator reads the
+//! platform, the planner turns the monotone completion into a tool target, the controller turns
+//! the target into joint velocities, the arm takes them, and the platform lets one period pass.
+//! Observers get a read-only record of each tick.
+//!
+//! The loop's parts come from the scenario once ([`LoopParts`]), the same for the simulator and
+//! the real arm; the platform ([`Platform`]) and the estimator ([`CompletionEstimator`]) are
+//! what differ.
+
+mod estimator;
+mod platform;
+mod setup;
+
+pub use estimator::{Agreement, CompletionEstimator, EstimatorError, Inspection, OracleEstimator};
+pub use platform::{Observation, Platform, PlatformError};
+pub use setup::{LoopParts, LoopSetupError};
+
+use nalgebra::Vector3;
+
+use crate::arm::{Arm, ArmError, IdealArm};
+use crate::control::{ControlError, ControlOutput, Controller, ToolGoal};
+use crate::planner::{Planner, PlannerError};
+
+/// A read-only record of one control tick.
+#[derive(Debug)]
+pub struct TickRecord<'a> {
+    /// Tick number, from 0.
+    pub tick: u64,
+    /// Platform time at the start of the tick.
+    pub time_s: f64,
+    /// The monotone completion c_i.
+    pub completion: &'a [f64],
+    /// The points' z_i, drilling frame.
+    pub depths: &'a [f64],
+    /// The arm's joint positions at the start of the tick, radians.
+    pub joint_positions: &'a [f64],
+    /// The goal given to the controller, base frame.
+    pub goal: &'a ToolGoal,
+    /// The controller's output.
+    pub control: &'a ControlOutput,
+}
+
+/// A sink for tick records. It never feeds anything back.
+pub trait Observer {
+    /// Called once per tick.
+    fn on_tick(&mut self, record: &TickRecord<'_>);
+}
+
+/// Why a session stopped on an error.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SessionError {
+    /// The platform could not be observed.
+    #[error("estimation")]
+    Observe(#[source] PlatformError),
+    /// The estimator gave no estimate.
+    #[error("estimation")]
+    Estimate(#[source] EstimatorError),
+    /// The planner refused the estimate (wrong length, out of range, NaN).
+    #[error("estimation")]
+    Plan(#[source] PlannerError),
+    /// The controller found no command (it sent u = 0).
+    #[error("controller")]
+    Control(#[source] ControlError),
+    /// The arm refused the command.
+    #[error("arm")]
+    Arm(#[source] ArmError),
+    /// The platform could not let the period pass.
+    #[error("platform")]
+    Platform(#[source] PlatformError),
+}
+
+/// How a session ended.
+#[derive(Debug)]
+pub enum SessionEnd {
+    /// The planner's stop rule held.
+    StopRule,
+    /// The time limit passed first.
+    Timeout,
+    /// The platform ended the trial (reason given).
+    Halted(String),
+    /// Something failed.
+    Error(SessionError),
+}
+
+impl SessionEnd {
+    /// Whether the planner's stop rule ended the session.
+    pub fn is_stop_rule(&self) -> bool {
+        matches!(self, SessionEnd::StopRule)
+    }
+}
+
+/// What a session did.
+#[derive(Debug)]
+pub struct SessionReport {
+    /// How it ended.
+    pub end: SessionEnd,
+    /// Platform time when it ended, seconds.
+    pub drilling_time_s: f64,
+    /// Control ticks run.
+    pub ticks: u64,
+    /// Largest distance of the burr from its goal, metres, over the ticks after the first lap.
+    pub max_tracking_error_m: f64,
+    /// Final monotone completion.
+    pub completion: Vec<f64>,
+}
+
+/// Timing of the loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SessionTiming {
+    /// Estimates per second (at most one per control tick).
+    pub perception_hz: f64,
+    /// Give up after this long, seconds.
+    pub max_time_s: f64,
+}
+
+/// The closed loop over one platform.
+pub struct DrillingSession<'a> {
+    parts: LoopParts,
+    estimator: &'a mut dyn CompletionEstimator,
+    observers: Vec<&'a mut dyn Observer>,
+    /// Control ticks per estimate.
+    estimate_every: u64,
+    /// Largest position error after the first lap so far.
+    max_tracking_m: f64,
+}
+
+impl<'a> DrillingSession<'a> {
+    /// A session over `parts` (their planner fresh, at tick 0).
+    pub fn new(parts: LoopParts, estimator: &'a mut dyn CompletionEstimator) -> Self {
+        let period = parts.planner.params().period_s;
+        let estimate_every = ((1.0 / parts.timing.perception_hz) / period + 1e-9)
+            .floor()
+            .max(1.0) as u64;
+        Self {
+            parts,
+            estimator,
+            observers: Vec::new(),
+            estimate_every,
+            max_tracking_m: 0.0,
+        }
+    }
+
+    /// Adds an observer.
+    pub fn observe_with(mut self, observer: &'a mut dyn Observer) -> Self {
+        self.observers.push(observer);
+        self
+    }
+
+    /// The planner (its state after [`run`](Self::run)).
+    pub fn planner(&self) -> &Planner {
+        &self.parts.planner
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller {
+        &self.parts.controller
+    }
+
+    /// Runs until the stop rule, the time limit, a halt or an error.
+    pub fn run(&mut self, platform: &mut dyn Platform) -> SessionReport {
+        self.run_watching(platform, |_| {})
+    }
+
+    /// [`run`](Self::run), showing `watch` the platform after every tick (to draw what the
+    /// tick records do not hold, such as a simulator's material). `watch` only reads.
+    pub fn run_watching<P: Platform + ?Sized>(
+        &mut self,
+        platform: &mut P,
+        mut watch: impl FnMut(&P),
+    ) -> SessionReport {
+        let end = loop {
+            if let Some(end) = self.step(platform) {
+                break end;
+            }
+            watch(platform);
+        };
+        self.finish(end, platform)
+    }
+
+    /// Stops the arm and reports.
+    fn finish<P: Platform + ?Sized>(&self, end: SessionEnd, platform: &mut P) -> SessionReport {
+        let arm = platform.arm();
+        let stop = vec![0.0; arm.dof()];
+        let _ = arm.command(&stop);
+        let planner = &self.parts.planner;
+        SessionReport {
+            end,
+            drilling_time_s: platform.time_s(),
+            ticks: planner.ticks(),
+            max_tracking_error_m: self.max_tracking_m,
+            completion: planner.completion().to_vec(),
+        }
+    }
+
+    /// Estimates c_i from an observation and gives it to the planner.
+    fn estimate<P: Platform + ?Sized>(&mut self, platform: &mut P) -> Result<(), SessionError> {
+        let observation = platform.observe().map_err(SessionError::Observe)?;
+        let c = self
+            .estimator
+            .estimate(&observation)
+            .map_err(SessionError::Estimate)?;
+        self.parts.planner.observe(&c).map_err(SessionError::Plan)
+    }
+
+    /// One control tick: estimate (every k-th tick, k·T ≤ 1/perception_hz), plan, control,
+    /// command, let the period pass. Returns how the session ends when it does, having then
+    /// done nothing; [`run`](Self::run) loops this and stops the arm.
+    pub fn step<P: Platform + ?Sized>(&mut self, platform: &mut P) -> Option<SessionEnd> {
+        let tick = self.parts.planner.ticks();
+        if let Some(reason) = platform.halted() {
+            return Some(SessionEnd::Halted(reason));
+        }
+        if self.parts.planner.is_done() {
+            return Some(SessionEnd::StopRule);
+        }
+        if platform.time_s() >= self.parts.timing.max_time_s {
+            return Some(SessionEnd::Timeout);
+        }
+        if tick.is_multiple_of(self.estimate_every)
+            && let Err(e) = self.estimate(platform)
+        {
+            return Some(SessionEnd::Error(e));
+        }
+        let planner = &self.parts.planner;
+        let target = planner.target();
+        let goal = ToolGoal::from_target(&self.parts.drilling_frame, &target);
+        let q = platform.arm().joint_positions();
+        let control = self.parts.controller.step(&q, &goal, None);
+        if target.lap >= 1 {
+            self.max_tracking_m = self.max_tracking_m.max(control.position_error_m);
+        }
+        let time_s = platform.time_s();
+        for observer in &mut self.observers {
+            observer.on_tick(&TickRecord {
+                tick,
+                time_s,
+                completion: planner.completion(),
+                depths: planner.depths(),
+                joint_positions: &q,
+                goal: &goal,
+                control: &control,
+            });
+        }
+        let arm = platform.arm();
+        let commanded = arm.command(&control.u);
+        if let Some(fault) = control.fault {
+            // u = 0 was sent; a controller fault ends the trial.
+            let _ = arm.command(&vec![0.0; control.u.len()]);
+            return Some(SessionEnd::Error(SessionError::Control(fault)));
+        }
+        if let Err(e) = commanded {
+            return Some(SessionEnd::Error(SessionError::Arm(e)));
+        }
+        if let Err(e) = platform.tick(self.parts.planner.params().period_s) {
+            return Some(SessionEnd::Error(SessionError::Platform(e)));
+        }
+        self.parts.planner.tick();
+        None
+    }
+}
+
+/// Joint positions that put the burr at `position` with the drill along `axis`, found by
+/// running `controller` on an ideal arm from `q0` (damped least squares under the joint
+/// limits). Returns the joints and the remaining position error, metres.
+pub fn reach(
+    controller: &Controller,
+    q0: &[f64],
+    position: Vector3<f64>,
+    axis: nalgebra::Unit<Vector3<f64>>,
+    max_ticks: usize,
+) -> (Vec<f64>, f64) {
+    let goal = ToolGoal::at_rest(position, axis);
+    let mut arm = IdealArm::new(q0, controller.velocity_bounds());
+    let mut error = f64::INFINITY;
+    for _ in 0..max_ticks {
+        let out = controller.step(&arm.joint_positions(), &goal, None);
+        error = out.position_error_m;
+        if out.fault.is_some() || (error < 1e-9 && out.axis_error_rad < 1e-9) {
+            break;
+        }
+        if arm.command(&out.u).is_err() {
+            break;
+        }
+        arm.advance(controller.period_s());
+    }
+    (arm.joint_positions(), error)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::ControllerConfig;
+    use crate::kinematics::{SerialChain, poses};
+    use crate::planner::{PlannerParams, StopRule};
+    use crate::spline::SplineKind;
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+
+    /// An ideal arm over a flat "shell" whose completion grows with how far below z = 0 the
+    /// burr has been at each point: enough to exercise the loop without a simulator.
+    struct FlatPlatform {
+        arm: IdealArm,
+        chain: SerialChain,
+        frame: Isometry3<f64>,
+        time: f64,
+        deepest: Vec<f64>,
+        thickness: f64,
+    }
+
+    impl Platform for FlatPlatform {
+        fn arm(&mut self) -> &mut dyn Arm {
+            &mut self.arm
+        }
+        fn time_s(&self) -> f64 {
+            self.time
+        }
+        fn observe(&mut self) -> Result<Observation, PlatformError> {
+            Ok(Observation {
+                time_s: self.time,
+                true_completion: Some(
+                    self.deepest
+                        .iter()
+                        .map(|d| (d / self.thickness).clamp(0.0, 1.0))
+                        .collect(),
+                ),
+                frame: None,
+                drilling_frame: self.frame,
+            })
+        }
+        fn tick(&mut self, period_s: f64) -> Result<(), PlatformError> {
+            self.arm.advance(period_s);
+            self.time += period_s;
+            let local = self
+                .chain
+                .tip_in_frame(&self.arm.joint_positions(), &self.frame)
+                .unwrap();
+            let n = self.deepest.len();
+            let angle = local.y.atan2(local.x).rem_euclid(std::f64::consts::TAU);
+            let i = ((angle / std::f64::consts::TAU * n as f64).round() as usize) % n;
+            self.deepest[i] = self.deepest[i].max(-local.z);
+            Ok(())
+        }
+    }
+
+    /// The loop's parts over a frame at the burr's home position, and a flat platform whose
+    /// arm starts at the start of the path.
+    fn flat(perception_hz: f64) -> (LoopParts, FlatPlatform) {
+        let chain = SerialChain::cvr038();
+        let period = 1.0 / 30.0;
+        let controller =
+            Controller::new(chain.clone(), ControllerConfig::default(), period).unwrap();
+        let q_home = poses::radians(poses::HOME_DEG);
+        let home_tip = chain.forward(&q_home).unwrap().translation.vector;
+        let frame = Isometry3::from_parts(Translation3::from(home_tip), UnitQuaternion::identity());
+        let params = PlannerParams {
+            n_points: 30,
+            radius_m: 8e-3,
+            v0_m_per_s: 20e-6,
+            period_s: period,
+            tangential_speed_m_per_s: 4e-3,
+            stop: StopRule::new(0.8, 0.85).unwrap(),
+            interpolation: SplineKind::Constrained,
+            tool_axis: -Vector3::z_axis(),
+        };
+        let parts = LoopParts {
+            planner: Planner::new(params, 0.0).unwrap(),
+            controller,
+            timing: SessionTiming {
+                perception_hz,
+                max_time_s: 600.0,
+            },
+            drilling_frame: frame,
+        };
+        let q0 = parts.start_pose().unwrap();
+        let platform = FlatPlatform {
+            arm: IdealArm::new(&q0, parts.controller.velocity_bounds()),
+            chain,
+            frame,
+            time: 0.0,
+            deepest: vec![0.0; 30],
+            thickness: 100e-6,
+        };
+        (parts, platform)
+    }
+
+    #[test]
+    fn loop_drills_until_the_stop_rule() {
+        let (parts, mut platform) = flat(10.0);
+        let mut oracle = OracleEstimator;
+        let mut session = DrillingSession::new(parts, &mut oracle);
+        let report = session.run(&mut platform);
+        assert!(report.end.is_stop_rule(), "{report:?}");
+        let done = report.completion.iter().filter(|&&c| c >= 0.85).count();
+        assert!(done >= 24);
+        assert!(report.drilling_time_s > 5.0 && report.drilling_time_s < 600.0);
+        assert!(
+            report.max_tracking_error_m < 20e-6,
+            "{}",
+            report.max_tracking_error_m
+        );
+        // 30 Hz control, 10 Hz estimates: every third tick.
+        assert_eq!(session.estimate_every, 3);
+    }
+
+    /// Says one estimate of the wrong length.
+    struct TooShort;
+
+    impl CompletionEstimator for TooShort {
+        fn estimate(&mut self, _: &Observation) -> Result<Vec<f64>, EstimatorError> {
+            Ok(vec![0.5; 3])
+        }
+    }
+
+    #[test]
+    fn a_refused_estimate_ends_the_session_with_the_planners_error() {
+        let (parts, mut platform) = flat(10.0);
+        let mut estimator = TooShort;
+        let report = DrillingSession::new(parts, &mut estimator).run(&mut platform);
+        match &report.end {
+            SessionEnd::Error(SessionError::Plan(PlannerError::CompletionLength {
+                expected,
+                got,
+            })) => {
+                assert_eq!((*expected, *got), (30, 3))
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(report.ticks, 0);
+        // The arm was told to stop.
+        assert!(platform.arm.velocity().iter().all(|&u| u == 0.0));
+    }
+
+    #[test]
+    fn a_missing_truth_ends_the_session_with_the_estimators_error() {
+        struct Blind(FlatPlatform);
+        impl Platform for Blind {
+            fn arm(&mut self) -> &mut dyn Arm {
+                self.0.arm()
+            }
+            fn time_s(&self) -> f64 {
+                self.0.time_s()
+            }
+            fn observe(&mut self) -> Result<Observation, PlatformError> {
+                let mut o = self.0.observe()?;
+                o.true_completion = None;
+                Ok(o)
+            }
+            fn tick(&mut self, period_s: f64) -> Result<(), PlatformError> {
+                self.0.tick(period_s)
+            }
+        }
+        let (parts, platform) = flat(10.0);
+        let mut oracle = OracleEstimator;
+        let report = DrillingSession::new(parts, &mut oracle).run(&mut Blind(platform));
+        assert!(
+            matches!(
+                report.end,
+                SessionEnd::Error(SessionError::Estimate(EstimatorError::Missing(_)))
+            ),
+            "{report:?}"
+        );
+    }
+}

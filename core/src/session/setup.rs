@@ -1,0 +1,165 @@
+//! The loop's parts from a scenario, built once for either platform: the planner, the
+//! controller over the CVR038 chain, the loop's timing, the drilling frame and where the path
+//! starts.
+
+use nalgebra::{Isometry3, Point3};
+
+use crate::control::{ControlError, Controller, ToolGoal};
+use crate::kinematics::{KinematicsError, SerialChain, poses};
+use crate::planner::{Planner, PlannerError};
+use crate::scenario::Scenario;
+use crate::session::{SessionTiming, reach};
+
+/// Controller ticks allowed for bringing the burr to the start of the path on an ideal arm
+/// (it converges in a few hundred from the home pose).
+const REACH_TICKS: usize = 3000;
+
+/// Why the loop could not be set up.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum LoopSetupError {
+    /// The planner's parameters.
+    #[error("planner")]
+    Planner(#[from] PlannerError),
+    /// The controller's parameters.
+    #[error("controller")]
+    Controller(#[from] ControlError),
+    /// The arm's kinematics refused a joint vector.
+    #[error("kinematics")]
+    Kinematics(#[from] KinematicsError),
+    /// The arm cannot reach the start of the path.
+    #[error("the arm cannot reach the start of the path ({error_um:.1} µm short)")]
+    Unreachable {
+        /// What was left of the distance, µm.
+        error_um: f64,
+    },
+}
+
+/// Everything the closed loop needs besides a platform and an estimator.
+#[derive(Debug, Clone)]
+pub struct LoopParts {
+    /// The trajectory planner, fresh (tick 0).
+    pub planner: Planner,
+    /// The task-space controller over the arm's chain.
+    pub controller: Controller,
+    /// Estimation rate and time limit.
+    pub timing: SessionTiming,
+    /// The drilling frame in the arm's base frame.
+    pub drilling_frame: Isometry3<f64>,
+}
+
+impl LoopParts {
+    /// The parts for `scenario` with the drilling frame at `drilling_frame` (base frame): the
+    /// simulator puts it over the drawn egg, the real backend takes it from
+    /// `[backend.real] circle_centre_mm`. The time limit is the backend's.
+    pub fn from_scenario(
+        scenario: &Scenario,
+        drilling_frame: Isometry3<f64>,
+    ) -> Result<Self, LoopSetupError> {
+        let params = scenario.planner.params()?;
+        let controller = Controller::new(
+            SerialChain::cvr038(),
+            scenario.controller.clone(),
+            params.period_s,
+        )?;
+        let planner = Planner::new(params, scenario.planner.start_z_m())?;
+        Ok(Self {
+            planner,
+            controller,
+            timing: SessionTiming {
+                perception_hz: scenario.perception.perception_hz,
+                max_time_s: scenario.max_time_s(),
+            },
+            drilling_frame,
+        })
+    }
+
+    /// The arm's chain.
+    pub fn chain(&self) -> &SerialChain {
+        self.controller.chain()
+    }
+
+    /// Where the burr starts: the planner's first target, base frame.
+    pub fn start_goal(&self) -> ToolGoal {
+        ToolGoal::from_target(&self.drilling_frame, &self.planner.target())
+    }
+
+    /// Joints that put the burr at the start of the path with the drill along its axis,
+    /// reached from the home pose on an ideal arm (what the operator jogs the arm to).
+    pub fn start_pose(&self) -> Result<Vec<f64>, LoopSetupError> {
+        let goal = self.start_goal();
+        let home = poses::radians(poses::HOME_DEG);
+        let (q, error) = reach(
+            &self.controller,
+            &home,
+            goal.position_m,
+            goal.axis,
+            REACH_TICKS,
+        );
+        if error > 1e-6 {
+            return Err(LoopSetupError::Unreachable {
+                error_um: error * 1e6,
+            });
+        }
+        Ok(q)
+    }
+
+    /// How far the burr at joints `q` is from the start of the path, metres.
+    pub fn distance_from_start(&self, q: &[f64]) -> Result<f64, KinematicsError> {
+        let burr = self.chain().tip_in_frame(q, &Isometry3::identity())?;
+        Ok((burr - Point3::from(self.start_goal().position_m)).norm())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Translation3;
+    use std::path::Path;
+
+    fn over_home() -> Isometry3<f64> {
+        let home = SerialChain::cvr038()
+            .forward(&poses::radians(poses::HOME_DEG))
+            .unwrap();
+        // 5 mm below the burr at home: the start point (8 mm out on the circle) is nearby.
+        Isometry3::from_parts(
+            Translation3::from(home.translation.vector - nalgebra::Vector3::z() * 5e-3),
+            nalgebra::UnitQuaternion::identity(),
+        )
+    }
+
+    #[test]
+    fn the_start_pose_puts_the_burr_on_the_start_of_the_path() {
+        let scenario = Scenario::default_with_base(Path::new(""));
+        let parts = LoopParts::from_scenario(&scenario, over_home()).unwrap();
+        assert_eq!(parts.planner.ticks(), 0);
+        assert_eq!(parts.timing.max_time_s, scenario.sim.max_time_min * 60.0);
+        let q = parts.start_pose().unwrap();
+        assert!(parts.distance_from_start(&q).unwrap() < 1e-6);
+        let home = poses::radians(poses::HOME_DEG);
+        assert!(parts.distance_from_start(&home).unwrap() > 1e-3);
+    }
+
+    #[test]
+    fn a_start_out_of_reach_is_named() {
+        let scenario = Scenario::default_with_base(Path::new(""));
+        let far = Isometry3::translation(2.0, 0.0, 0.0);
+        let parts = LoopParts::from_scenario(&scenario, far).unwrap();
+        let e = parts.start_pose().unwrap_err();
+        assert!(
+            matches!(e, LoopSetupError::Unreachable { error_um } if error_um > 1e5),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn bad_parameters_keep_their_type_and_cause() {
+        let mut scenario = Scenario::default_with_base(Path::new(""));
+        scenario.planner.stop_point_fraction = 2.0;
+        let e = LoopParts::from_scenario(&scenario, over_home()).unwrap_err();
+        assert!(matches!(e, LoopSetupError::Planner(_)), "{e:?}");
+        let cause = std::error::Error::source(&e).unwrap().to_string();
+        assert!(cause.contains("(0, 1]"), "{cause}");
+        assert!(!e.to_string().contains(&cause), "the cause is printed once");
+    }
+}

@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# The long simulations kept out of the default test run (#[ignore]d): whole network trials,
+# minutes each. Release build; a graphics adapter is required (Mesa's software renderer is
+# installed by scripts/setup.sh).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+scripts/setup.sh
+export TREPAN_REQUIRE_ADAPTER="${TREPAN_REQUIRE_ADAPTER:-1}"
+cargo test --release --locked --test tests -- --ignored --test-threads 1 "$@"
