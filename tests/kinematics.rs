@@ -19,7 +19,7 @@ fn position(v: &serde_json::Value) -> Vec<f64> {
 
 #[test]
 fn flange_at_the_check_values() {
-    // ../shared/reference/specimen-and-hardware.md §1.1.
+    // The flange check values of docs/hardware.md, "The arm".
     let zero = pose(&["kinematics", "--q", "0,0,0,0,0,0", "--link", "J6"]);
     assert_eq!(zero["link"], "J6");
     for (got, want) in position(&zero).iter().zip([-0.0120, -0.0445, 0.5645]) {
