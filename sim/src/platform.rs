@@ -256,11 +256,6 @@ impl SimPlatform {
         &self.stats
     }
 
-    /// The drilling frame in the arm's base frame.
-    pub fn drilling_frame(&self) -> Isometry3<f64> {
-        self.frame
-    }
-
     /// The burr centre in the drilling frame at joint positions `q`.
     fn burr_in_frame(&self, q: &[f64]) -> Result<Vector3<f64>, PlatformError> {
         self.chain

@@ -77,7 +77,12 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         let same = previous.same_experiment(&identity) && previous.shard == identity.shard;
         if !same
             && !reproduces(
-                &previous, &identity, &finished, &scenario, perception, &model,
+                &previous,
+                &identity,
+                &finished,
+                &scenario,
+                perception,
+                model.as_deref(),
             )?
         {
             bail!(
@@ -172,7 +177,7 @@ fn reproduces(
     finished: &[BatchLine],
     scenario: &Scenario,
     perception: PerceptionKind,
-    model: &Option<std::path::PathBuf>,
+    model: Option<&Path>,
 ) -> anyhow::Result<bool> {
     let Some(first) = finished.first() else {
         return Ok(false);
@@ -187,7 +192,7 @@ fn reproduces(
     let plan = run::Plan {
         scenario,
         perception,
-        model: model.as_deref(),
+        model,
         jobs: 1,
     };
     let again = run::run_one(&plan, first.trial);

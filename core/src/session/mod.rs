@@ -83,13 +83,6 @@ pub enum SessionEnd {
     Error(SessionError),
 }
 
-impl SessionEnd {
-    /// Whether the planner's stop rule ended the session.
-    pub fn is_stop_rule(&self) -> bool {
-        matches!(self, SessionEnd::StopRule)
-    }
-}
-
 /// What a session did.
 #[derive(Debug)]
 pub struct SessionReport {
@@ -150,11 +143,6 @@ impl<'a> DrillingSession<'a> {
     /// The planner (its state after [`run`](Self::run)).
     pub fn planner(&self) -> &Planner {
         &self.parts.planner
-    }
-
-    /// The controller.
-    pub fn controller(&self) -> &Controller {
-        &self.parts.controller
     }
 
     /// Runs until the stop rule, the time limit, a halt or an error.
@@ -389,7 +377,7 @@ mod tests {
         let mut oracle = OracleEstimator;
         let mut session = DrillingSession::new(parts, &mut oracle);
         let report = session.run(&mut platform);
-        assert!(report.end.is_stop_rule(), "{report:?}");
+        assert!(matches!(report.end, SessionEnd::StopRule), "{report:?}");
         let done = report.completion.iter().filter(|&&c| c >= 0.85).count();
         assert!(done >= 24);
         assert!(report.drilling_time_s > 5.0 && report.drilling_time_s < 600.0);

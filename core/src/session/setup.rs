@@ -2,7 +2,7 @@
 //! controller over the CVR038 chain, the loop's timing, the drilling frame and where the path
 //! starts.
 
-use nalgebra::{Isometry3, Point3};
+use nalgebra::Isometry3;
 
 use crate::control::{ControlError, Controller, ToolGoal};
 use crate::kinematics::{KinematicsError, SerialChain, poses};
@@ -106,8 +106,8 @@ impl LoopParts {
 
     /// How far the burr at joints `q` is from the start of the path, metres.
     pub fn distance_from_start(&self, q: &[f64]) -> Result<f64, KinematicsError> {
-        let burr = self.chain().tip_in_frame(q, &Isometry3::identity())?;
-        Ok((burr - Point3::from(self.start_goal().position_m)).norm())
+        let burr = self.chain().forward(q)?.translation.vector;
+        Ok((burr - self.start_goal().position_m).norm())
     }
 }
 
