@@ -8,7 +8,7 @@ use std::path::Path;
 use plotters::coord::CoordTranslate;
 use plotters::prelude::*;
 use trepan_core::batch::{BatchLine, Summary};
-use trepan_core::outcome::{Cause, EggReport, Outcome, RuptureKind};
+use trepan_core::outcome::{Cause, EggReport, Outcome, RuptureCause};
 
 use crate::files::write_atomically;
 use crate::spline_figure::register_font;
@@ -17,8 +17,8 @@ use crate::spline_figure::register_font;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 enum Kind {
     Success,
-    Penetration,
-    Rubbing,
+    OverDrilled,
+    Held,
     PatchLeft,
     Timeout,
     Error,
@@ -27,8 +27,8 @@ enum Kind {
 impl Kind {
     const ALL: [Kind; 6] = [
         Kind::Success,
-        Kind::Penetration,
-        Kind::Rubbing,
+        Kind::OverDrilled,
+        Kind::Held,
         Kind::PatchLeft,
         Kind::Timeout,
         Kind::Error,
@@ -38,10 +38,11 @@ impl Kind {
         let rupture = line.report().and_then(|r| r.rupture);
         match (line.outcome(), line.cause(), rupture) {
             (Outcome::Success, _, _) => Kind::Success,
-            (_, Some(Cause::MembraneRuptured), Some(r)) if r.kind == RuptureKind::Rubbing => {
-                Kind::Rubbing
-            }
-            (_, Some(Cause::MembraneRuptured), _) => Kind::Penetration,
+            (_, Some(Cause::MembraneRuptured), Some(r)) => match r.cause_or_implied() {
+                RuptureCause::Held => Kind::Held,
+                RuptureCause::OverDrilled => Kind::OverDrilled,
+            },
+            (_, Some(Cause::MembraneRuptured), None) => Kind::OverDrilled,
             (_, Some(Cause::PatchNotRemovable), _) => Kind::PatchLeft,
             (_, Some(Cause::Timeout), _) => Kind::Timeout,
             _ => Kind::Error,
@@ -51,8 +52,8 @@ impl Kind {
     fn label(self) -> &'static str {
         match self {
             Kind::Success => "success",
-            Kind::Penetration => "ruptured: penetration",
-            Kind::Rubbing => "ruptured: rubbing",
+            Kind::OverDrilled => "ruptured: over-drilled",
+            Kind::Held => "ruptured: rubbed while held",
             Kind::PatchLeft => "patch not removable",
             Kind::Timeout => "timeout",
             Kind::Error => "error",
@@ -62,8 +63,8 @@ impl Kind {
     fn colour(self) -> RGBColor {
         match self {
             Kind::Success => RGBColor(30, 150, 60),
-            Kind::Penetration => RGBColor(210, 40, 40),
-            Kind::Rubbing => RGBColor(240, 140, 20),
+            Kind::OverDrilled => RGBColor(210, 40, 40),
+            Kind::Held => RGBColor(240, 140, 20),
             Kind::PatchLeft => RGBColor(120, 60, 170),
             Kind::Timeout => RGBColor(120, 120, 120),
             Kind::Error => RGBColor(0, 0, 0),
@@ -122,6 +123,9 @@ fn markdown(title: &str, s: &Summary, lines: &[BatchLine], network_error: Option
     for (kind, n) in &s.ruptures {
         let _ = writeln!(m, "| rupture by {kind} | {n} |");
     }
+    for (cause, n) in &s.rupture_causes {
+        let _ = writeln!(m, "| rupture {} | {n} |", cause_words(cause));
+    }
     if let Some(d) = s.drilling_time_s {
         let _ = writeln!(
             m,
@@ -156,8 +160,7 @@ fn markdown(title: &str, s: &Summary, lines: &[BatchLine], network_error: Option
         .filter(|l| l.outcome() != Outcome::Success)
         .collect();
     if !failures.is_empty() {
-        // "Pressed" tells a membrane worn through under a burr lowered on (over-drilling) from
-        // one grazed within the contact gap at a finished point (waiting on a tilted egg).
+        // "Pressed": the deepest the burr went below the membrane's top anywhere in the trial.
         m += "\n## Failures\n\n| trial | seed | how | membrane pressed (µm) | height spread (mm) | tilt (deg) | shell (mm) | time (s) |\n|---|---|---|---|---|---|---|---|\n";
         for l in failures {
             let (pressed, spread, tilt, shell) =
@@ -181,6 +184,15 @@ fn markdown(title: &str, s: &Summary, lines: &[BatchLine], network_error: Option
         }
     }
     m
+}
+
+/// A rupture cause's name (`RuptureCause::name`) as the report says it.
+pub(crate) fn cause_words(name: &str) -> String {
+    match name {
+        "held" => "while held (the paper's tilt failure)".to_owned(),
+        "over_drilled" => "by over-drilling (a finished point lowered on)".to_owned(),
+        other => other.replace('_', " "),
+    }
 }
 
 /// The paper's mean drilling time of its successes, minutes (arXiv 2303.12265, §V-B).
@@ -228,7 +240,7 @@ fn histogram(path: &Path, lines: &[BatchLine]) -> anyhow::Result<()> {
         .draw()?;
     for (row, (label, colour)) in [
         ("success", Kind::Success.colour()),
-        ("failure (time until it failed)", Kind::Penetration.colour()),
+        ("failure (time until it failed)", Kind::OverDrilled.colour()),
     ]
     .into_iter()
     .enumerate()

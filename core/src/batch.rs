@@ -299,9 +299,13 @@ pub struct Summary {
     pub wilson95_high: f64,
     /// Failures by cause (`membrane_ruptured`, `patch_not_removable`, `timeout`, `error`).
     pub causes: BTreeMap<String, u64>,
-    /// Membrane ruptures by kind (`penetration`: over-drilling; `rubbing`: the paper's tilt
-    /// failure).
+    /// Membrane ruptures by how the membrane broke (`penetration`, `rubbing`: worn through).
     pub ruptures: BTreeMap<String, u64>,
+    /// Membrane ruptures by cause (`held`: rubbed where the planner held a finished depth, the
+    /// paper's tilt failure; `over_drilled`: pressed on where a point was already through, the
+    /// paper's under-read points).
+    #[serde(default)]
+    pub rupture_causes: BTreeMap<String, u64>,
     /// Drilling time of the successful trials, seconds.
     pub drilling_time_s: Option<Spread>,
 }
@@ -316,11 +320,14 @@ impl Summary {
             .count() as u64;
         let mut causes = BTreeMap::new();
         let mut ruptures = BTreeMap::new();
+        let mut rupture_causes = BTreeMap::new();
         for line in lines.iter().filter(|l| l.outcome() == Outcome::Failure) {
             let cause = line.cause().unwrap_or(Cause::Error);
             *causes.entry(cause.name().to_owned()).or_insert(0) += 1;
             if let Some(r) = line.report().and_then(|r| r.rupture) {
                 *ruptures.entry(r.kind.name().to_owned()).or_insert(0) += 1;
+                let cause = r.cause_or_implied().name().to_owned();
+                *rupture_causes.entry(cause).or_insert(0) += 1;
             }
         }
         let times: Vec<f64> = lines
@@ -341,6 +348,7 @@ impl Summary {
             wilson95_high,
             causes,
             ruptures,
+            rupture_causes,
             drilling_time_s: Spread::of(&times),
         }
     }
@@ -439,6 +447,8 @@ mod tests {
             penetration_m: 1e-6,
             rub_s: 1.2,
             wear_m: Some(40e-6),
+            deepest_press_m: Some(18e-6),
+            cause: Some(crate::outcome::RuptureCause::OverDrilled),
         });
         vec![
             BatchLine {
@@ -481,6 +491,8 @@ mod tests {
         assert_eq!(s.causes["membrane_ruptured"], 1);
         assert_eq!(s.causes["error"], 1);
         assert_eq!(s.ruptures["rubbing"], 1);
+        assert_eq!(s.rupture_causes["over_drilled"], 1);
+        assert!(!s.rupture_causes.contains_key("held"), "{s:?}");
         assert_eq!(s.drilling_time_s.unwrap().mean, 150.0);
         assert!(s.wilson95_low < 0.5 && s.wilson95_high > 0.5);
     }

@@ -42,9 +42,9 @@ impl Cause {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RuptureKind {
-    /// The burr reached deeper than the tolerance below the membrane's top (over-drilling).
+    /// The burr reached deeper than its limit below the membrane's top.
     Penetration,
-    /// The burr rubbed one place for longer than the limit (the paper's tilt failure).
+    /// The burr's rubbing wore one place through.
     Rubbing,
 }
 
@@ -54,6 +54,40 @@ impl RuptureKind {
         match self {
             RuptureKind::Penetration => "penetration",
             RuptureKind::Rubbing => "rubbing",
+        }
+    }
+}
+
+/// Why the burr was on the membrane where it broke: the paper's two kinds of failure
+/// (arXiv 2303.12265, §V-B), told apart by how deep the burr ever pressed that place.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RuptureCause {
+    /// Never pressed deeper than the contact gap (run-out and servo error): the burr rubbed a
+    /// place the planner held at its finished depth while it drilled the others (the paper's
+    /// tilted eggs).
+    Held,
+    /// Pressed beyond the contact gap: the planner kept lowering a place that was already
+    /// through (the paper's points read as less than complete).
+    OverDrilled,
+}
+
+impl RuptureCause {
+    /// The cause of a rupture at a place the burr pressed at most `deepest_press_m` below the
+    /// membrane's top, with contact counted within `gap_m` of it.
+    pub fn of(deepest_press_m: f64, gap_m: f64) -> RuptureCause {
+        if deepest_press_m > gap_m {
+            RuptureCause::OverDrilled
+        } else {
+            RuptureCause::Held
+        }
+    }
+
+    /// The name used in results files.
+    pub fn name(self) -> &'static str {
+        match self {
+            RuptureCause::Held => "held",
+            RuptureCause::OverDrilled => "over_drilled",
         }
     }
 }
@@ -79,6 +113,25 @@ pub struct Rupture {
     /// modelled).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wear_m: Option<f64>,
+    /// The deepest the burr ever pressed that place below the membrane's top, metres
+    /// (negative: it only came within the gap). Absent from results written before it was
+    /// recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deepest_press_m: Option<f64>,
+    /// Why the burr was there (absent from results written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cause: Option<RuptureCause>,
+}
+
+impl Rupture {
+    /// Its cause; for results written before causes were recorded, the one its kind implies
+    /// (penetration needs pressing, wear alone was taken as holding).
+    pub fn cause_or_implied(&self) -> RuptureCause {
+        self.cause.unwrap_or(match self.kind {
+            RuptureKind::Penetration => RuptureCause::OverDrilled,
+            RuptureKind::Rubbing => RuptureCause::Held,
+        })
+    }
 }
 
 /// The egg a trial drew, in the units of the scenario file.
@@ -158,4 +211,47 @@ pub struct TrialReport {
     /// before the force was modelled).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub force: Option<crate::force::ForceSummary>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rupture(kind: RuptureKind, cause: Option<RuptureCause>) -> Rupture {
+        Rupture {
+            kind,
+            time_s: 1.0,
+            x_m: 8e-3,
+            y_m: 0.0,
+            angle_deg: 0.0,
+            penetration_m: 0.0,
+            rub_s: 0.5,
+            wear_m: None,
+            deepest_press_m: None,
+            cause,
+        }
+    }
+
+    #[test]
+    fn a_rupture_is_over_drilling_only_where_the_burr_pressed_beyond_the_gap() {
+        let gap = 10e-6;
+        assert_eq!(RuptureCause::of(-3e-6, gap), RuptureCause::Held);
+        assert_eq!(RuptureCause::of(10e-6, gap), RuptureCause::Held);
+        assert_eq!(RuptureCause::of(10.5e-6, gap), RuptureCause::OverDrilled);
+        assert_eq!(RuptureCause::of(f64::NEG_INFINITY, gap), RuptureCause::Held);
+    }
+
+    #[test]
+    fn results_without_a_cause_take_the_one_their_kind_implies() {
+        let implied = |kind| rupture(kind, None).cause_or_implied();
+        assert_eq!(implied(RuptureKind::Rubbing), RuptureCause::Held);
+        assert_eq!(implied(RuptureKind::Penetration), RuptureCause::OverDrilled);
+        let recorded = rupture(RuptureKind::Rubbing, Some(RuptureCause::OverDrilled));
+        assert_eq!(recorded.cause_or_implied(), RuptureCause::OverDrilled);
+        let text = serde_json::to_string(&recorded).unwrap();
+        assert!(text.contains(r#""cause":"over_drilled""#), "{text}");
+        let old = r#"{"kind":"rubbing","time_s":1.0,"x_m":0.008,"y_m":0.0,"angle_deg":0.0,"penetration_m":0.0,"rub_s":0.5}"#;
+        let back: Rupture = serde_json::from_str(old).unwrap();
+        assert_eq!((back.cause, back.deepest_press_m), (None, None));
+    }
 }

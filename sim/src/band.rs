@@ -59,6 +59,9 @@ struct Column {
     rub_s: f32,
     /// Membrane worn away here, metres.
     wear_m: f32,
+    /// The deepest the burr's lowest point has been below the membrane's top here, metres
+    /// (−∞ until it came within the gap).
+    deepest_press_m: f32,
 }
 
 impl Column {
@@ -89,6 +92,8 @@ pub struct MembraneContact {
     pub rub_s: f64,
     /// Accumulated wear there, metres.
     pub wear_m: f64,
+    /// The deepest the burr has pressed there so far, metres (as `penetration_m`).
+    pub deepest_press_m: f64,
     /// The membrane's thickness there, metres.
     pub thickness_m: f64,
 }
@@ -318,7 +323,7 @@ impl Band {
     }
 
     fn grid(&self, v: f64) -> i64 {
-        (v / self.params.voxel_m).floor() as i64 + self.half
+        floor_i64(v / self.params.voxel_m) + self.half
     }
 
     /// Index of the column containing (x, y), if stored.
@@ -336,8 +341,8 @@ impl Band {
     /// [x0, x1] × [y0, y1].
     fn for_columns_in(&self, x0: f64, x1: f64, y0: f64, y1: f64, mut f: impl FnMut(usize)) {
         let d = self.params.voxel_m;
-        let to_index = |v: f64| ((v / d) - 0.5).ceil() as i64 + self.half;
-        let to_index_hi = |v: f64| ((v / d) - 0.5).floor() as i64 + self.half;
+        let to_index = |v: f64| ceil_i64((v / d) - 0.5) + self.half;
+        let to_index_hi = |v: f64| floor_i64((v / d) - 0.5) + self.half;
         let (j0, j1) = (to_index(y0).max(0), to_index_hi(y1).min(2 * self.half - 1));
         let (i0, i1) = (to_index(x0).max(0), to_index_hi(x1));
         for j in j0..=j1 {
@@ -396,6 +401,7 @@ impl Band {
                 let col = &mut self.columns[index];
                 col.rub_s += dt_s as f32;
                 col.wear_m += (law.wear_per_pa * pressure * surface_speed_m_per_s * dt_s) as f32;
+                col.deepest_press_m = col.deepest_press_m.max(penetration as f32);
                 out.force_n.z += pressure * column_area;
                 if compression < thickness {
                     membrane_stiffness += law.modulus_pa / thickness * column_area;
@@ -406,6 +412,7 @@ impl Band {
                     penetration_m: penetration,
                     rub_s: col.rub_s as f64,
                     wear_m: col.wear_m as f64,
+                    deepest_press_m: col.deepest_press_m as f64,
                     thickness_m: thickness,
                 };
                 out.max_penetration_m = out.max_penetration_m.max(penetration);
@@ -425,8 +432,8 @@ impl Band {
                 continue;
             }
             // Layers whose centres are inside [bottom, top]: k ∈ [k_lo, k_hi].
-            let k_lo = ((bottom / d) - 0.5).ceil() as i64;
-            let k_hi = ((top / d) - 0.5).floor() as i64;
+            let k_lo = ceil_i64((bottom / d) - 0.5);
+            let k_hi = floor_i64((top / d) - 0.5);
             let k_bottom = column.k_top as i64 - column.n_shell as i64 + 1;
             if Some(index) == centre_column {
                 // Shell voxels below the burr's lowest point: layers k < k_lo, bits
@@ -609,9 +616,25 @@ impl Band {
                 penetration_m: 0.0,
                 rub_s: c.rub_s as f64,
                 wear_m: c.wear_m as f64,
+                deepest_press_m: c.deepest_press_m as f64,
                 thickness_m: c.membrane_thickness as f64,
             })
     }
+}
+
+/// ⌈t⌉ as an integer, exactly as `t.ceil() as i64` for |t| < 2⁶³: x86-64's baseline has no
+/// rounding instruction, and the libm call was a twentieth of a trial's time.
+#[inline]
+fn ceil_i64(t: f64) -> i64 {
+    let i = t as i64;
+    if (i as f64) < t { i + 1 } else { i }
+}
+
+/// ⌊t⌋ as an integer, exactly as `t.floor() as i64` for |t| < 2⁶³ (see [`ceil_i64`]).
+#[inline]
+fn floor_i64(t: f64) -> i64 {
+    let i = t as i64;
+    if (i as f64) > t { i - 1 } else { i }
 }
 
 /// The lowest `n` bits set (n ≤ 64).
@@ -660,6 +683,7 @@ fn voxelise(g: &ColumnGeometry, d: f64) -> Result<Column, BandError> {
         slot: NO_SLOT,
         rub_s: 0.0,
         wear_m: 0.0,
+        deepest_press_m: f32::NEG_INFINITY,
     })
 }
 
@@ -668,7 +692,7 @@ mod tests {
     use super::*;
     use crate::platform::MembraneLimits;
     use std::f64::consts::PI;
-    use trepan_core::outcome::RuptureKind;
+    use trepan_core::outcome::{RuptureCause, RuptureKind};
 
     fn flat(shell: f64, membrane: f64) -> impl FnMut(f64, f64) -> Option<ColumnGeometry> {
         move |_, _| {
@@ -926,6 +950,48 @@ mod tests {
             "ruptured on lap {lap}, expected {expected}"
         );
         assert!(lap > 3, "one pass must not wear it through ({lap})");
+        // Held at the membrane's top, never pressed: the paper's tilt failure.
+        let at = band.most_worn().unwrap();
+        // (Its deepest is a column centre's sag below the burr's lowest point, under 1 µm.)
+        assert!(
+            at.deepest_press_m <= 0.0 && at.deepest_press_m > -1e-6,
+            "{at:?}"
+        );
+        let gap = band.params().membrane.gap_m;
+        assert_eq!(
+            RuptureCause::of(at.deepest_press_m, gap),
+            RuptureCause::Held
+        );
+    }
+
+    #[test]
+    fn a_finished_point_lowered_on_ruptures_as_over_drilled() {
+        let (mut band, z) = cut_through();
+        let dt = 1.0 / 240.0;
+        let limits = MembraneLimits {
+            penetration_fraction: 0.35,
+            wear_fraction: 0.5,
+        };
+        let gap = band.params().membrane.gap_m;
+        // A planner reading the finished point as unfinished lowers it on, lap after lap.
+        let step = 4e-6;
+        for lap in 1..=20 {
+            let depth = step * lap as f64;
+            for contact in pass(&mut band, z - depth, dt) {
+                if let Some((_, at)) = limits.rupture(&contact) {
+                    assert!(
+                        at.deepest_press_m > gap && at.deepest_press_m <= depth + 1e-9,
+                        "lap {lap}: {at:?}"
+                    );
+                    assert_eq!(
+                        RuptureCause::of(at.deepest_press_m, gap),
+                        RuptureCause::OverDrilled
+                    );
+                    return;
+                }
+            }
+        }
+        panic!("lowered 80 µm over 20 laps, the membrane must break");
     }
 
     #[test]
@@ -945,6 +1011,18 @@ mod tests {
             at.penetration_m > 28e-6 && at.penetration_m < 31e-6,
             "{at:?}"
         );
+    }
+
+    #[test]
+    fn integer_rounding_matches_libm() {
+        let mut values = vec![0.0, -0.0, 0.5, -0.5, 2.5, -2.5, 1e15 + 0.5, -1e15 - 0.5];
+        values.extend([f64::EPSILON, -f64::EPSILON, 1.0 - f64::EPSILON]);
+        // Layer indices: heights around zero in 20 µm voxels, with the −0.5 of a centre.
+        values.extend((-20_000..20_000).map(|k| k as f64 * 1.37e-6 / 20e-6 - 0.5));
+        for t in values {
+            assert_eq!(ceil_i64(t), t.ceil() as i64, "ceil {t:e}");
+            assert_eq!(floor_i64(t), t.floor() as i64, "floor {t:e}");
+        }
     }
 
     #[test]

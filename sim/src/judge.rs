@@ -9,7 +9,7 @@
 use std::f64::consts::TAU;
 
 use trepan_core::error::chain;
-use trepan_core::outcome::{Cause, Outcome, Rupture};
+use trepan_core::outcome::{Cause, Outcome, Rupture, RuptureCause};
 use trepan_core::session::SessionEnd;
 
 use crate::band::Band;
@@ -53,7 +53,7 @@ impl Judge {
                 Outcome::Failure,
                 Some(Cause::MembraneRuptured),
                 format!(
-                    "membrane ruptured by {} at {:.1}° (x {:.3} mm, y {:.3} mm) after {:.1} s: penetration {:.1} µm, wear {:.1} µm over {:.2} s of contact",
+                    "membrane ruptured by {} at {:.1}° (x {:.3} mm, y {:.3} mm) after {:.1} s: penetration {:.1} µm, wear {:.1} µm over {:.2} s of contact{}",
                     r.kind.name(),
                     r.angle_deg,
                     r.x_m * 1e3,
@@ -61,7 +61,8 @@ impl Judge {
                     r.time_s,
                     r.penetration_m * 1e6,
                     r.wear_m.unwrap_or(0.0) * 1e6,
-                    r.rub_s
+                    r.rub_s,
+                    cause_words(r)
                 ),
             ),
             (SessionEnd::Error(e), None) => (Outcome::Failure, Some(Cause::Error), chain(e)),
@@ -95,6 +96,20 @@ impl Judge {
             detail,
             max_residual_shell_m: worst_m,
         }
+    }
+}
+
+/// Why the burr was there, in words ("" for a rupture without a recorded cause).
+fn cause_words(r: &Rupture) -> String {
+    let deepest = r.deepest_press_m.unwrap_or(f64::NAN) * 1e6;
+    match r.cause {
+        Some(RuptureCause::Held) => {
+            format!("; held there (pressed at most {deepest:.1} µm, within the contact gap)")
+        }
+        Some(RuptureCause::OverDrilled) => {
+            format!("; over-drilled there (pressed {deepest:.1} µm, beyond the contact gap)")
+        }
+        None => String::new(),
     }
 }
 
@@ -178,6 +193,8 @@ mod tests {
             penetration_m: 31e-6,
             rub_s: 0.0,
             wear_m: None,
+            deepest_press_m: Some(31e-6),
+            cause: Some(RuptureCause::OverDrilled),
         }
     }
 
@@ -229,6 +246,22 @@ mod tests {
             Some(&rupture(RuptureKind::Rubbing)),
         );
         assert!(v.detail.contains("by rubbing"), "{v:?}");
+        assert!(
+            v.detail
+                .ends_with("; over-drilled there (pressed 31.0 µm, beyond the contact gap)"),
+            "{v:?}"
+        );
+        let held = Rupture {
+            deepest_press_m: Some(-2.5e-6),
+            cause: Some(RuptureCause::Held),
+            ..rupture(RuptureKind::Rubbing)
+        };
+        let v = JUDGE.judge(&SessionEnd::StopRule, 1.0, &band, Some(&held));
+        assert!(
+            v.detail
+                .ends_with("; held there (pressed at most -2.5 µm, within the contact gap)"),
+            "{v:?}"
+        );
     }
 
     #[test]

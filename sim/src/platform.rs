@@ -7,7 +7,7 @@ use nalgebra::{Isometry3, Vector3};
 use trepan_core::arm::{Arm, ArmError, HeldVelocity};
 use trepan_core::force::{ForceSummary, Wrench};
 use trepan_core::kinematics::SerialChain;
-use trepan_core::outcome::{Rupture, RuptureKind};
+use trepan_core::outcome::{Rupture, RuptureCause, RuptureKind};
 use trepan_core::session::{Observation, Platform, PlatformError};
 
 use rand::SeedableRng;
@@ -357,6 +357,11 @@ impl SimPlatform {
             penetration_m: worst.penetration_m,
             rub_s: worst.rub_s,
             wear_m: Some(worst.wear_m),
+            deepest_press_m: Some(worst.deepest_press_m),
+            cause: Some(RuptureCause::of(
+                worst.deepest_press_m,
+                self.band.params().membrane.gap_m,
+            )),
         });
     }
 

@@ -246,7 +246,12 @@ fn table(identity: &Identity, s: &Summary, network_error: Option<f64>) -> String
     for (cause, n) in &s.causes {
         let kinds = if cause == "membrane_ruptured" && !s.ruptures.is_empty() {
             let parts: Vec<String> = s.ruptures.iter().map(|(k, n)| format!("{k} {n}")).collect();
-            format!("   ({})", parts.join(", "))
+            let causes: Vec<String> = s
+                .rupture_causes
+                .iter()
+                .map(|(k, n)| format!("{} {n}", k.replace('_', "-")))
+                .collect();
+            format!("   ({}; {})", parts.join(", "), causes.join(", "))
         } else {
             String::new()
         };
