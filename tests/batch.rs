@@ -384,26 +384,33 @@ fn a_batch_of_an_older_simulator_is_not_resumed_after_its_scenario_changed() {
 }
 
 #[test]
-fn a_batch_written_before_typed_lines_resumes_and_merges() {
+fn a_batch_written_before_typed_lines_is_read_and_merged_but_not_added_to() {
     let dir = tempfile::tempdir().unwrap();
     let (s, old) = batch_before_typed_lines(dir.path());
     let before = results(&old);
     assert_eq!(before.len(), 3);
-    let o = batch(&s, &old, &["--trials", "4", "--resume"]);
+    // Its lines parse: re-read as it is, it is summarised, nothing run.
+    let o = batch(&s, &old, &["--trials", "3", "--resume"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("1 trial(s) to run (3 already done)"),
+        stderr(&o).contains("0 trial(s) to run (3 already done)"),
         "{}",
         stderr(&o)
     );
-    let after = results(&old);
-    assert_eq!(after.len(), 4);
-    // The old lines are kept as they were, and the new one is of the same kind.
-    assert_eq!(after[..3], before[..]);
-    assert_eq!(after[3]["trial"], 3);
-    assert_eq!(after[3]["cause"], "timeout");
-    assert_eq!(summary(&old)["trials"], 4);
-    // The fixture itself merges, and with the resumed batch.
+    assert_eq!(summary(&old)["trials"], 3);
+    // Its trials were drilled by an older simulator, which this one does not reproduce: a
+    // fourth trial would put two simulators' results in one batch. Refused, nothing written.
+    let written = std::fs::read(old.join("results.jsonl")).unwrap();
+    let o = batch(&s, &old, &["--trials", "4", "--resume"]);
+    assert!(!o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o)
+            .contains("holds trials this trepan does not reproduce (trial 0 ends otherwise now"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read(old.join("results.jsonl")).unwrap(), written);
+    // The fixture merges.
     let merged = dir.path().join("merged");
     let fixture = root().join("tests/fixtures/batch-before-typed-lines");
     let o = trepan(&[
@@ -414,16 +421,47 @@ fn a_batch_written_before_typed_lines_resumes_and_merges() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(results(&merged), before);
-    let o = trepan(&[
-        "merge",
-        fixture.to_str().unwrap(),
-        old.to_str().unwrap(),
-        "--out",
-        merged.to_str().unwrap(),
-        "--force",
-    ]);
+}
+
+#[test]
+fn a_batch_whose_trials_no_longer_reproduce_is_not_resumed() {
+    // Same scenario, seed and estimator; its first line as another simulator would have
+    // drilled it (more shell removed). Going on would mix the two: refused, nothing written.
+    let dir = tempfile::tempdir().unwrap();
+    let s = scenario(dir.path(), "s.toml", 0.5, false);
+    let out = dir.path().join("b");
+    let o = batch(&s, &out, &["--trials", "2", "--jobs", "1"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(results(&merged), after);
+    // As it is, it goes on: trial 0 runs again and reproduces.
+    let o = batch(&s, &out, &["--trials", "3", "--resume", "--jobs", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("trial 0 reproduces bit for bit"),
+        "{}",
+        stderr(&o)
+    );
+    let path = out.join("results.jsonl");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines: Vec<Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let removed = lines[0]["removed_volume_mm3"].as_f64().unwrap();
+    lines[0]["removed_volume_mm3"] = (removed * 1.01).into();
+    let edited: String = lines.iter().map(|l| format!("{l}\n")).collect();
+    std::fs::write(&path, &edited).unwrap();
+    let o = batch(&s, &out, &["--trials", "4", "--resume", "--jobs", "1"]);
+    assert!(!o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("does not reproduce (trial 0 ends otherwise now"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), edited);
+    // Re-reading it as it is adds nothing and runs nothing.
+    let o = batch(&s, &out, &["--trials", "3", "--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("again"), "{}", stderr(&o));
 }
 
 /// A batch of 3 trials of the fixture's scenario written by this trepan, its identity stripped

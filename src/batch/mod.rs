@@ -8,7 +8,7 @@ mod store;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-use anyhow::{Context, bail, ensure};
+use anyhow::{Context, anyhow, bail, ensure};
 use trepan_core::batch::{BatchLine, Shard, Summary};
 use trepan_core::outcome::Outcome;
 use trepan_core::scenario::PerceptionKind;
@@ -75,17 +75,8 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         let (read, cut) = read_results(&results_path)?;
         finished = dedupe(read, &results_path.display().to_string())?;
         let same = previous.same_experiment(&identity) && previous.shard == identity.shard;
-        if !same
-            && !reproduces(
-                &previous,
-                &identity,
-                &finished,
-                &scenario,
-                perception,
-                model.as_deref(),
-            )?
-        {
-            bail!(
+        let another = || {
+            anyhow!(
                 "{} holds another batch ({} with {} perception, shard {}); it cannot be resumed as {} with {} perception, shard {}",
                 out.display(),
                 previous.scenario,
@@ -94,7 +85,35 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
                 identity.scenario,
                 identity.perception,
                 identity.shard
-            );
+            )
+        };
+        if !same && !previous.predates_settings_of(&identity) {
+            return Err(another());
+        }
+        // New lines go beside the old ones only if this simulator still drills the old ones
+        // as they are (a re-read of a finished batch adds nothing and runs nothing).
+        let kept: BTreeSet<u64> = finished.iter().map(|l| l.trial).collect();
+        let adds = (0..trials).any(|k| shard.owns(k) && !kept.contains(&k));
+        if (adds || !same) && !finished.is_empty() {
+            let why = if same {
+                "the batch is resumed"
+            } else {
+                "the batch predates the scenario's settings fingerprint and the file's bytes have changed"
+            };
+            let run = RunPlan {
+                scenario: &scenario,
+                perception,
+                model: model.as_deref(),
+            };
+            if let Some(trial) = first_not_reproduced(&finished, why, &run)? {
+                if !same {
+                    return Err(another());
+                }
+                bail!(
+                    "{} holds trials this trepan does not reproduce (trial {trial} ends otherwise now: the simulator, the planner or the estimator changed since they were drilled); mixing them would make one batch of two experiments. Run the batch into another --out",
+                    out.display()
+                );
+            }
         }
         if cut {
             eprintln!(
@@ -167,43 +186,44 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     finish(out, &identity, &finished)
 }
 
-/// Whether a batch whose identity predates the settings' fingerprint is of this experiment
-/// although the scenario file's bytes changed (its comments, say): its first finished trial,
-/// run again with the scenario as it is now, gives the same line, wall time aside. Trials are
-/// reproducible bit for bit, so a changed setting that matters shows there.
-fn reproduces(
-    previous: &Identity,
-    now: &Identity,
-    finished: &[BatchLine],
-    scenario: &Scenario,
+/// What the first finished trial is run again with.
+struct RunPlan<'a> {
+    scenario: &'a Scenario,
     perception: PerceptionKind,
-    model: Option<&Path>,
-) -> anyhow::Result<bool> {
+    model: Option<&'a Path>,
+}
+
+/// Runs the first finished trial again, saying `why`, and compares the lines, wall time aside:
+/// trials are reproducible bit for bit, so a changed setting, simulator or estimator that
+/// matters shows there. `Some(trial)` when it ends otherwise now.
+fn first_not_reproduced(
+    finished: &[BatchLine],
+    why: &str,
+    plan: &RunPlan,
+) -> anyhow::Result<Option<u64>> {
     let Some(first) = finished.first() else {
-        return Ok(false);
+        return Ok(None);
     };
-    if !previous.predates_settings_of(now) {
-        return Ok(false);
-    }
     eprintln!(
-        "{}: the batch predates the scenario's settings fingerprint and the file's bytes have changed; running trial {} again to check that it reproduces",
-        IDENTITY, first.trial
+        "{IDENTITY}: {why}; running trial {} again to check that it reproduces",
+        first.trial
     );
     let plan = run::Plan {
-        scenario,
-        perception,
-        model,
+        scenario: plan.scenario,
+        perception: plan.perception,
+        model: plan.model,
         jobs: 1,
     };
     let again = run::run_one(&plan, first.trial);
-    let same = again.without_wall_time() == first.without_wall_time();
-    if same {
+    if again.without_wall_time() == first.without_wall_time() {
         eprintln!(
             "trial {} reproduces bit for bit: the same experiment",
             first.trial
         );
+        Ok(None)
+    } else {
+        Ok(Some(first.trial))
     }
-    Ok(same)
 }
 
 /// Writes the summary and the report of a finished batch and prints the table.
