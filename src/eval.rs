@@ -32,6 +32,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                 "mape_percent": m.mape_percent,
                 "fps": m.fps,
                 "by_level": m.by_level,
+                "calibration_error": m.calibration_error,
+                "reliability": m.reliability,
             })
         );
     } else {
@@ -51,6 +53,17 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                 100.0 * l.share,
                 l.mape_percent,
                 l.mean_signed_error
+            );
+        }
+        println!(
+            "\ncalibration of the groove's pixels (true or read ≥ 5 %): expected calibration error {:.4}",
+            m.calibration_error
+        );
+        println!("reading      pixels     mean reading  mean truth");
+        for b in m.reliability.iter().filter(|b| b.count > 0) {
+            println!(
+                "{:.1}–{:.1}      {:>8}   {:.3}         {:.3}",
+                b.low, b.high, b.count, b.mean_reading, b.mean_truth
             );
         }
     }

@@ -231,6 +231,17 @@ fn the_shipped_model_keeps_its_figures_on_a_fixed_set() {
         (mape - PINNED_MAPE).abs() <= 1.0,
         "MAPE {mape:.2} %, pinned {PINNED_MAPE} %"
     );
+    // The calibration curve: ten bins of the reading holding every groove pixel, its error a
+    // mean gap, and the floor read low (readings of 0.8–0.9 stand for more; docs/network.md).
+    let bins = m["reliability"].as_array().unwrap();
+    assert_eq!(bins.len(), 10, "{m}");
+    let counted: u64 = bins.iter().map(|b| b["count"].as_u64().unwrap()).sum();
+    assert!(counted > 10_000, "{counted} groove pixels");
+    let ece = m["calibration_error"].as_f64().unwrap();
+    assert!(ece > 0.0 && ece < 0.1, "{ece}");
+    let high = &bins[8];
+    let gap = high["mean_truth"].as_f64().unwrap() - high["mean_reading"].as_f64().unwrap();
+    assert!(gap > 0.02, "readings 0.8–0.9: {high}");
 }
 
 /// The shipped model on the fixed set of [`the_shipped_model_keeps_its_figures_on_a_fixed_set`]

@@ -8,6 +8,7 @@
 
 pub mod arm;
 pub mod batch;
+pub mod calibration;
 pub mod camera;
 pub mod control;
 pub mod error;

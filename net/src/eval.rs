@@ -10,14 +10,19 @@
 //!   scored by mAP; this isolates the completion branch.
 //! - **by level**: the MAPE's pixels split by their true completion into bands of 0.1 (the
 //!   first from 0.05), each with its share, MAPE and mean signed error.
+//! - **reliability**: the calibration curve of the completion map's pixels (ten bins of the
+//!   reading) and its expected calibration error (`trepan_core::calibration`), over the pixels
+//!   of the groove: those whose true or predicted completion is at least 5 % (the uncut shell
+//!   around it would swamp both with pairs near 0).
 //! - **fps**: whole readings (resize, network, NMS, crop by the best box) of single frames,
 //!   one after another on this machine's CPU.
 
 use std::time::Instant;
 
 use serde::Serialize;
+use trepan_core::calibration::{ReliabilityBin, expected_calibration_error, reliability};
 use trepan_core::perception::{
-    Detection, LevelError, PixelBox, average_precision, error_by_level, mape_percent,
+    Detection, LevelError, MAPE_FLOOR, PixelBox, average_precision, error_by_level, mape_percent,
 };
 
 use crate::boxes::NormBox;
@@ -35,6 +40,10 @@ pub struct Metrics {
     pub fps: f64,
     /// The MAPE's pixels by band of true completion.
     pub by_level: Vec<LevelError>,
+    /// The groove's pixels by band of the reading: the calibration curve.
+    pub reliability: Vec<ReliabilityBin>,
+    /// Its expected calibration error (NaN without groove pixels).
+    pub calibration_error: f64,
     /// Frames evaluated.
     pub frames: usize,
     /// Frames with a drilling area.
@@ -51,6 +60,22 @@ pub fn to_pixels(b: &NormBox, w: u32, h: u32) -> PixelBox {
         x1: px(b.x1, w).max(x0.min(w - 1) + 1),
         y1: px(b.y1, h).max(y0.min(h - 1) + 1),
     }
+}
+
+/// Bins of the calibration curve.
+pub const RELIABILITY_BINS: usize = 10;
+
+/// (reading, truth) of the groove's pixels: those whose true or predicted completion reaches
+/// [`MAPE_FLOOR`], each clamped to [0, 1].
+pub fn groove_pairs<'a>(
+    predicted: &'a [f32],
+    truth: &'a [f32],
+) -> impl Iterator<Item = (f64, f64)> + 'a {
+    predicted
+        .iter()
+        .zip(truth)
+        .filter(|&(&p, &t)| p >= MAPE_FLOOR || t >= MAPE_FLOOR)
+        .map(|(&p, &t)| ((p as f64).clamp(0.0, 1.0), (t as f64).clamp(0.0, 1.0)))
 }
 
 /// Evaluates `predictor` on `data` (loaded at the predictor's input size); `fps_frames` frames
@@ -92,11 +117,15 @@ pub fn evaluate(predictor: &Predictor, data: &Dataset, fps_frames: usize) -> Met
         std::hint::black_box(predictor.read(&e.rgb, side, side));
     }
     let fps = timed as f64 / started.elapsed().as_secs_f64();
+    let groove: Vec<(f64, f64)> = groove_pairs(&predicted, &truth).collect();
+    let curve = reliability(&groove, RELIABILITY_BINS);
     Metrics {
         map50: 100.0 * average_precision(&detections, &truths, 0.5),
         mape_percent: mape_percent(&predicted, &truth).unwrap_or(f64::NAN),
         fps,
         by_level: error_by_level(&predicted, &truth),
+        calibration_error: expected_calibration_error(&curve).unwrap_or(f64::NAN),
+        reliability: curve,
         frames: data.examples.len(),
         frames_with_area: truths.iter().filter(|t| t.is_some()).count(),
     }
