@@ -187,7 +187,7 @@ fn markdown(title: &str, s: &Summary, lines: &[BatchLine], network_error: Option
 }
 
 /// A rupture cause's name (`RuptureCause::name`) as the report says it.
-pub(crate) fn cause_words(name: &str) -> String {
+fn cause_words(name: &str) -> String {
     match name {
         "held" => "while held (the paper's tilt failure)".to_owned(),
         "over_drilled" => "by over-drilling (a finished point lowered on)".to_owned(),

@@ -694,6 +694,12 @@ mod tests {
     use std::f64::consts::PI;
     use trepan_core::outcome::{RuptureCause, RuptureKind};
 
+    /// The scenario default's limits: torn 0.35 of the thickness deep, worn through at half.
+    const LIMITS: MembraneLimits = MembraneLimits {
+        penetration_fraction: 0.35,
+        wear_fraction: 0.5,
+    };
+
     fn flat(shell: f64, membrane: f64) -> impl FnMut(f64, f64) -> Option<ColumnGeometry> {
         move |_, _| {
             Some(ColumnGeometry {
@@ -921,10 +927,6 @@ mod tests {
     fn a_finished_point_held_at_its_depth_ruptures_by_rubbing_after_enough_laps() {
         let (mut band, z) = cut_through();
         let dt = 1.0 / 240.0;
-        let limits = MembraneLimits {
-            penetration_fraction: 0.35,
-            wear_fraction: 0.5,
-        };
         // Not by penetration: the burr's bottom is at the membrane's top.
         let cut_wear = band.most_worn().unwrap().wear_m;
         let mut ruptured_on = None;
@@ -932,7 +934,7 @@ mod tests {
         for lap in 1..=400 {
             let before = band.most_worn().map_or(0.0, |w| w.wear_m);
             for contact in pass(&mut band, z, dt) {
-                if let Some((kind, at)) = limits.rupture(&contact) {
+                if let Some((kind, at)) = LIMITS.rupture(&contact) {
                     assert_eq!(kind, RuptureKind::Rubbing, "{at:?}");
                     ruptured_on.get_or_insert(lap);
                 }
@@ -968,17 +970,13 @@ mod tests {
     fn a_finished_point_lowered_on_ruptures_as_over_drilled() {
         let (mut band, z) = cut_through();
         let dt = 1.0 / 240.0;
-        let limits = MembraneLimits {
-            penetration_fraction: 0.35,
-            wear_fraction: 0.5,
-        };
         let gap = band.params().membrane.gap_m;
         // A planner reading the finished point as unfinished lowers it on, lap after lap.
         let step = 4e-6;
         for lap in 1..=20 {
             let depth = step * lap as f64;
             for contact in pass(&mut band, z - depth, dt) {
-                if let Some((_, at)) = limits.rupture(&contact) {
+                if let Some((_, at)) = LIMITS.rupture(&contact) {
                     assert!(
                         at.deepest_press_m > gap && at.deepest_press_m <= depth + 1e-9,
                         "lap {lap}: {at:?}"
@@ -997,15 +995,11 @@ mod tests {
     #[test]
     fn penetration_beyond_its_share_of_the_thickness_ruptures() {
         let (mut band, z) = cut_through();
-        let limits = MembraneLimits {
-            penetration_fraction: 0.35,
-            wear_fraction: 0.5,
-        };
         // 0.35 × 80 µm = 28 µm: 25 µm holds, 31 µm tears.
         let held = band.apply_burr(Vector3::new(8e-3, 0.0, z - 25e-6), 0.25e-3, 1e-3, 0.64);
-        assert_eq!(limits.rupture(&held), None);
+        assert_eq!(LIMITS.rupture(&held), None);
         let torn = band.apply_burr(Vector3::new(8e-3, 0.0, z - 31e-6), 0.25e-3, 1e-3, 0.64);
-        let (kind, at) = limits.rupture(&torn).unwrap();
+        let (kind, at) = LIMITS.rupture(&torn).unwrap();
         assert_eq!(kind, RuptureKind::Penetration);
         assert!(
             at.penetration_m > 28e-6 && at.penetration_m < 31e-6,

@@ -92,20 +92,20 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         }
         // New lines go beside the old ones only if this simulator still drills the old ones
         // as they are (a re-read of a finished batch adds nothing and runs nothing).
-        let kept: BTreeSet<u64> = finished.iter().map(|l| l.trial).collect();
-        let adds = (0..trials).any(|k| shard.owns(k) && !kept.contains(&k));
+        let adds = !pending_trials(trials, &shard, &finished).is_empty();
         if (adds || !same) && !finished.is_empty() {
             let why = if same {
                 "the batch is resumed"
             } else {
                 "the batch predates the scenario's settings fingerprint and the file's bytes have changed"
             };
-            let run = RunPlan {
+            let plan = run::Plan {
                 scenario: &scenario,
                 perception,
                 model: model.as_deref(),
+                jobs: 1,
             };
-            if let Some(trial) = first_not_reproduced(&finished, why, &run)? {
+            if let Some(trial) = first_not_reproduced(&finished, why, &plan)? {
                 if !same {
                     return Err(another());
                 }
@@ -126,10 +126,9 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     write_json(&out.join(IDENTITY), &identity)?;
 
-    let done: BTreeSet<u64> = finished.iter().map(|l| l.trial).collect();
-    let pending: Vec<u64> = (0..trials)
-        .filter(|&k| shard.owns(k) && !done.contains(&k))
-        .collect();
+    // Lines are one per trial (deduplicated as read).
+    let done = finished.len();
+    let pending = pending_trials(trials, &shard, &finished);
     let jobs = args
         .jobs
         .map(usize::from)
@@ -139,10 +138,10 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         args.scenario.display(),
         identity.perception,
         pending.len(),
-        if done.is_empty() {
+        if done == 0 {
             String::new()
         } else {
-            format!(" ({} already done)", done.len())
+            format!(" ({done} already done)")
         },
         jobs,
         out.display()
@@ -168,7 +167,7 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         &plan,
         &pending,
         Appender::open(&results_path)?,
-        (done.len(), prior_successes),
+        (done, prior_successes),
         &interrupted,
     )?;
     let complete = new_lines.len() == pending.len();
@@ -178,7 +177,7 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     if !complete {
         bail!(
             "interrupted: {} of {} trial(s) of this run finished and are in {}; `--resume` runs the rest",
-            finished.len() - done.len(),
+            finished.len() - done,
             pending.len(),
             results_path.display()
         );
@@ -186,20 +185,22 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     finish(out, &identity, &finished)
 }
 
-/// What the first finished trial is run again with.
-struct RunPlan<'a> {
-    scenario: &'a Scenario,
-    perception: PerceptionKind,
-    model: Option<&'a Path>,
+/// The trials of `shard` among the batch's first `trials` that `finished` does not hold, in
+/// order.
+fn pending_trials(trials: u64, shard: &Shard, finished: &[BatchLine]) -> Vec<u64> {
+    let done: BTreeSet<u64> = finished.iter().map(|l| l.trial).collect();
+    (0..trials)
+        .filter(|&k| shard.owns(k) && !done.contains(&k))
+        .collect()
 }
 
-/// Runs the first finished trial again, saying `why`, and compares the lines, wall time aside:
+/// Runs the first finished trial again (by `plan`), saying `why`, and compares the lines, wall time aside:
 /// trials are reproducible bit for bit, so a changed setting, simulator or estimator that
 /// matters shows there. `Some(trial)` when it ends otherwise now.
 fn first_not_reproduced(
     finished: &[BatchLine],
     why: &str,
-    plan: &RunPlan,
+    plan: &run::Plan,
 ) -> anyhow::Result<Option<u64>> {
     let Some(first) = finished.first() else {
         return Ok(None);
@@ -208,13 +209,7 @@ fn first_not_reproduced(
         "{IDENTITY}: {why}; running trial {} again to check that it reproduces",
         first.trial
     );
-    let plan = run::Plan {
-        scenario: plan.scenario,
-        perception: plan.perception,
-        model: plan.model,
-        jobs: 1,
-    };
-    let again = run::run_one(&plan, first.trial);
+    let again = run::run_one(plan, first.trial);
     if again.without_wall_time() == first.without_wall_time() {
         eprintln!(
             "trial {} reproduces bit for bit: the same experiment",
