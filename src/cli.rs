@@ -35,6 +35,9 @@ pub enum Command {
     Train(TrainArgs),
     /// Evaluate a trained network on a dataset: mAP at IoU 0.5, MAPE, frames per second.
     Eval(EvalArgs),
+    /// Fit the network's per-point calibration on held-out oracle trials (calibration.json
+    /// beside the weights), or --evaluate the shipped one on other trials.
+    Calibrate(CalibrateArgs),
     /// Draw the paper's Fig. 4: constrained and periodic cubic splines through random depths.
     Spline(SplineArgs),
     /// The shell's height spread along the circle that the clamp's tilt and the operator's
@@ -221,6 +224,30 @@ pub struct BatchArgs {
     /// The network's model directory, instead of the scenario's `[perception] model`.
     #[arg(long)]
     pub model: Option<PathBuf>,
+}
+
+/// `trepan calibrate`.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// The scenario (its eggs, camera and network).
+    pub scenario: PathBuf,
+    /// Trials to read.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u64).range(1..))]
+    pub trials: u64,
+    /// First trial index: keep it off the training set's range and the test set's (the
+    /// shipped calibration uses 50000; test sets use 100000).
+    #[arg(long, default_value_t = 50_000)]
+    pub first_trial: u64,
+    /// The network's model directory, instead of the scenario's `[perception] model`; the
+    /// calibration is written into it.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Measure the model's calibration.json on these trials instead of fitting a new one.
+    #[arg(long)]
+    pub evaluate: bool,
+    /// Replace an existing calibration.json.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `trepan merge`.

@@ -1,6 +1,7 @@
 //! `trepan`: the command line of the drilling testbed.
 
 mod batch;
+mod calibrate;
 mod check;
 mod cli;
 mod dataset;
@@ -43,6 +44,7 @@ fn main() -> ExitCode {
         Command::Dataset(args) => dataset::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Train(args) => train::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Eval(args) => eval::run(&args).map(|()| ExitCode::SUCCESS),
+        Command::Calibrate(args) => calibrate::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Spline(args) => spline_figure::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Placement(args) => placement::run(&args).map(|()| ExitCode::SUCCESS),
         Command::FakeController(args) => fake::run(&args).map(|()| ExitCode::SUCCESS),

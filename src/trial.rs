@@ -8,6 +8,7 @@ use std::path::Path;
 use anyhow::{Context, bail};
 use trepan_core::batch::NetworkReading;
 use trepan_core::kinematics::{CVR038_URDF, SerialChain};
+use trepan_core::method::Method;
 use trepan_core::outcome::{Outcome, TrialReport};
 use trepan_core::scenario::{Backend, PerceptionKind, Scenario};
 use trepan_core::session::{Agreement, CompletionEstimator, Observer, OracleEstimator, Platform};
@@ -36,8 +37,15 @@ pub fn open_network(scenario: &Scenario, model: Option<&Path>) -> anyhow::Result
     let dir = model
         .or(scenario.perception.model.as_deref())
         .context("the scenario's [perception] names no model")?;
-    NetworkEstimator::open(dir, p.radius_mm * 1e-3, p.n_points)
-        .with_context(|| format!("cannot open the network in {}", dir.display()))
+    let network = NetworkEstimator::open(dir, p.radius_mm * 1e-3, p.n_points)
+        .with_context(|| format!("cannot open the network in {}", dir.display()))?;
+    // trepan's method reads calibrated completions; the paper's and the journal's raw ones.
+    if p.method == Method::Trepan {
+        let calibration = crate::calibrate::load(dir)
+            .context("the trepan method reads the network's calibrated completion")?;
+        return Ok(network.with_calibration(calibration));
+    }
+    Ok(network)
 }
 
 /// Runs a trial of `scenario` with `seed` and the chosen estimator (`model` overrides the

@@ -3,20 +3,26 @@
 //! The scenario format ([`scenario`]), the trajectory planner ([`planner`]) and its closed
 //! splines ([`spline`]), the arm's kinematics ([`kinematics`]) and task-space controller
 //! ([`control`]), the perception's data ([`perception`]), the closed loop and its set-up
-//! ([`session`]), what a force sensor reports ([`force`]), and what a trial and a batch report ([`outcome`], [`batch`]). It knows
+//! ([`session`]), what a force sensor reports ([`force`]) and what it says of contact and the
+//! surface ([`contact`], [`surface`], [`tracking`]), the drilling methods ([`method`]), and what
+//! a trial and a batch report ([`outcome`], [`batch`]). It knows
 //! nothing of rapier, wgpu, burn or b-CAP. docs/design.md has the method as built.
 
 pub mod arm;
 pub mod batch;
 pub mod calibration;
 pub mod camera;
+pub mod contact;
 pub mod control;
 pub mod error;
 pub mod force;
 pub mod kinematics;
+pub mod method;
 pub mod outcome;
 pub mod perception;
 pub mod planner;
 pub mod scenario;
 pub mod session;
 pub mod spline;
+pub mod surface;
+pub mod tracking;

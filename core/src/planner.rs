@@ -10,6 +10,7 @@ use std::f64::consts::TAU;
 
 use nalgebra::{Unit, Vector3};
 
+use crate::method::{Method, MethodParams, MethodState};
 use crate::spline::{ClosedSpline, SplineError, SplineKind};
 
 /// Why the planner refused its input.
@@ -243,6 +244,8 @@ impl CompensatedSum {
 pub struct DepthLaw {
     v0_m_per_s: f64,
     start_z_m: f64,
+    /// Each point's start: the common start, moved by [`DepthLaw::move_to`].
+    starts: Vec<f64>,
     descent: Vec<CompensatedSum>,
     z: Vec<f64>,
 }
@@ -259,6 +262,7 @@ impl DepthLaw {
         Ok(Self {
             v0_m_per_s: positive("v0", v0_m_per_s)?,
             start_z_m,
+            starts: vec![start_z_m; n],
             descent: vec![CompensatedSum::default(); n],
             z: vec![start_z_m; n],
         })
@@ -268,9 +272,29 @@ impl DepthLaw {
     /// [0, 1] (a [`Completion`] guarantees that).
     pub fn step(&mut self, completion: &[f64], period_s: f64) {
         debug_assert_eq!(completion.len(), self.z.len());
-        for ((descent, z), &c) in self.descent.iter_mut().zip(&mut self.z).zip(completion) {
-            descent.add((1.0 - c) * self.v0_m_per_s * period_s);
-            *z = self.start_z_m - descent.value();
+        for (i, &c) in completion.iter().enumerate() {
+            self.lower(i, (1.0 - c) * self.v0_m_per_s * period_s);
+        }
+    }
+
+    /// One period in which point i sinks at `rates[i]`·v0 (each in [0, 1]).
+    pub fn step_rates(&mut self, rates: &[f64], period_s: f64) {
+        debug_assert_eq!(rates.len(), self.z.len());
+        for (i, &rate) in rates.iter().enumerate() {
+            self.lower(i, rate * self.v0_m_per_s * period_s);
+        }
+    }
+
+    fn lower(&mut self, i: usize, by_m: f64) {
+        self.descent[i].add(by_m);
+        self.z[i] = self.starts[i] - self.descent[i].value();
+    }
+
+    /// Puts point `i` at `z_m` (up or down); it sinks on from there.
+    pub fn move_to(&mut self, i: usize, z_m: f64) {
+        if z_m.is_finite() {
+            self.starts[i] += z_m - self.z[i];
+            self.z[i] = self.starts[i] - self.descent[i].value();
         }
     }
 
@@ -279,7 +303,7 @@ impl DepthLaw {
         &self.z
     }
 
-    /// The common starting z of all points.
+    /// The starting z all points shared.
     pub fn start_z_m(&self) -> f64 {
         self.start_z_m
     }
@@ -386,6 +410,8 @@ pub struct PlannerParams {
     /// Direction of the drill axis (handpiece toward burr) in the drilling frame; straight
     /// down is −z.
     pub tool_axis: Unit<Vector3<f64>>,
+    /// The method and its parameters ([`crate::method`]).
+    pub method: MethodParams,
 }
 
 /// The whole planner: completion in, tool target out, once per control period.
@@ -398,6 +424,8 @@ pub struct Planner {
     spline: ClosedSpline,
     traversal: Traversal,
     ticks: u64,
+    /// The per-point state of a method that reads force; `None` for the paper's.
+    state: Option<MethodState>,
 }
 
 impl Planner {
@@ -415,23 +443,106 @@ impl Planner {
             spline,
             traversal: Traversal::new(params.radius_m, params.tangential_speed_m_per_s)?,
             ticks: 0,
+            state: MethodState::new(params.method, &circle),
         })
     }
 
-    /// Takes a per-point completion estimate (see [`Completion::observe`]).
+    /// Takes a per-point completion estimate (see [`Completion::observe`]). The trepan method
+    /// fuses it with the geometry's first ([`MethodState::fuse`]) and holds the points that
+    /// reach the hold completion.
     pub fn observe(&mut self, estimate: &[f64]) -> Result<(), PlannerError> {
-        self.completion.observe(estimate)
+        let Some(state) = self.state.as_mut() else {
+            return self.completion.observe(estimate);
+        };
+        // Checked before fusing: the fusion must not mask a broken estimate.
+        Completion::new(estimate.len()).observe(estimate)?;
+        if estimate.len() != self.completion.levels().len() {
+            return self.completion.observe(estimate);
+        }
+        let fused = state.fuse(estimate, self.completion.levels());
+        self.completion.observe(&fused)?;
+        let lift = state.params().lift_m;
+        for i in state.hold(self.completion.levels()) {
+            // Off the floor: the burr no longer cuts or rubs there while the others finish.
+            let z = self.depth.depths()[i];
+            self.depth.move_to(i, z + lift);
+        }
+        Ok(())
+    }
+
+    /// A thrust reading of the force sensor with the burr at `angle_rad` on the path at
+    /// `z_m`, in lap `lap` ([`crate::contact`]). Methods that read force fit the surface from
+    /// it and bring never-touched points down to it; the paper's ignores it.
+    pub fn sense(&mut self, angle_rad: f64, z_m: f64, lap: u64, in_contact: bool) {
+        let Some(state) = self.state.as_mut() else {
+            return;
+        };
+        if !state
+            .tracker_mut()
+            .on_reading(angle_rad, z_m, lap, in_contact)
+        {
+            return;
+        }
+        for i in 0..self.circle.len() {
+            if let Some(approach) = state.approach_z(i)
+                && approach < self.depth.depths()[i]
+            {
+                self.depth.move_to(i, approach);
+            }
+        }
+        self.spline
+            .rebuild(self.depth.depths())
+            .expect("depths stay finite");
     }
 
     /// Advances one control period: lowers the points, rebuilds the spline, moves along it, and
     /// returns the new target.
     pub fn tick(&mut self) -> ToolTarget {
         let period = self.params.period_s;
-        self.depth.step(self.completion.levels(), period);
+        match &self.state {
+            Some(state) if state.params().method == Method::Trepan => {
+                let rates: Vec<f64> = (0..self.circle.len())
+                    .map(|i| {
+                        if state.is_held(i) {
+                            0.0
+                        } else {
+                            1.0 - self.completion.levels()[i]
+                        }
+                    })
+                    .collect();
+                self.depth.step_rates(&rates, period);
+                for i in 0..self.circle.len() {
+                    if let Some(floor) = state.floor_z(i)
+                        && self.depth.depths()[i] < floor
+                        && !state.is_held(i)
+                    {
+                        self.depth.move_to(i, floor);
+                    }
+                }
+            }
+            _ => self.depth.step(self.completion.levels(), period),
+        }
         self.spline
             .rebuild(self.depth.depths())
             .expect("depths stay finite: finite start, bounded steps");
+        let before = self.traversal.angle_rad();
         self.traversal.advance(period);
+        if let Some(state) = self.state.as_mut() {
+            // The points the burr went past this period.
+            let after = self.traversal.angle_rad();
+            let n = self.circle.len();
+            for i in 0..n {
+                let a = self.circle.angle(i);
+                let passed = if after >= before {
+                    a > before && a <= after
+                } else {
+                    a > before || a <= after
+                };
+                if passed {
+                    state.tracker_mut().passed(i, self.depth.depths()[i]);
+                }
+            }
+        }
         self.ticks += 1;
         self.target()
     }
@@ -442,9 +553,19 @@ impl Planner {
             .target(&self.circle, &self.spline, self.params.tool_axis)
     }
 
-    /// Whether the stop rule holds.
+    /// Whether the stop rule holds (trepan: every point is held).
     pub fn is_done(&self) -> bool {
-        self.params.stop.is_met(self.completion.levels())
+        match &self.state {
+            Some(state) if state.params().method == Method::Trepan => {
+                (0..self.circle.len()).all(|i| state.is_held(i))
+            }
+            _ => self.params.stop.is_met(self.completion.levels()),
+        }
+    }
+
+    /// The per-point state of a method that reads force.
+    pub fn method_state(&self) -> Option<&MethodState> {
+        self.state.as_ref()
     }
 
     /// Ticks so far.
@@ -500,6 +621,7 @@ mod tests {
             stop: StopRule::new(0.8, 0.85).unwrap(),
             interpolation: SplineKind::Constrained,
             tool_axis: -Vector3::z_axis(),
+            method: MethodParams::paper(),
         }
     }
 
@@ -720,5 +842,59 @@ mod tests {
                 ..
             })
         ));
+    }
+
+    /// A shell 300 µm thick on a plane tilted 2° about x through z = 0, an image that never reads more than 0.8 (the
+    /// network's under-read of a finished groove, docs/network.md): the
+    /// trepan method's geometry finishes every point, and no point is ever commanded below
+    /// the surface by more than the thickness estimate (the depth cap).
+    #[test]
+    fn trepan_never_commands_a_point_below_its_depth_cap() {
+        const SHELL: f64 = 300e-6;
+        let mut p = params(30);
+        p.method = MethodParams {
+            method: Method::Trepan,
+            ..MethodParams::paper()
+        };
+        let slope = 2f64.to_radians().tan();
+        let surface = |angle: f64| slope * 8e-3 * angle.sin();
+        let mut planner = Planner::new(p, surface(TAU / 4.0) + 100e-6).unwrap();
+        let n = planner.circle().len();
+        let mut deepest_cut = vec![0.0f64; n];
+        let mut lowest_below_surface = f64::NEG_INFINITY;
+        for tick in 0..(30 * 900) {
+            let target = planner.target();
+            let z = target.position_m.z;
+            let s = surface(target.angle_rad);
+            planner.sense(target.angle_rad, z, target.lap, z < s);
+            let i = ((target.angle_rad / TAU * n as f64).round() as usize) % n;
+            deepest_cut[i] = deepest_cut[i].max(s - z);
+            if tick % 6 == 0 {
+                let image: Vec<f64> = deepest_cut
+                    .iter()
+                    .map(|d| (d / SHELL).clamp(0.0, 0.8))
+                    .collect();
+                planner.observe(&image).unwrap();
+            }
+            if planner.is_done() {
+                break;
+            }
+            planner.tick();
+            for (i, &z) in planner.depths().iter().enumerate() {
+                let below = surface(planner.circle().angle(i)) - z;
+                lowest_below_surface = lowest_below_surface.max(below);
+            }
+        }
+        assert!(planner.is_done(), "every point held within 15 min");
+        let state = planner.method_state().unwrap();
+        let t = state.thickness().expect("a trusted thickness");
+        // Within 10 %: the test reads a zone's deepest cut, a little deeper than at its point.
+        assert!((t.median_m - SHELL).abs() < 0.1 * SHELL, "{t:?}");
+        // The cap is the sampled surface (a few µm off the true one) less the estimate.
+        assert!(
+            lowest_below_surface <= t.median_m + 15e-6,
+            "commanded {lowest_below_surface} below the surface, thickness {}",
+            t.median_m
+        );
     }
 }

@@ -6,6 +6,7 @@ use std::f64::consts::TAU;
 use std::path::Path;
 
 use nalgebra::{Isometry3, Matrix3, Vector3};
+use trepan_core::calibration::Calibration;
 use trepan_core::camera::Frame;
 use trepan_core::session::{CompletionEstimator, EstimatorError, Inspection, Observation};
 
@@ -28,6 +29,7 @@ pub struct NetworkEstimator {
     frames: usize,
     frames_without_area: usize,
     inspection: Option<Inspection>,
+    calibration: Option<Calibration>,
 }
 
 impl NetworkEstimator {
@@ -49,7 +51,16 @@ impl NetworkEstimator {
             frames: 0,
             frames_without_area: 0,
             inspection: None,
+            calibration: None,
         }
+    }
+
+    /// Maps every point's reading through `calibration` (fitted on held-out trials by
+    /// `trepan calibrate`) before it leaves the estimator; [`read`](Self::read) and the
+    /// inspection stay raw.
+    pub fn with_calibration(mut self, calibration: Calibration) -> Self {
+        self.calibration = Some(calibration);
+        self
     }
 
     /// Frames read, and how many of them showed no drilling area (the last estimate was kept).
@@ -243,7 +254,14 @@ impl CompletionEstimator for NetworkEstimator {
         self.frames += 1;
         self.inspection = self.inspect(frame, &observation.drilling_frame);
         match &self.inspection {
-            Some(i) if i.accepted => self.last.clone_from(&i.points),
+            Some(i) if i.accepted => {
+                self.last.clone_from(&i.points);
+                if let Some(c) = &self.calibration {
+                    for v in &mut self.last {
+                        *v = c.apply(*v);
+                    }
+                }
+            }
             _ => self.frames_without_area += 1,
         }
         Ok(self.last.clone())

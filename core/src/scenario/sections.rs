@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::method::{Method, MethodParams};
 use crate::planner::{PlannerError, PlannerParams, StopRule};
 use crate::scenario::Scenario;
 use crate::spline::SplineKind;
@@ -37,10 +38,42 @@ pub struct PlannerConfig {
     /// camera above sees the burr.
     #[serde(default)]
     pub tool_tilt_deg: f64,
+    /// `"paper"`, `"journal"` or `"trepan"` ([`crate::method`]).
+    #[serde(default)]
+    pub method: Method,
+    /// Journal, trepan: a never-touched point starts this far above the fitted surface (plus
+    /// three of the fit's standard errors).
+    #[serde(default = "default_surface_clearance_um")]
+    pub surface_clearance_um: f64,
+    /// Trepan: each point stops at this completion; drilling ends when all have.
+    #[serde(default = "default_hold_completion")]
+    pub hold_completion: f64,
+    /// Trepan: a held point is lifted this far off its floor.
+    #[serde(default = "default_lift_um")]
+    pub lift_um: f64,
+    /// Trepan: standard deviation of one image reading of a point, for the fusion.
+    #[serde(default = "default_image_std")]
+    pub image_std: f64,
 }
 
 fn default_interpolation() -> SplineKind {
     SplineKind::Constrained
+}
+
+fn default_surface_clearance_um() -> f64 {
+    MethodParams::paper().surface_clearance_m * 1e6
+}
+
+fn default_hold_completion() -> f64 {
+    MethodParams::paper().hold_completion
+}
+
+fn default_lift_um() -> f64 {
+    MethodParams::paper().lift_m * 1e6
+}
+
+fn default_image_std() -> f64 {
+    MethodParams::paper().image_std
 }
 
 impl PlannerConfig {
@@ -55,6 +88,13 @@ impl PlannerConfig {
             stop: StopRule::new(self.stop_point_fraction, self.stop_completion)?,
             interpolation: self.interpolation,
             tool_axis: self.tool_axis(),
+            method: MethodParams {
+                method: self.method,
+                surface_clearance_m: self.surface_clearance_um * 1e-6,
+                hold_completion: self.hold_completion,
+                lift_m: self.lift_um * 1e-6,
+                image_std: self.image_std,
+            },
         })
     }
 

@@ -290,3 +290,30 @@ fn locations_count_characters_from_one() {
     assert_eq!(location_of("a\nbc", 3), Location { line: 2, column: 2 });
     assert_eq!(location_of("é = 1", 3), Location { line: 1, column: 3 });
 }
+
+#[test]
+fn a_method_is_read_and_one_that_reads_force_needs_the_simulator() {
+    let s = Scenario::from_toml_str(
+        &edited(
+            "tool_tilt_deg = 55.0",
+            "tool_tilt_deg = 55.0\nmethod = \"trepan\"",
+        ),
+        Path::new("x.toml"),
+        Path::new("."),
+    )
+    .unwrap();
+    assert_eq!(s.planner.method, crate::method::Method::Trepan);
+    let p = problem(&edited(
+        "tool_tilt_deg = 55.0",
+        "tool_tilt_deg = 55.0\nmethod = \"stereo\"",
+    ));
+    assert!(p.field.starts_with("planner.method"), "{p:?}");
+    let p = problem(&edited(
+        "tool_tilt_deg = 55.0",
+        "tool_tilt_deg = 55.0\nhold_completion = 1.5",
+    ));
+    assert_eq!(p.field, "planner.hold_completion", "{p:?}");
+    let p = real_problem("[planner]\n", "[planner]\nmethod = \"journal\"\n");
+    assert_eq!(p.field, "planner.method", "{p:?}");
+    assert!(p.message.contains("force sensor"), "{p:?}");
+}

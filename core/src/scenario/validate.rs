@@ -123,6 +123,19 @@ impl Scenario {
         v.fraction("planner.stop_point_fraction", p.stop_point_fraction);
         v.fraction("planner.stop_completion", p.stop_completion);
         v.at_least("planner.start_height_mm", p.start_height_mm, 0.0);
+        v.at_least("planner.surface_clearance_um", p.surface_clearance_um, 0.0);
+        v.fraction("planner.hold_completion", p.hold_completion);
+        v.at_least("planner.lift_um", p.lift_um, 0.0);
+        v.positive("planner.image_std", p.image_std);
+        if p.method.needs_force() && !matches!(self.backend, Backend::Sim) {
+            v.fail(
+                "planner.method",
+                format!(
+                    "\"{}\" reads a force sensor, and the real backend has none; use \"paper\"",
+                    p.method.name()
+                ),
+            );
+        }
         if v.finite("planner.tool_tilt_deg", p.tool_tilt_deg)
             && !(0.0..=60.0).contains(&p.tool_tilt_deg)
         {

@@ -17,7 +17,10 @@ pub use setup::{LoopParts, LoopSetupError};
 
 use nalgebra::Vector3;
 
+use std::collections::VecDeque;
+
 use crate::arm::{Arm, ArmError, IdealArm};
+use crate::contact::{ContactParams, ThrustMonitor};
 use crate::control::{ControlError, ControlOutput, Controller, ToolGoal};
 use crate::planner::{Planner, PlannerError};
 
@@ -68,6 +71,9 @@ pub enum SessionError {
     /// The platform could not let the period pass.
     #[error("platform")]
     Platform(#[source] PlatformError),
+    /// The method reads a force sensor and the platform sends no samples.
+    #[error("the method \"{0}\" reads a force sensor, and the platform sent no force samples")]
+    NoForce(&'static str),
 }
 
 /// How a session ended.
@@ -116,6 +122,10 @@ pub struct DrillingSession<'a> {
     estimate_every: u64,
     /// Largest position error after the first lap so far.
     max_tracking_m: f64,
+    /// The thrust read from the force sensor, for a method that reads it.
+    thrust: Option<ThrustMonitor>,
+    /// Where the path was at the ticks since the last observation: time, angle, height, lap.
+    path: VecDeque<(f64, f64, f64, u64)>,
 }
 
 impl<'a> DrillingSession<'a> {
@@ -125,12 +135,21 @@ impl<'a> DrillingSession<'a> {
         let estimate_every = ((1.0 / parts.timing.perception_hz) / period + 1e-9)
             .floor()
             .max(1.0) as u64;
+        let thrust = parts
+            .planner
+            .params()
+            .method
+            .method
+            .needs_force()
+            .then(|| ThrustMonitor::new(ContactParams::default()));
         Self {
             parts,
             estimator,
             observers: Vec::new(),
             estimate_every,
             max_tracking_m: 0.0,
+            thrust,
+            path: VecDeque::new(),
         }
     }
 
@@ -184,11 +203,37 @@ impl<'a> DrillingSession<'a> {
     /// Estimates c_i from an observation and gives it to the planner.
     fn estimate<P: Platform + ?Sized>(&mut self, platform: &mut P) -> Result<(), SessionError> {
         let observation = platform.observe().map_err(SessionError::Observe)?;
+        self.sense(&observation)?;
         let c = self
             .estimator
             .estimate(&observation)
             .map_err(SessionError::Estimate)?;
         self.parts.planner.observe(&c).map_err(SessionError::Plan)
+    }
+
+    /// Gives the planner the thrust readings of the observation's force samples, each with
+    /// where the path was at its time.
+    fn sense(&mut self, observation: &Observation) -> Result<(), SessionError> {
+        let Some(monitor) = self.thrust.as_mut() else {
+            return Ok(());
+        };
+        if observation.force.is_empty() && monitor.tare().is_none() && observation.time_s > 1.0 {
+            let method = self.parts.planner.params().method.method;
+            return Err(SessionError::NoForce(method.name()));
+        }
+        for sample in &observation.force {
+            let Some(reading) = monitor.push(sample) else {
+                continue;
+            };
+            // The path's place at the last tick that began at or before the sample.
+            while self.path.len() > 1 && self.path[1].0 <= reading.time_s {
+                self.path.pop_front();
+            }
+            if let Some(&(_, angle, z, lap)) = self.path.front() {
+                self.parts.planner.sense(angle, z, lap, reading.in_contact);
+            }
+        }
+        Ok(())
     }
 
     /// One control tick: estimate (every k-th tick, k·T ≤ 1/perception_hz), plan, control,
@@ -212,6 +257,14 @@ impl<'a> DrillingSession<'a> {
         }
         let planner = &self.parts.planner;
         let target = planner.target();
+        if self.thrust.is_some() {
+            self.path.push_back((
+                platform.time_s(),
+                target.angle_rad,
+                target.position_m.z,
+                target.lap,
+            ));
+        }
         let goal = ToolGoal::from_target(&self.parts.drilling_frame, &target);
         let q = platform.arm().joint_positions();
         let control = self.parts.controller.step(&q, &goal, None);
@@ -350,6 +403,7 @@ mod tests {
             stop: StopRule::new(0.8, 0.85).unwrap(),
             interpolation: SplineKind::Constrained,
             tool_axis: -Vector3::z_axis(),
+            method: crate::method::MethodParams::paper(),
         };
         let parts = LoopParts {
             planner: Planner::new(params, 0.0).unwrap(),

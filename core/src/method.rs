@@ -1,0 +1,256 @@
+//! The drilling methods the planner can follow (docs/design.md, "Methods").
+//!
+//! - **paper** (arXiv 2303.12265): every point starts at one height and sinks at (1 − c_i)·v0
+//!   until the stop rule holds; perception is the image alone.
+//! - **journal** (its journal version, arXiv 2406.14135, as far as its abstract describes it):
+//!   the force sensor's first contacts fit a plane online, and a point never touched starts
+//!   from that plane instead of descending through the air; otherwise the paper's law and
+//!   stop rule. The journal's force LSTM is not reproduced: force enters through the surface.
+//! - **trepan** (ours): the surface fitted as a quadric; each point stops at the hold
+//!   completion and is lifted off its floor while the others finish, and drilling ends when
+//!   every point is held; the image's completion is fused with the completion the geometry
+//!   implies (surface, pass height and the egg's thickness estimate), and no point is ever
+//!   commanded below its surface by more than the estimated thickness.
+//!
+//! Journal and trepan need a force sensor: the session errors when the platform sends no
+//! samples.
+
+use serde::{Deserialize, Serialize};
+
+use crate::planner::Circle;
+use crate::surface::SurfaceModel;
+use crate::tracking::{SurfaceTracker, Thickness};
+
+/// Which method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// The paper's.
+    #[default]
+    Paper,
+    /// The journal version's plane fit.
+    Journal,
+    /// trepan's.
+    Trepan,
+}
+
+impl Method {
+    /// Its name in a scenario.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Paper => "paper",
+            Method::Journal => "journal",
+            Method::Trepan => "trepan",
+        }
+    }
+
+    /// Whether it reads the force sensor.
+    pub fn needs_force(self) -> bool {
+        self != Method::Paper
+    }
+}
+
+/// A method and its parameters, SI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MethodParams {
+    /// Which method.
+    pub method: Method,
+    /// Journal, trepan: a never-touched point starts this far above the fitted surface, plus
+    /// three of the fit's standard errors there.
+    pub surface_clearance_m: f64,
+    /// Trepan: a point stops lowering at this completion, and drilling ends when all have.
+    pub hold_completion: f64,
+    /// Trepan: a held point is lifted this far off its floor.
+    pub lift_m: f64,
+    /// Trepan: the standard deviation of one image reading of a point, for the fusion.
+    pub image_std: f64,
+}
+
+impl MethodParams {
+    /// The paper's method (the other fields unused).
+    pub fn paper() -> Self {
+        Self {
+            method: Method::Paper,
+            surface_clearance_m: 30e-6,
+            hold_completion: 0.9,
+            lift_m: 20e-6,
+            image_std: 0.05,
+        }
+    }
+}
+
+/// Standard deviation of one surface sample's height: the contact threshold is reached a few
+/// microns into the shell, and the path's height is read at the reading's tick.
+const SAMPLE_NOISE_M: f64 = 10e-6;
+
+/// A thickness estimate is used only from this many points ...
+const TRUSTED_POINTS: usize = 10;
+/// ... with a spread of at most this share of it: an estimate from the first few points is
+/// far off (measured: 238 ± 100 µm from 6 points on a 334 µm shell, which held a point with
+/// 240 µm left).
+const TRUSTED_SPREAD: f64 = 0.1;
+
+/// The per-point state a force-reading method keeps.
+#[derive(Debug, Clone)]
+pub struct MethodState {
+    params: MethodParams,
+    tracker: SurfaceTracker,
+    held: Vec<bool>,
+    thickness: Option<Thickness>,
+}
+
+impl MethodState {
+    /// For a method that reads force; `None` for the paper's.
+    pub fn new(params: MethodParams, circle: &Circle) -> Option<Self> {
+        let model = match params.method {
+            Method::Paper => return None,
+            Method::Journal => SurfaceModel::Plane,
+            Method::Trepan => SurfaceModel::Quadric,
+        };
+        Some(Self {
+            params,
+            tracker: SurfaceTracker::new(circle, model, SAMPLE_NOISE_M),
+            held: vec![false; circle.len()],
+            thickness: None,
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &MethodParams {
+        &self.params
+    }
+
+    /// The surface record.
+    pub fn tracker(&self) -> &SurfaceTracker {
+        &self.tracker
+    }
+
+    /// Mutable surface record (contact readings and passes).
+    pub fn tracker_mut(&mut self) -> &mut SurfaceTracker {
+        &mut self.tracker
+    }
+
+    /// The latest thickness estimate.
+    pub fn thickness(&self) -> Option<Thickness> {
+        self.thickness
+    }
+
+    /// Whether point `i` is held.
+    pub fn is_held(&self, i: usize) -> bool {
+        self.held[i]
+    }
+
+    /// How high a never-touched point `i` need start: the fitted surface plus the clearance
+    /// and three standard errors; `None` for a touched point or without a fit.
+    pub fn approach_z(&self, i: usize) -> Option<f64> {
+        if self.tracker.touched(i) {
+            return None;
+        }
+        let (h, std) = self.tracker.plane_height_at(i)?;
+        Some(h + self.params.surface_clearance_m + 3.0 * std)
+    }
+
+    /// The deepest point `i` may be commanded (trepan): its surface where it was sampled in
+    /// its own zone less the thickness estimate (none for a zone without a sample).
+    pub fn floor_z(&self, i: usize) -> Option<f64> {
+        if self.params.method != Method::Trepan {
+            return None;
+        }
+        let t = self.thickness?;
+        Some(self.tracker.sampled_height(i)? - t.median_m)
+    }
+
+    /// Trepan: the image's estimate fused with the completion the geometry implies,
+    /// (s − z_pass)/t̂, per point: the larger of the two, so that either can say a point is
+    /// done. The geometry runs low by the arm's lag over the thickness (its thickness estimate
+    /// carries the lag of mid-range points), so it speaks where the image under-reads a
+    /// finished point, the network's known failure (docs/network.md). Other methods: the
+    /// image's as it is. `levels` are the kept completions (for the thickness estimate).
+    pub fn fuse(&mut self, image: &[f64], levels: &[f64]) -> Vec<f64> {
+        if self.params.method != Method::Trepan {
+            return image.to_vec();
+        }
+        if let Some(t) = self.tracker.thickness(levels)
+            && t.points >= TRUSTED_POINTS
+            && t.spread_m <= TRUSTED_SPREAD * t.median_m
+        {
+            self.thickness = Some(t);
+        }
+        let Some(t) = self.thickness else {
+            return image.to_vec();
+        };
+        image
+            .iter()
+            .enumerate()
+            .map(|(i, &c_image)| match self.geometric(i, t) {
+                Some(c_geo) => c_image.max(c_geo),
+                None => c_image,
+            })
+            .collect()
+    }
+
+    /// The completion the geometry implies at point `i` with thickness `t`.
+    fn geometric(&self, i: usize, t: Thickness) -> Option<f64> {
+        if !self.tracker.touched(i) {
+            return None;
+        }
+        let h = self.tracker.sampled_height(i)?;
+        let pass = self.tracker.pass_z(i)?;
+        Some(((h - pass) / t.median_m).clamp(0.0, 1.0))
+    }
+
+    /// Trepan: marks the points at or above the hold completion as held (for good); returns
+    /// the points newly held.
+    pub fn hold(&mut self, levels: &[f64]) -> Vec<usize> {
+        if self.params.method != Method::Trepan {
+            return Vec::new();
+        }
+        let hold = self.params.hold_completion;
+        let mut newly = Vec::new();
+        for (i, &c) in levels.iter().enumerate() {
+            if !self.held[i] && c >= hold {
+                self.held[i] = true;
+                newly.push(i);
+            }
+        }
+        newly
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trepan() -> MethodParams {
+        MethodParams {
+            method: Method::Trepan,
+            ..MethodParams::paper()
+        }
+    }
+
+    #[test]
+    fn the_paper_keeps_no_state_and_needs_no_force() {
+        let circle = Circle::new(30, 8e-3).unwrap();
+        assert!(MethodState::new(MethodParams::paper(), &circle).is_none());
+        assert!(!Method::Paper.needs_force());
+        assert!(Method::Journal.needs_force() && Method::Trepan.needs_force());
+    }
+
+    #[test]
+    fn without_a_thickness_the_image_passes_through() {
+        let circle = Circle::new(30, 8e-3).unwrap();
+        let mut state = MethodState::new(trepan(), &circle).unwrap();
+        let image: Vec<f64> = (0..30).map(|i| i as f64 / 30.0).collect();
+        assert_eq!(state.fuse(&image, &image), image);
+        assert_eq!(state.floor_z(0), None);
+    }
+
+    #[test]
+    fn points_are_held_once_at_the_hold_completion() {
+        let circle = Circle::new(4, 8e-3).unwrap();
+        let mut state = MethodState::new(trepan(), &circle).unwrap();
+        assert_eq!(state.hold(&[0.95, 0.5, 0.9, 0.1]), vec![0, 2]);
+        assert_eq!(state.hold(&[0.95, 0.91, 0.9, 0.1]), vec![1]);
+        assert!(state.is_held(0) && state.is_held(1) && state.is_held(2) && !state.is_held(3));
+    }
+}
