@@ -14,13 +14,13 @@ use trepan_core::calibration::{
     Calibration, ReliabilityBin, expected_calibration_error, reliability,
 };
 use trepan_core::scenario::Scenario;
-use trepan_core::session::{CompletionEstimator, EstimatorError, Observation};
+use trepan_core::session::{CompletionEstimator, EstimatorError, Observation, OracleEstimator};
 use trepan_net::estimator::NetworkEstimator;
 use trepan_sim::trial::{Trial, trial_seed};
 
 use crate::cli::CalibrateArgs;
 use crate::files::write_atomically;
-use crate::trial::{open_network, require_sim};
+use crate::trial::{model_dir, open_network, require_sim};
 
 /// The calibration file's name in a model directory.
 pub const CALIBRATION_FILE: &str = "calibration.json";
@@ -76,10 +76,7 @@ struct Beside {
 
 impl CompletionEstimator for Beside {
     fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
-        let truth = observation
-            .true_completion
-            .clone()
-            .ok_or(EstimatorError::Missing("the simulator's ground truth"))?;
+        let truth = OracleEstimator.estimate(observation)?;
         let frame = observation
             .frame
             .as_ref()
@@ -121,11 +118,7 @@ fn anchored(fit: Calibration) -> anyhow::Result<Calibration> {
 pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
     require_sim(&scenario, "trepan calibrate")?;
-    let model: PathBuf = args
-        .model
-        .clone()
-        .or_else(|| scenario.perception.model.clone())
-        .context("the scenario's [perception] names no model")?;
+    let model: PathBuf = model_dir(&scenario, args.model.as_deref())?.to_path_buf();
     let network = open_network(&scenario, Some(&model))?;
     let existing = if args.evaluate {
         Some(load(&model)?)

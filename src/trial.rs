@@ -30,13 +30,18 @@ pub fn require_sim(scenario: &Scenario, command: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The network's model directory: `model`, or else the scenario's `[perception] model`.
+pub fn model_dir<'a>(scenario: &'a Scenario, model: Option<&'a Path>) -> anyhow::Result<&'a Path> {
+    model
+        .or(scenario.perception.model.as_deref())
+        .context("the scenario's [perception] names no model")
+}
+
 /// The network estimator for the scenario's circle, from `model` or else the scenario's
 /// `[perception] model`.
 pub fn open_network(scenario: &Scenario, model: Option<&Path>) -> anyhow::Result<NetworkEstimator> {
     let p = &scenario.planner;
-    let dir = model
-        .or(scenario.perception.model.as_deref())
-        .context("the scenario's [perception] names no model")?;
+    let dir = model_dir(scenario, model)?;
     let network = NetworkEstimator::open(dir, p.radius_mm * 1e-3, p.n_points)
         .with_context(|| format!("cannot open the network in {}", dir.display()))?;
     // trepan's method reads calibrated completions; the paper's and the journal's raw ones.

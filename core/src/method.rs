@@ -62,8 +62,6 @@ pub struct MethodParams {
     pub hold_completion: f64,
     /// Trepan: a held point is lifted this far off its floor.
     pub lift_m: f64,
-    /// Trepan: the standard deviation of one image reading of a point, for the fusion.
-    pub image_std: f64,
 }
 
 impl MethodParams {
@@ -74,7 +72,6 @@ impl MethodParams {
             surface_clearance_m: 30e-6,
             hold_completion: 0.9,
             lift_m: 20e-6,
-            image_std: 0.05,
         }
     }
 }
@@ -118,11 +115,6 @@ impl MethodState {
     /// The parameters.
     pub fn params(&self) -> &MethodParams {
         &self.params
-    }
-
-    /// The surface record.
-    pub fn tracker(&self) -> &SurfaceTracker {
-        &self.tracker
     }
 
     /// Mutable surface record (contact readings and passes).

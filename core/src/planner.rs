@@ -152,9 +152,18 @@ impl Completion {
     }
 
     /// Takes a new estimate: each level becomes the maximum of itself and the estimate. The
-    /// estimate must have one value per point, each in [0, 1] and not NaN; otherwise nothing is
-    /// changed and the error names the first bad value.
+    /// estimate must pass [`check`](Self::check); otherwise nothing is changed.
     pub fn observe(&mut self, estimate: &[f64]) -> Result<(), PlannerError> {
+        self.check(estimate)?;
+        for (level, &c) in self.levels.iter_mut().zip(estimate) {
+            *level = level.max(c);
+        }
+        Ok(())
+    }
+
+    /// Whether `estimate` has one value per point, each in [0, 1] and not NaN; the error names
+    /// the first bad value.
+    pub fn check(&self, estimate: &[f64]) -> Result<(), PlannerError> {
         if estimate.len() != self.levels.len() {
             return Err(PlannerError::CompletionLength {
                 expected: self.levels.len(),
@@ -167,9 +176,6 @@ impl Completion {
             .find(|(_, c)| !(0.0..=1.0).contains(*c))
         {
             return Err(PlannerError::CompletionOutOfRange { index, value });
-        }
-        for (level, &c) in self.levels.iter_mut().zip(estimate) {
-            *level = level.max(c);
         }
         Ok(())
     }
@@ -455,10 +461,7 @@ impl Planner {
             return self.completion.observe(estimate);
         };
         // Checked before fusing: the fusion must not mask a broken estimate.
-        Completion::new(estimate.len()).observe(estimate)?;
-        if estimate.len() != self.completion.levels().len() {
-            return self.completion.observe(estimate);
-        }
+        self.completion.check(estimate)?;
         let fused = state.fuse(estimate, self.completion.levels());
         self.completion.observe(&fused)?;
         let lift = state.params().lift_m;

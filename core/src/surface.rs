@@ -49,10 +49,9 @@ impl SurfaceModel {
     }
 }
 
-/// Contacts gathered so far, and the fit to them.
+/// Contacts gathered so far, fitted by either model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SurfaceFit {
-    model: SurfaceModel,
     contact_noise_m: f64,
     /// Length the coordinates are divided by, so that the normal equations stay well scaled.
     scale_m: f64,
@@ -75,18 +74,12 @@ pub struct FittedSurface {
 impl SurfaceFit {
     /// No contacts yet. `scale_m` is the size of the region (the circle's radius);
     /// `contact_noise_m` the standard deviation of one contact height.
-    pub fn new(model: SurfaceModel, scale_m: f64, contact_noise_m: f64) -> Self {
+    pub fn new(scale_m: f64, contact_noise_m: f64) -> Self {
         Self {
-            model,
             contact_noise_m: contact_noise_m.abs(),
             scale_m: if scale_m > 0.0 { scale_m } else { 1.0 },
             contacts: Vec::new(),
         }
-    }
-
-    /// The model.
-    pub fn model(&self) -> SurfaceModel {
-        self.model
     }
 
     /// Adds a contact at (x, y) with height z, metres. Non-finite contacts are ignored.
@@ -101,11 +94,11 @@ impl SurfaceFit {
         self.contacts.len()
     }
 
-    /// The least-squares fit, or `None` while the contacts do not determine every coefficient
-    /// with three degrees of freedom to spare (so that the residuals measure the fit's error),
-    /// or lie in too small an arc to tell the terms apart.
-    pub fn fit(&self) -> Option<FittedSurface> {
-        let p = self.model.terms();
+    /// The least-squares fit of `model`, or `None` while the contacts do not determine every
+    /// coefficient with three degrees of freedom to spare (so that the residuals measure the
+    /// fit's error), or lie in too small an arc to tell the terms apart.
+    pub fn fit(&self, model: SurfaceModel) -> Option<FittedSurface> {
+        let p = model.terms();
         let n = self.contacts.len();
         if n < p + SPARE_DEGREES {
             return None;
@@ -114,8 +107,7 @@ impl SurfaceFit {
         let mut rhs = DVector::<f64>::zeros(p);
         let mut phi = vec![0.0; p];
         for &[x, y, z] in &self.contacts {
-            self.model
-                .basis(x / self.scale_m, y / self.scale_m, &mut phi);
+            model.basis(x / self.scale_m, y / self.scale_m, &mut phi);
             for r in 0..p {
                 rhs[r] += phi[r] * z;
                 for c in 0..p {
@@ -139,8 +131,7 @@ impl SurfaceFit {
         let coefficients = &inverse * rhs;
         let mut squares = 0.0;
         for &[x, y, z] in &self.contacts {
-            self.model
-                .basis(x / self.scale_m, y / self.scale_m, &mut phi);
+            model.basis(x / self.scale_m, y / self.scale_m, &mut phi);
             let fitted: f64 = phi
                 .iter()
                 .zip(coefficients.iter())
@@ -151,7 +142,7 @@ impl SurfaceFit {
         let residual_rms_m = (squares / n as f64).sqrt();
         let sigma_m = (squares / (n - p) as f64).sqrt().max(self.contact_noise_m);
         Some(FittedSurface {
-            model: self.model,
+            model,
             scale_m: self.scale_m,
             coefficients: coefficients.iter().copied().collect(),
             covariance_shape: inverse,
@@ -180,14 +171,6 @@ impl FittedSurface {
         let phi = DVector::from_column_slice(&phi[..p]);
         let leverage = (phi.transpose() * &self.covariance_shape * &phi)[(0, 0)];
         self.sigma_m * leverage.max(0.0).sqrt()
-    }
-
-    /// The plane's slope (dz/dx, dz/dy) at the origin.
-    pub fn slope(&self) -> [f64; 2] {
-        [
-            self.coefficients[1] / self.scale_m,
-            self.coefficients[2] / self.scale_m,
-        ]
     }
 
     /// Root mean square of the contacts' residuals, metres.
@@ -224,13 +207,15 @@ mod tests {
     /// of the order of the noise.
     fn recovers(model: SurfaceModel, truth: impl Fn(f64, f64) -> f64, n: usize) {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let mut fit = SurfaceFit::new(model, R, NOISE);
+        let mut fit = SurfaceFit::new(R, NOISE);
         for i in 0..n {
             let a = TAU * i as f64 / n as f64 + 0.01 * gaussian(&mut rng);
             let (x, y) = (R * a.cos(), R * a.sin());
             fit.add(x, y, truth(x, y) + NOISE * gaussian(&mut rng));
         }
-        let surface = fit.fit().expect("contacts all round determine the surface");
+        let surface = fit
+            .fit(model)
+            .expect("contacts all round determine the surface");
         for k in 0..360 {
             let a = TAU * k as f64 / 360.0;
             let (x, y) = (R * a.cos(), R * a.sin());
@@ -262,36 +247,36 @@ mod tests {
     #[test]
     fn a_plane_cannot_follow_a_saddle_and_says_so() {
         // The plane's residuals carry the saddle, so its stated error grows with them.
-        let mut fit = SurfaceFit::new(SurfaceModel::Plane, R, NOISE);
+        let mut fit = SurfaceFit::new(R, NOISE);
         for i in 0..60 {
             let a = TAU * i as f64 / 60.0;
             let (x, y) = (R * a.cos(), R * a.sin());
             fit.add(x, y, 3.0 * (x * x - y * y));
         }
-        let plane = fit.fit().unwrap();
+        let plane = fit.fit(SurfaceModel::Plane).unwrap();
         // The saddle's amplitude on the circle is 3·R² = 192 µm; its rms 136 µm.
         assert!((plane.residual_rms_m() - 3.0 * R * R / 2f64.sqrt()).abs() < 1e-6);
     }
 
     #[test]
     fn too_few_or_bunched_contacts_give_no_fit() {
-        let mut fit = SurfaceFit::new(SurfaceModel::Plane, R, NOISE);
+        let mut fit = SurfaceFit::new(R, NOISE);
         for a in [0.0f64, 1.0, 2.0, 3.0, 4.0] {
             fit.add(R * a.cos(), R * a.sin(), 0.0);
         }
         assert!(
-            fit.fit().is_none(),
+            fit.fit(SurfaceModel::Plane).is_none(),
             "five contacts leave a plane two spare degrees"
         );
         fit.add(R * 5f64.cos(), R * 5f64.sin(), 0.0);
-        assert!(fit.fit().is_some());
+        assert!(fit.fit(SurfaceModel::Plane).is_some());
         // Six contacts within a thousandth of a radian of each other: nearly collinear.
-        let mut bunched = SurfaceFit::new(SurfaceModel::Plane, R, NOISE);
+        let mut bunched = SurfaceFit::new(R, NOISE);
         for k in 0..6 {
             let a = 2e-4 * k as f64;
             bunched.add(R * a.cos(), R * a.sin(), 0.0);
         }
-        assert!(bunched.fit().is_none());
+        assert!(bunched.fit(SurfaceModel::Plane).is_none());
         // Non-finite contacts are dropped.
         bunched.add(f64::NAN, 0.0, 0.0);
         assert_eq!(bunched.contacts(), 6);

@@ -44,9 +44,9 @@ pub struct SurfaceTracker {
     n: usize,
     xy: Vec<[f64; 2]>,
     radius_m: f64,
-    /// The plane, fitted until the model's own fit has contacts enough.
-    plane: SurfaceFit,
-    fit: SurfaceFit,
+    model: SurfaceModel,
+    contacts: SurfaceFit,
+    /// The model's fit, or the plane's until the model's has contacts enough.
     fitted: Option<FittedSurface>,
     plane_fitted: Option<FittedSurface>,
     first_contact_lap: Vec<Option<u64>>,
@@ -54,7 +54,6 @@ pub struct SurfaceTracker {
     /// The first surface sample taken in each zone.
     zone_surface: Vec<Option<f64>>,
     was_in_contact: bool,
-    samples: usize,
 }
 
 impl SurfaceTracker {
@@ -66,15 +65,14 @@ impl SurfaceTracker {
             n,
             xy: (0..n).map(|i| circle.xy(circle.angle(i))).collect(),
             radius_m: circle.radius_m(),
-            plane: SurfaceFit::new(SurfaceModel::Plane, circle.radius_m(), sample_noise_m),
-            fit: SurfaceFit::new(model, circle.radius_m(), sample_noise_m),
+            model,
+            contacts: SurfaceFit::new(circle.radius_m(), sample_noise_m),
             fitted: None,
             plane_fitted: None,
             first_contact_lap: vec![None; n],
             pass_z: vec![None; n],
             zone_surface: vec![None; n],
             was_in_contact: false,
-            samples: 0,
         }
     }
 
@@ -103,17 +101,25 @@ impl SurfaceTracker {
             (self.radius_m * c, self.radius_m * s)
         };
         self.zone_surface[zone].get_or_insert(z_m);
-        self.fit.add(x, y, z_m);
-        self.plane.add(x, y, z_m);
-        self.samples += 1;
-        self.plane_fitted = self.plane.fit();
-        self.fitted = self.fit.fit().or_else(|| self.plane_fitted.clone());
+        self.contacts.add(x, y, z_m);
+        self.plane_fitted = self.contacts.fit(SurfaceModel::Plane);
+        self.fitted = match self.model {
+            SurfaceModel::Plane => None,
+            model => self.contacts.fit(model),
+        }
+        .or_else(|| self.plane_fitted.clone());
         self.fitted.is_some()
     }
 
-    /// Surface samples taken.
-    pub fn samples(&self) -> usize {
-        self.samples
+    /// Whether every zone has been in contact.
+    fn all_touched(&self) -> bool {
+        self.first_contact_lap.iter().all(Option::is_some)
+    }
+
+    /// `surface`'s height at point `i` and its standard error.
+    fn at_point(&self, surface: &FittedSurface, i: usize) -> (f64, f64) {
+        let [x, y] = self.xy[i];
+        (surface.height_m(x, y), surface.std_m(x, y))
     }
 
     /// Whether point `i`'s zone has been in contact.
@@ -130,37 +136,30 @@ impl SurfaceTracker {
     /// The fitted surface's height at point `i` and its standard error, metres: the model's
     /// once every zone has been touched (it then interpolates), the plane's before.
     pub fn height_at(&self, i: usize) -> Option<(f64, f64)> {
-        let all_touched = self.first_contact_lap.iter().all(Option::is_some);
-        let s = if all_touched {
-            self.fitted.as_ref()?
+        let surface = if self.all_touched() {
+            self.fitted.as_ref()
         } else {
-            self.plane_fitted.as_ref()?
+            self.plane_fitted.as_ref()
         };
-        let [x, y] = self.xy[i];
-        Some((s.height_m(x, y), s.std_m(x, y)))
+        Some(self.at_point(surface?, i))
     }
 
     /// The surface at point `i`, metres, where it is known without extrapolating: sampled in
     /// its own zone, or else the fit's once every zone has been touched (the fit then
     /// interpolates between samples all round).
     pub fn sampled_height(&self, i: usize) -> Option<f64> {
-        self.zone_surface[i].or_else(|| {
-            self.first_contact_lap
-                .iter()
-                .all(Option::is_some)
-                .then(|| self.height_at(i).map(|(h, _)| h))
-                .flatten()
-        })
+        if self.zone_surface[i].is_some() || !self.all_touched() {
+            return self.zone_surface[i];
+        }
+        self.height_at(i).map(|(h, _)| h)
     }
 
     /// The fitted plane's height at point `i` and its standard error, metres: where a
     /// never-touched point may start. The plane, not the model: a quadric fitted to the arc
-    /// touched so far extrapolates far worse to the untouched side (measured: plunges of
-    /// 200 µm on eggs the plane takes without one; docs/design.md, "Methods").
+    /// touched so far extrapolates far worse to the untouched side (docs/design.md,
+    /// "Methods": placed by it, 2 of 3 oracle seeds ruptured by penetration).
     pub fn plane_height_at(&self, i: usize) -> Option<(f64, f64)> {
-        let s = self.plane_fitted.as_ref()?;
-        let [x, y] = self.xy[i];
-        Some((s.height_m(x, y), s.std_m(x, y)))
+        Some(self.at_point(self.plane_fitted.as_ref()?, i))
     }
 
     /// Records that the burr passed point `i` with the path at `z_m`.

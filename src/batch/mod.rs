@@ -26,12 +26,9 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     let perception = PerceptionChoice::resolve(args.perception, &scenario);
     let model = match perception {
         PerceptionKind::Oracle => None,
-        PerceptionKind::Network => Some(
-            args.model
-                .clone()
-                .or_else(|| scenario.perception.model.clone())
-                .context("the scenario's [perception] names no model")?,
-        ),
+        PerceptionKind::Network => {
+            Some(crate::trial::model_dir(&scenario, args.model.as_deref())?.to_path_buf())
+        }
     };
     let model_fingerprint = match &model {
         Some(dir) => {

@@ -51,9 +51,6 @@ pub struct PlannerConfig {
     /// Trepan: a held point is lifted this far off its floor.
     #[serde(default = "default_lift_um")]
     pub lift_um: f64,
-    /// Trepan: standard deviation of one image reading of a point, for the fusion.
-    #[serde(default = "default_image_std")]
-    pub image_std: f64,
 }
 
 fn default_interpolation() -> SplineKind {
@@ -70,10 +67,6 @@ fn default_hold_completion() -> f64 {
 
 fn default_lift_um() -> f64 {
     MethodParams::paper().lift_m * 1e6
-}
-
-fn default_image_std() -> f64 {
-    MethodParams::paper().image_std
 }
 
 impl PlannerConfig {
@@ -93,7 +86,6 @@ impl PlannerConfig {
                 surface_clearance_m: self.surface_clearance_um * 1e-6,
                 hold_completion: self.hold_completion,
                 lift_m: self.lift_um * 1e-6,
-                image_std: self.image_std,
             },
         })
     }
