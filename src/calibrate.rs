@@ -20,7 +20,7 @@ use trepan_sim::trial::{Trial, trial_seed};
 
 use crate::cli::CalibrateArgs;
 use crate::files::write_atomically;
-use crate::trial::{model_dir, open_network, require_sim};
+use crate::trial::{model_dir, open_raw_network, require_sim};
 
 /// The calibration file's name in a model directory.
 pub const CALIBRATION_FILE: &str = "calibration.json";
@@ -119,7 +119,8 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
     require_sim(&scenario, "trepan calibrate")?;
     let model: PathBuf = model_dir(&scenario, args.model.as_deref())?.to_path_buf();
-    let network = open_network(&scenario, Some(&model))?;
+    // Raw: the pairs are the network's own readings, whatever the scenario's method.
+    let network = open_raw_network(&scenario, &model)?;
     let existing = if args.evaluate {
         Some(load(&model)?)
     } else {

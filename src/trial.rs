@@ -37,15 +37,20 @@ pub fn model_dir<'a>(scenario: &'a Scenario, model: Option<&'a Path>) -> anyhow:
         .context("the scenario's [perception] names no model")
 }
 
-/// The network estimator for the scenario's circle, from `model` or else the scenario's
-/// `[perception] model`.
-pub fn open_network(scenario: &Scenario, model: Option<&Path>) -> anyhow::Result<NetworkEstimator> {
+/// The network in `dir` for the scenario's circle, its readings raw.
+pub fn open_raw_network(scenario: &Scenario, dir: &Path) -> anyhow::Result<NetworkEstimator> {
     let p = &scenario.planner;
+    NetworkEstimator::open(dir, p.radius_mm * 1e-3, p.n_points)
+        .with_context(|| format!("cannot open the network in {}", dir.display()))
+}
+
+/// The network estimator for the scenario's circle and method, from `model` or else the
+/// scenario's `[perception] model`.
+pub fn open_network(scenario: &Scenario, model: Option<&Path>) -> anyhow::Result<NetworkEstimator> {
     let dir = model_dir(scenario, model)?;
-    let network = NetworkEstimator::open(dir, p.radius_mm * 1e-3, p.n_points)
-        .with_context(|| format!("cannot open the network in {}", dir.display()))?;
+    let network = open_raw_network(scenario, dir)?;
     // trepan's method reads calibrated completions; the paper's and the journal's raw ones.
-    if p.method == Method::Trepan {
+    if scenario.planner.method == Method::Trepan {
         let calibration = crate::calibrate::load(dir)
             .context("the trepan method reads the network's calibrated completion")?;
         return Ok(network.with_calibration(calibration));

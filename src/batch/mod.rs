@@ -10,6 +10,7 @@ use std::path::Path;
 
 use anyhow::{Context, anyhow, bail, ensure};
 use trepan_core::batch::{BatchLine, Shard, Summary};
+use trepan_core::method::Method;
 use trepan_core::outcome::Outcome;
 use trepan_core::scenario::PerceptionKind;
 use trepan_core::scenario::Scenario;
@@ -21,6 +22,21 @@ use store::{
     write_results,
 };
 
+/// The fingerprint of what the scenario's network estimator reads in `dir`: the weights, and
+/// for the trepan method the calibration too.
+fn model_fingerprint(scenario: &Scenario, dir: &std::path::Path) -> anyhow::Result<String> {
+    let weights = dir.join("model.bpk");
+    let mut bytes = std::fs::read(&weights)
+        .with_context(|| format!("cannot read the network's weights {}", weights.display()))?;
+    if scenario.planner.method == Method::Trepan {
+        let path = dir.join(crate::calibrate::CALIBRATION_FILE);
+        bytes.extend(std::fs::read(&path).with_context(|| {
+            format!("cannot read the network's calibration {}", path.display())
+        })?);
+    }
+    Ok(fnv1a64(&bytes))
+}
+
 pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
     let perception = PerceptionChoice::resolve(args.perception, &scenario);
@@ -30,16 +46,10 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
             Some(crate::trial::model_dir(&scenario, args.model.as_deref())?.to_path_buf())
         }
     };
-    let model_fingerprint = match &model {
-        Some(dir) => {
-            let weights = dir.join("model.bpk");
-            let bytes = std::fs::read(&weights).with_context(|| {
-                format!("cannot read the network's weights {}", weights.display())
-            })?;
-            Some(fnv1a64(&bytes))
-        }
-        None => None,
-    };
+    let model_fingerprint = model
+        .as_deref()
+        .map(|dir| model_fingerprint(&scenario, dir))
+        .transpose()?;
     let scenario_bytes = std::fs::read(&args.scenario)
         .with_context(|| format!("cannot read {}", args.scenario.display()))?;
     let settings = Scenario::settings_text(&String::from_utf8_lossy(&scenario_bytes))
@@ -346,4 +356,32 @@ pub fn merge(args: &MergeArgs) -> anyhow::Result<()> {
     write_json(&out.join(IDENTITY), &identity)?;
     write_results(&out.join(RESULTS), &finished)?;
     finish(out, &identity, &finished)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_trepan_methods_model_fingerprint_covers_its_calibration() {
+        let dir = std::env::temp_dir().join(format!("trepan-fingerprint-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("model.bpk"), b"weights").unwrap();
+        let paper = Scenario::default_with_base(&dir);
+        let mut trepan = paper.clone();
+        trepan.planner.method = Method::Trepan;
+        // The paper's method reads no calibration: none needed, none fingerprinted.
+        let weights_only = model_fingerprint(&paper, &dir).unwrap();
+        assert_eq!(weights_only, fnv1a64(b"weights"));
+        let e = format!("{:#}", model_fingerprint(&trepan, &dir).unwrap_err());
+        assert!(e.contains("calibration.json"), "{e}");
+        let calibration = dir.join(crate::calibrate::CALIBRATION_FILE);
+        std::fs::write(&calibration, b"one").unwrap();
+        let one = model_fingerprint(&trepan, &dir).unwrap();
+        std::fs::write(&calibration, b"two").unwrap();
+        let two = model_fingerprint(&trepan, &dir).unwrap();
+        assert_ne!(one, two);
+        assert_eq!(model_fingerprint(&paper, &dir).unwrap(), weights_only);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
