@@ -1,16 +1,24 @@
-//! Monte Carlo throughput: the paper's 20-trial batch (`scenarios/paper-egg.toml`), timed whole,
-//! with the oracle and with the network estimator, on every core (`trepan batch`'s default).
+//! Monte Carlo throughput: the paper's 20-trial batch for each method (`scenarios/paper-egg.toml`,
+//! `paper-egg-journal.toml`, `paper-egg-trepan.toml`), timed whole, with the oracle and with the
+//! network estimator, on every core (`trepan batch`'s default).
 //!
 //! Not a criterion bench: one network batch takes minutes and criterion wants at least ten
 //! samples. `cargo bench --bench batch` runs each batch once and prints its wall time and
-//! trials per minute (`TREPAN_BENCH_RUNS=3` repeats them). In test mode (`cargo test
-//! --benches`, which passes no `--bench`) it runs two short oracle trials, to show it works.
+//! trials per minute (`TREPAN_BENCH_RUNS=3` repeats them; `TREPAN_BENCH_PERCEPTION=oracle`
+//! runs only the oracle rows). In test mode (`cargo test --benches`, which passes no
+//! `--bench`) it runs two short oracle trials, to show it works.
 
 use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
 fn batch(scenario: &Path, perception: &str, trials: u32, extra: &[&str]) -> f64 {
+    let method = scenario
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .and_then(|s| s.strip_prefix("paper-egg-"))
+        .filter(|m| *m != "oracle")
+        .unwrap_or("paper");
     let dir = tempfile::tempdir().expect("a temporary directory");
     let started = Instant::now();
     let out = Command::new(env!("CARGO_BIN_EXE_trepan"))
@@ -35,7 +43,7 @@ fn batch(scenario: &Path, perception: &str, trials: u32, extra: &[&str]) -> f64 
         .unwrap_or("")
         .trim();
     println!(
-        "batch/{perception}_{trials}_trials: {wall:.1} s wall, {:.1} trials/min ({rate})",
+        "batch/{method}/{perception}_{trials}_trials: {wall:.1} s wall, {:.1} trials/min ({rate})",
         trials as f64 / wall * 60.0
     );
     wall
@@ -43,7 +51,6 @@ fn batch(scenario: &Path, perception: &str, trials: u32, extra: &[&str]) -> f64 
 
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let paper = root.join("scenarios/paper-egg.toml");
     if !std::env::args().any(|a| a == "--bench") {
         // Test mode: the same path, small.
         let dir = tempfile::tempdir().expect("a temporary directory");
@@ -59,11 +66,18 @@ fn main() {
         .ok()
         .and_then(|r| r.parse().ok())
         .unwrap_or(1);
-    for perception in ["oracle", "network"] {
-        let walls: Vec<f64> = (0..runs)
-            .map(|_| batch(&paper, perception, 20, &[]))
-            .collect();
-        let mean = walls.iter().sum::<f64>() / walls.len() as f64;
-        println!("batch/{perception}_20_trials: mean {mean:.1} s over {runs} run(s)");
+    let only = std::env::var("TREPAN_BENCH_PERCEPTION").ok();
+    for method in ["paper-egg", "paper-egg-journal", "paper-egg-trepan"] {
+        let scenario = root.join(format!("scenarios/{method}.toml"));
+        for perception in ["oracle", "network"] {
+            if only.as_deref().is_some_and(|p| p != perception) {
+                continue;
+            }
+            let walls: Vec<f64> = (0..runs)
+                .map(|_| batch(&scenario, perception, 20, &[]))
+                .collect();
+            let mean = walls.iter().sum::<f64>() / walls.len() as f64;
+            println!("batch/{method}/{perception}_20_trials: mean {mean:.1} s over {runs} run(s)");
+        }
     }
 }

@@ -387,4 +387,9 @@ pub struct EvalArgs {
     /// Print `{"map50":…, "mape_percent":…, "fps":…}` only.
     #[arg(long)]
     pub json: bool,
+    /// Also write the boxes to this file in COCO's results format (image_id, category_id,
+    /// bbox, score), for pycocotools against the dataset's annotations.json
+    /// (scripts/coco-ap50.py).
+    #[arg(long, value_name = "FILE")]
+    pub detections: Option<PathBuf>,
 }

@@ -2,6 +2,7 @@
 //! map, frames per second (definitions: `trepan_net::eval`, docs/network.md).
 
 use anyhow::Context;
+use trepan_net::coco;
 use trepan_net::data::Dataset;
 use trepan_net::eval::evaluate;
 use trepan_net::predict::Predictor;
@@ -24,6 +25,11 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     )
     .with_context(|| format!("reading the dataset {}", args.data.display()))?;
     let m = evaluate(&predictor, &data, FPS_FRAMES);
+    if let Some(path) = &args.detections {
+        let results = coco::results(&m.detections);
+        coco::write_results(path, &results)?;
+        eprintln!("{} boxes written to {}", results.len(), path.display());
+    }
     if args.json {
         println!(
             "{}",

@@ -10,6 +10,11 @@
 //! is counted as it is), whatever the sensor. The burr is in contact while the thrust stays
 //! above the threshold; it leaves contact when the thrust falls below half of it (hysteresis,
 //! so noise at the threshold does not chatter).
+//!
+//! The thrust is the axial share of the contact force only: with the drill leaning, a groove
+//! wall can push the burr hard across its axis. The reading also gives the whole contact
+//! force, the window's mean force vector less the tare's, for what depends on how hard the
+//! burr is pressed whatever the direction (the trepan method's force-limited feed).
 
 use std::collections::VecDeque;
 
@@ -49,6 +54,8 @@ pub struct ThrustReading {
     pub time_s: f64,
     /// The window's mean thrust above the tare, newtons (positive: the shell pushes back).
     pub thrust_n: f64,
+    /// The magnitude of the window's mean force less the tare's, newtons.
+    pub force_n: f64,
     /// Whether the burr is in contact.
     pub in_contact: bool,
 }
@@ -58,6 +65,8 @@ pub struct ThrustReading {
 pub struct Tare {
     /// The axial force's mean, newtons.
     pub baseline_n: f64,
+    /// The force's mean vector in the sensor frame, newtons.
+    pub baseline_force_n: [f64; 3],
     /// Samples per window.
     pub window_samples: usize,
     /// Standard deviation of the window's mean, newtons.
@@ -72,9 +81,10 @@ pub struct ThrustMonitor {
     params: ContactParams,
     first_time_s: Option<f64>,
     tare_values: Vec<f64>,
+    tare_force_sum: [f64; 3],
     tare: Option<Tare>,
-    window: VecDeque<f64>,
-    window_sum: f64,
+    window: VecDeque<[f64; 3]>,
+    window_sum: [f64; 3],
     in_contact: bool,
 }
 
@@ -85,9 +95,10 @@ impl ThrustMonitor {
             params,
             first_time_s: None,
             tare_values: Vec::new(),
+            tare_force_sum: [0.0; 3],
             tare: None,
             window: VecDeque::new(),
-            window_sum: 0.0,
+            window_sum: [0.0; 3],
             in_contact: false,
         }
     }
@@ -113,8 +124,10 @@ impl ThrustMonitor {
         } else {
             0.0
         };
+        let baseline_force_n = self.tare_force_sum.map(|f| f / n as f64);
         Tare {
             baseline_n,
+            baseline_force_n,
             window_samples,
             window_std_n,
             threshold_n: (self.params.sigmas * window_std_n).max(self.params.min_threshold_n),
@@ -128,28 +141,40 @@ impl ThrustMonitor {
         let Some(tare) = self.tare else {
             if sample.time_s - first < self.params.tare_s || self.tare_values.is_empty() {
                 self.tare_values.push(axial);
+                for (sum, f) in self.tare_force_sum.iter_mut().zip(sample.wrench.force_n) {
+                    *sum += f;
+                }
                 return None;
             }
             self.tare = Some(self.finish_tare(sample.time_s - first));
             self.tare_values = Vec::new();
             return self.push(sample);
         };
-        // Contact pushes the burr back toward the handpiece: along −z of the sensor.
-        let thrust = tare.baseline_n - axial;
-        self.window.push_back(thrust);
-        self.window_sum += thrust;
+        let force = sample.wrench.force_n;
+        self.window.push_back(force);
+        for (sum, f) in self.window_sum.iter_mut().zip(force) {
+            *sum += f;
+        }
         if self.window.len() > tare.window_samples {
-            self.window_sum -= self.window.pop_front().unwrap_or(0.0);
+            let old = self.window.pop_front().unwrap_or([0.0; 3]);
+            for (sum, f) in self.window_sum.iter_mut().zip(old) {
+                *sum -= f;
+            }
         }
         if self.window.len() < tare.window_samples {
             return None;
         }
-        let mean = self.window_sum / self.window.len() as f64;
+        let count = self.window.len() as f64;
+        let rise: [f64; 3] =
+            std::array::from_fn(|k| self.window_sum[k] / count - tare.baseline_force_n[k]);
+        // Contact pushes the burr back toward the handpiece: along −z of the sensor.
+        let mean = tare.baseline_n - self.window_sum[2] / count;
         let level = if self.in_contact { 0.5 } else { 1.0 } * tare.threshold_n;
         self.in_contact = mean >= level;
         Some(ThrustReading {
             time_s: sample.time_s,
             thrust_n: mean,
+            force_n: rise.iter().map(|f| f * f).sum::<f64>().sqrt(),
             in_contact: self.in_contact,
         })
     }
@@ -231,6 +256,23 @@ mod tests {
             .filter(|&seed| run(2.0, seed, |_| 0.0).iter().any(|r| r.in_contact))
             .count();
         assert_eq!(alarms, 0);
+    }
+
+    #[test]
+    fn a_push_across_the_axis_is_force_and_not_thrust() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let mut monitor = ThrustMonitor::new(ContactParams::default());
+        let mut last = None;
+        for k in 0..(3.0 * HZ) as usize {
+            let t = k as f64 / HZ;
+            let push = if t > 2.0 { 0.08 } else { 0.0 };
+            let mut s = sample(t, 1.2 + NOISE * gaussian(&mut rng));
+            s.wrench.force_n[0] += push;
+            last = monitor.push(&s).or(last);
+        }
+        let last = last.expect("readings");
+        assert!((last.force_n - 0.08).abs() < 0.01, "{last:?}");
+        assert!(last.thrust_n.abs() < 0.01 && !last.in_contact, "{last:?}");
     }
 
     #[test]

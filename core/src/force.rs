@@ -76,4 +76,8 @@ pub struct ForceSummary {
     pub samples: u64,
     /// Largest change of the sensed force from its first sample (bias, weight and all), mN.
     pub max_sensed_change_mn: f64,
+    /// Breakthroughs the method's detector reported ([`crate::breakthrough`]; 0 for a method
+    /// that reads no force, and in results written before it existed).
+    #[serde(default)]
+    pub breakthroughs_detected: u32,
 }

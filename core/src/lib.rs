@@ -10,12 +10,14 @@
 
 pub mod arm;
 pub mod batch;
+pub mod breakthrough;
 pub mod calibration;
 pub mod camera;
 pub mod contact;
 pub mod control;
 pub mod error;
 pub mod force;
+pub mod force_window;
 pub mod kinematics;
 pub mod method;
 pub mod outcome;

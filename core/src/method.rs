@@ -15,6 +15,8 @@
 //! Journal and trepan need a force sensor: the session errors when the platform sends no
 //! samples.
 
+use std::f64::consts::TAU;
+
 use serde::{Deserialize, Serialize};
 
 use crate::planner::Circle;
@@ -62,6 +64,9 @@ pub struct MethodParams {
     pub hold_completion: f64,
     /// Trepan: a held point is lifted this far off its floor.
     pub lift_m: f64,
+    /// Trepan: a point whose last pass read a thrust above this is not lowered until a pass
+    /// reads less (a force-limited feed), newtons.
+    pub thrust_limit_n: f64,
 }
 
 impl MethodParams {
@@ -72,6 +77,7 @@ impl MethodParams {
             surface_clearance_m: 30e-6,
             hold_completion: 0.9,
             lift_m: 20e-6,
+            thrust_limit_n: 0.15,
         }
     }
 }
@@ -94,6 +100,10 @@ pub struct MethodState {
     tracker: SurfaceTracker,
     held: Vec<bool>,
     thickness: Option<Thickness>,
+    /// The highest thrust read in each point's zone during the burr's latest pass there, N.
+    zone_thrust: Vec<f64>,
+    /// The zone of the latest reading.
+    reading_zone: Option<usize>,
 }
 
 impl MethodState {
@@ -109,6 +119,8 @@ impl MethodState {
             tracker: SurfaceTracker::new(circle, model, SAMPLE_NOISE_M),
             held: vec![false; circle.len()],
             thickness: None,
+            zone_thrust: vec![0.0; circle.len()],
+            reading_zone: None,
         })
     }
 
@@ -117,9 +129,50 @@ impl MethodState {
         &self.params
     }
 
+    /// The surface record.
+    pub fn tracker(&self) -> &SurfaceTracker {
+        &self.tracker
+    }
+
     /// Mutable surface record (contact readings and passes).
     pub fn tracker_mut(&mut self) -> &mut SurfaceTracker {
         &mut self.tracker
+    }
+
+    /// Records the contact force with the burr at `angle_rad` on the path at `z_m` (the path
+    /// moving toward larger angles): a pass's figure starts afresh when the burr enters a zone
+    /// and keeps the highest reading while it stays. Trepan, with the force over the limit:
+    /// returns the burr's own point and the next two ahead, which the path must not go below
+    /// `z_m` at: the path sinks toward points lowered since their last pass, and pressing on
+    /// would only raise the force. Held level, not along the fitted surface: level never
+    /// lowers a point, and the fit's slope can be wrong where the first lap's samples were
+    /// taken late (measured: a fit 70 µm per point steeper than the shell, which the path then
+    /// followed into it). Two ahead: the spline toward the second would still sink the path
+    /// before the next readings arrive (the burr moves 0.4 mm between estimates at 5 Hz, a
+    /// quarter of the points' spacing), and each clamp would start from the sunken height.
+    pub fn on_thrust(&mut self, angle_rad: f64, force_n: f64) -> Option<[usize; 3]> {
+        let zone = self.tracker.zone(angle_rad);
+        if self.reading_zone == Some(zone) {
+            self.zone_thrust[zone] = self.zone_thrust[zone].max(force_n);
+        } else {
+            self.zone_thrust[zone] = force_n;
+            self.reading_zone = Some(zone);
+        }
+        if self.params.method != Method::Trepan || force_n <= self.params.thrust_limit_n {
+            return None;
+        }
+        let n = self.held.len();
+        let ahead = (angle_rad.rem_euclid(TAU) / TAU * n as f64).ceil() as usize % n;
+        Some([zone, ahead, (ahead + 1) % n])
+    }
+
+    /// Trepan: whether point `i` may be lowered, its latest pass having read at most the
+    /// thrust limit. The arm is position-controlled: a point lowered faster than the burr cuts
+    /// there only raises the force, and the command runs ahead of the cut by force ÷ stiffness;
+    /// when the shell under the burr gives way that lead is released into the membrane at once.
+    /// Capping the force caps the lead, whatever the stiffness.
+    pub fn may_lower(&self, i: usize) -> bool {
+        self.params.method != Method::Trepan || self.zone_thrust[i] <= self.params.thrust_limit_n
     }
 
     /// The latest thickness estimate.
@@ -191,6 +244,19 @@ impl MethodState {
         Some(((h - pass) / t.median_m).clamp(0.0, 1.0))
     }
 
+    /// Trepan: holds the point whose zone holds `angle_rad` (a breakthrough there); returns it
+    /// when it was not held yet.
+    pub fn hold_at(&mut self, angle_rad: f64) -> Option<usize> {
+        if self.params.method != Method::Trepan {
+            return None;
+        }
+        let i = self.tracker.zone(angle_rad);
+        (!self.held[i]).then(|| {
+            self.held[i] = true;
+            i
+        })
+    }
+
     /// Trepan: marks the points at or above the hold completion as held (for good); returns
     /// the points newly held.
     pub fn hold(&mut self, levels: &[f64]) -> Vec<usize> {
@@ -235,6 +301,42 @@ mod tests {
         let image: Vec<f64> = (0..30).map(|i| i as f64 / 30.0).collect();
         assert_eq!(state.fuse(&image, &image), image);
         assert_eq!(state.floor_z(0), None);
+    }
+
+    #[test]
+    fn a_breakthrough_holds_the_point_of_its_zone_once() {
+        let circle = Circle::new(30, 8e-3).unwrap();
+        let mut state = MethodState::new(trepan(), &circle).unwrap();
+        // 13° lies in point 1's zone (12° ± 6°).
+        assert_eq!(state.hold_at(13f64.to_radians()), Some(1));
+        assert_eq!(state.hold_at(11f64.to_radians()), None);
+        assert!(state.is_held(1) && !state.is_held(0) && !state.is_held(2));
+        let journal = MethodParams {
+            method: Method::Journal,
+            ..MethodParams::paper()
+        };
+        let mut state = MethodState::new(journal, &circle).unwrap();
+        assert_eq!(state.hold_at(0.0), None, "only trepan holds points");
+    }
+
+    #[test]
+    fn pressing_over_the_limit_names_the_burrs_point_and_two_ahead() {
+        let circle = Circle::new(30, 8e-3).unwrap();
+        let mut state = MethodState::new(trepan(), &circle).unwrap();
+        let limit = state.params().thrust_limit_n;
+        assert_eq!(state.on_thrust(13f64.to_radians(), limit), None);
+        assert_eq!(
+            state.on_thrust(13f64.to_radians(), limit * 1.01),
+            Some([1, 2, 3])
+        );
+        // The pass's highest reading gates the zone's lowering until the next pass.
+        assert!(!state.may_lower(1));
+        state.on_thrust(14f64.to_radians(), 0.0);
+        assert!(!state.may_lower(1), "still the same pass");
+        // Past the middle of the zone: its point is behind the burr; across 0°, wrapping.
+        assert_eq!(state.on_thrust(355f64.to_radians(), 1.0), Some([0, 0, 1]));
+        state.on_thrust(13f64.to_radians(), 0.01);
+        assert!(state.may_lower(1), "a new pass read less");
     }
 
     #[test]

@@ -10,6 +10,7 @@ use std::f64::consts::TAU;
 
 use nalgebra::{Unit, Vector3};
 
+use crate::contact::ThrustReading;
 use crate::method::{Method, MethodParams, MethodState};
 use crate::spline::{ClosedSpline, SplineError, SplineKind};
 
@@ -420,6 +421,11 @@ pub struct PlannerParams {
     pub method: MethodParams,
 }
 
+/// The least completion at which a breakthrough the force shows is believed. The force alone
+/// is not enough: over 100 oracle trials on the paper's eggs the detector fired twice, neither
+/// a breakthrough, and the point it held had 300 µm of shell left, so that egg failed.
+pub const BREAKTHROUGH_PLAUSIBLE_FROM: f64 = 0.5;
+
 /// The whole planner: completion in, tool target out, once per control period.
 #[derive(Debug, Clone)]
 pub struct Planner {
@@ -476,14 +482,32 @@ impl Planner {
     /// A thrust reading of the force sensor with the burr at `angle_rad` on the path at
     /// `z_m`, in lap `lap` ([`crate::contact`]). Methods that read force fit the surface from
     /// it and bring never-touched points down to it; the paper's ignores it.
-    pub fn sense(&mut self, angle_rad: f64, z_m: f64, lap: u64, in_contact: bool) {
+    pub fn sense(&mut self, angle_rad: f64, z_m: f64, lap: u64, reading: &ThrustReading) {
         let Some(state) = self.state.as_mut() else {
             return;
         };
+        let in_contact = reading.in_contact;
+        let mut moved = false;
+        for i in state
+            .on_thrust(angle_rad, reading.force_n)
+            .into_iter()
+            .flatten()
+        {
+            // Pressing too hard: the path goes no deeper here and just ahead.
+            if self.depth.depths()[i] < z_m {
+                self.depth.move_to(i, z_m);
+                moved = true;
+            }
+        }
         if !state
             .tracker_mut()
             .on_reading(angle_rad, z_m, lap, in_contact)
         {
+            if moved {
+                self.spline
+                    .rebuild(self.depth.depths())
+                    .expect("depths stay finite");
+            }
             return;
         }
         for i in 0..self.circle.len() {
@@ -498,6 +522,27 @@ impl Planner {
             .expect("depths stay finite");
     }
 
+    /// The force showed a breakthrough with the burr at `angle_rad` ([`crate::breakthrough`]):
+    /// the trepan method holds the point there and lifts it, as at the hold completion (the
+    /// shell under the burr is gone; lowering it further would only press on the membrane),
+    /// if its completion is at least [`BREAKTHROUGH_PLAUSIBLE_FROM`]. Other methods ignore it.
+    pub fn broke_through(&mut self, angle_rad: f64) {
+        let Some(state) = self.state.as_mut() else {
+            return;
+        };
+        let zone = state.tracker_mut().zone(angle_rad);
+        if self.completion.levels()[zone] < BREAKTHROUGH_PLAUSIBLE_FROM {
+            return;
+        }
+        if let Some(i) = state.hold_at(angle_rad) {
+            let z = self.depth.depths()[i];
+            self.depth.move_to(i, z + state.params().lift_m);
+            self.spline
+                .rebuild(self.depth.depths())
+                .expect("depths stay finite");
+        }
+    }
+
     /// Advances one control period: lowers the points, rebuilds the spline, moves along it, and
     /// returns the new target.
     pub fn tick(&mut self) -> ToolTarget {
@@ -506,7 +551,7 @@ impl Planner {
             Some(state) if state.params().method == Method::Trepan => {
                 let rates: Vec<f64> = (0..self.circle.len())
                     .map(|i| {
-                        if state.is_held(i) {
+                        if state.is_held(i) || !state.may_lower(i) {
                             0.0
                         } else {
                             1.0 - self.completion.levels()[i]
@@ -847,6 +892,35 @@ mod tests {
         ));
     }
 
+    #[test]
+    fn a_breakthrough_holds_and_lifts_a_point_only_once_it_is_half_done() {
+        let mut p = params(30);
+        p.method = MethodParams {
+            method: Method::Trepan,
+            ..MethodParams::paper()
+        };
+        let mut planner = Planner::new(p, 0.0).unwrap();
+        let angle = planner.circle().angle(4);
+        let mut image = vec![0.2; 30];
+        planner.observe(&image).unwrap();
+        planner.broke_through(angle);
+        assert!(
+            !planner.method_state().unwrap().is_held(4),
+            "c = 0.2: not believed"
+        );
+        image[4] = 0.6;
+        planner.observe(&image).unwrap();
+        let before = planner.depths()[4];
+        planner.broke_through(angle);
+        assert!(planner.method_state().unwrap().is_held(4));
+        assert!((planner.depths()[4] - before - p.method.lift_m).abs() < 1e-12);
+        // Held: it no longer sinks while the others do.
+        let held = planner.depths()[4];
+        planner.tick();
+        assert_eq!(planner.depths()[4], held);
+        assert!(planner.depths()[3] < 0.0);
+    }
+
     /// A shell 300 µm thick on a plane tilted 2° about x through z = 0, an image that never reads more than 0.8 (the
     /// network's under-read of a finished groove, docs/network.md): the
     /// trepan method's geometry finishes every point, and no point is ever commanded below
@@ -869,7 +943,13 @@ mod tests {
             let target = planner.target();
             let z = target.position_m.z;
             let s = surface(target.angle_rad);
-            planner.sense(target.angle_rad, z, target.lap, z < s);
+            let reading = ThrustReading {
+                time_s: tick as f64 / 30.0,
+                thrust_n: 0.0,
+                force_n: 0.0,
+                in_contact: z < s,
+            };
+            planner.sense(target.angle_rad, z, target.lap, &reading);
             let i = ((target.angle_rad / TAU * n as f64).round() as usize) % n;
             deepest_cut[i] = deepest_cut[i].max(s - z);
             if tick % 6 == 0 {

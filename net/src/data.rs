@@ -48,6 +48,8 @@ pub enum DataError {
 /// One frame, resized to the network input.
 #[derive(Debug, Clone)]
 pub struct Example {
+    /// The frame's `id` in `annotations.json`.
+    pub image_id: u64,
     /// RGB, `input_px`² × 3, rows from the top.
     pub rgb: Vec<u8>,
     /// The drilling area, if anything is cut.
@@ -256,6 +258,7 @@ impl Dataset {
                 detail_crop(rgb.as_raw(), w, h, &bbox.unwrap_or(NormBox::WHOLE), side)
             });
             examples.push(Example {
+                image_id: id,
                 detail,
                 rgb: resize_rgb(rgb.as_raw(), w, h, input_px),
                 drill_distance: signed_distance(&drill, target_px),
@@ -396,6 +399,7 @@ impl Augment {
             })
             .collect();
         Example {
+            image_id: e.image_id,
             detail,
             rgb,
             bbox,
@@ -529,6 +533,7 @@ mod tests {
             y1: bbox.y1 as f32 / side as f32,
         };
         Example {
+            image_id: 0,
             detail: detail_crop(&rgb, side as u32, side as u32, &nbox, 2 * t),
             rgb,
             bbox: Some(nbox),

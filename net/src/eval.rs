@@ -48,6 +48,19 @@ pub struct Metrics {
     pub frames: usize,
     /// Frames with a drilling area.
     pub frames_with_area: usize,
+    /// The boxes kept after NMS, per frame, in pixels of the original frame (what the mAP
+    /// scores; `crate::coco` writes them for pycocotools).
+    #[serde(skip)]
+    pub detections: Vec<FrameDetections>,
+}
+
+/// The detections of one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameDetections {
+    /// The frame's `id` in the dataset's `annotations.json`.
+    pub image_id: u64,
+    /// Its boxes, best first.
+    pub boxes: Vec<Detection>,
 }
 
 /// A normalised box in pixels of a `w`×`h` frame (rounded to whole pixels, at least 1 wide).
@@ -81,7 +94,7 @@ pub fn groove_pairs<'a>(
 /// Evaluates `predictor` on `data` (loaded at the predictor's input size); `fps_frames` frames
 /// are timed one by one.
 pub fn evaluate(predictor: &Predictor, data: &Dataset, fps_frames: usize) -> Metrics {
-    let mut detections = Vec::with_capacity(data.examples.len());
+    let mut detections: Vec<Vec<Detection>> = Vec::with_capacity(data.examples.len());
     let mut truths = Vec::with_capacity(data.examples.len());
     let (mut predicted, mut truth) = (Vec::new(), Vec::new());
     for chunk in data.examples.chunks(16) {
@@ -128,5 +141,14 @@ pub fn evaluate(predictor: &Predictor, data: &Dataset, fps_frames: usize) -> Met
         reliability: curve,
         frames: data.examples.len(),
         frames_with_area: truths.iter().filter(|t| t.is_some()).count(),
+        detections: data
+            .examples
+            .iter()
+            .zip(detections)
+            .map(|(e, boxes)| FrameDetections {
+                image_id: e.image_id,
+                boxes,
+            })
+            .collect(),
     }
 }

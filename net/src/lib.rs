@@ -5,6 +5,7 @@
 //! The CPU backend is burn's `flex`; nothing here needs a GPU.
 
 pub mod boxes;
+pub mod coco;
 pub mod cpu;
 pub mod data;
 pub mod estimator;

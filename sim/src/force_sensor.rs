@@ -37,6 +37,23 @@ pub struct SensorSpec {
     pub lever_m: f64,
 }
 
+impl SensorSpec {
+    /// The specification a scenario's `[sim.force_sensor]` gives, in SI.
+    pub fn of(fs: &trepan_core::scenario::ForceSensorConfig) -> Self {
+        Self {
+            force_noise_n: fs.force_noise_mn * 1e-3,
+            torque_noise_n_m: fs.torque_noise_n_mm * 1e-3,
+            vibration_n: fs.vibration_mn * 1e-3,
+            force_bias_n: fs.force_bias_mn * 1e-3,
+            force_drift_n_per_sqrt_s: fs.force_drift_mn_per_sqrt_s * 1e-3,
+            force_resolution_n: fs.force_resolution_mn * 1e-3,
+            torque_resolution_n_m: fs.torque_resolution_n_mm * 1e-3,
+            filter_hz: fs.filter_hz,
+            lever_m: fs.tool_length_mm * 1e-3,
+        }
+    }
+}
+
 /// Samples kept between two calls of [`ForceSensor::take`] (a minute at 240 Hz), at least.
 pub const MAX_KEPT: usize = 14_400;
 

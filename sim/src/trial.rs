@@ -8,6 +8,7 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use trepan_core::force::ForceSummary;
 use trepan_core::kinematics::CVR038_URDF;
 use trepan_core::outcome::{EggReport, TrialReport};
 use trepan_core::scenario::{CameraConfig, Scenario};
@@ -245,17 +246,7 @@ impl Trial {
         // A stream of its own, so that the sensor changes nothing else in the trial.
         let sensor_seed = seed ^ 0xF0_7CE5_E25E_ED00;
         platform.attach_force_sensor(ForceSensor::new(
-            SensorSpec {
-                force_noise_n: fs.force_noise_mn * 1e-3,
-                torque_noise_n_m: fs.torque_noise_n_mm * 1e-3,
-                vibration_n: fs.vibration_mn * 1e-3,
-                force_bias_n: fs.force_bias_mn * 1e-3,
-                force_drift_n_per_sqrt_s: fs.force_drift_mn_per_sqrt_s * 1e-3,
-                force_resolution_n: fs.force_resolution_mn * 1e-3,
-                torque_resolution_n_m: fs.torque_resolution_n_mm * 1e-3,
-                filter_hz: fs.filter_hz,
-                lever_m: fs.tool_length_mm * 1e-3,
-            },
+            SensorSpec::of(fs),
             substep_s,
             (sim.substep_hz / fs.sample_hz).round().max(1.0) as u32,
             sensor_seed,
@@ -390,7 +381,10 @@ impl Trial {
             removed_volume_mm3: band.removed_volume_m3() * 1e9,
             rupture: platform.rupture().copied(),
             egg: egg_report(&self.egg, &self.placement),
-            force: Some(stats.force),
+            force: Some(ForceSummary {
+                breakthroughs_detected: report.breakthroughs_s.len() as u32,
+                ..stats.force
+            }),
         };
         (trial, platform)
     }

@@ -51,6 +51,10 @@ pub struct PlannerConfig {
     /// Trepan: a held point is lifted this far off its floor.
     #[serde(default = "default_lift_um")]
     pub lift_um: f64,
+    /// Trepan: a point whose last pass read more thrust than this is not lowered until a pass
+    /// reads less.
+    #[serde(default = "default_thrust_limit_mn")]
+    pub thrust_limit_mn: f64,
 }
 
 fn default_interpolation() -> SplineKind {
@@ -63,6 +67,10 @@ fn default_surface_clearance_um() -> f64 {
 
 fn default_hold_completion() -> f64 {
     MethodParams::paper().hold_completion
+}
+
+fn default_thrust_limit_mn() -> f64 {
+    MethodParams::paper().thrust_limit_n * 1e3
 }
 
 fn default_lift_um() -> f64 {
@@ -86,6 +94,7 @@ impl PlannerConfig {
                 surface_clearance_m: self.surface_clearance_um * 1e-6,
                 hold_completion: self.hold_completion,
                 lift_m: self.lift_um * 1e-6,
+                thrust_limit_n: self.thrust_limit_mn * 1e-3,
             },
         })
     }

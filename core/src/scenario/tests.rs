@@ -313,6 +313,11 @@ fn a_method_is_read_and_one_that_reads_force_needs_the_simulator() {
         "tool_tilt_deg = 55.0\nhold_completion = 1.5",
     ));
     assert_eq!(p.field, "planner.hold_completion", "{p:?}");
+    let p = problem(&edited(
+        "tool_tilt_deg = 55.0",
+        "tool_tilt_deg = 55.0\nthrust_limit_mn = 0.0",
+    ));
+    assert_eq!(p.field, "planner.thrust_limit_mn", "{p:?}");
     let p = real_problem("[planner]\n", "[planner]\nmethod = \"journal\"\n");
     assert_eq!(p.field, "planner.method", "{p:?}");
     assert!(p.message.contains("force sensor"), "{p:?}");

@@ -126,6 +126,7 @@ impl Scenario {
         v.at_least("planner.surface_clearance_um", p.surface_clearance_um, 0.0);
         v.fraction("planner.hold_completion", p.hold_completion);
         v.at_least("planner.lift_um", p.lift_um, 0.0);
+        v.positive("planner.thrust_limit_mn", p.thrust_limit_mn);
         if p.method.needs_force() && !matches!(self.backend, Backend::Sim) {
             v.fail(
                 "planner.method",

@@ -20,6 +20,7 @@ use nalgebra::Vector3;
 use std::collections::VecDeque;
 
 use crate::arm::{Arm, ArmError, IdealArm};
+use crate::breakthrough::{BreakthroughDetector, BreakthroughParams};
 use crate::contact::{ContactParams, ThrustMonitor};
 use crate::control::{ControlError, ControlOutput, Controller, ToolGoal};
 use crate::planner::{Planner, PlannerError};
@@ -102,6 +103,8 @@ pub struct SessionReport {
     pub max_tracking_error_m: f64,
     /// Final monotone completion.
     pub completion: Vec<f64>,
+    /// When the force showed a breakthrough, seconds (a method that reads force).
+    pub breakthroughs_s: Vec<f64>,
 }
 
 /// Timing of the loop.
@@ -124,6 +127,10 @@ pub struct DrillingSession<'a> {
     max_tracking_m: f64,
     /// The thrust read from the force sensor, for a method that reads it.
     thrust: Option<ThrustMonitor>,
+    /// Breakthroughs in that force.
+    breakthrough: BreakthroughDetector,
+    /// When they were detected.
+    breakthroughs_s: Vec<f64>,
     /// Where the path was at the ticks since the last observation: time, angle, height, lap.
     path: VecDeque<(f64, f64, f64, u64)>,
 }
@@ -149,6 +156,8 @@ impl<'a> DrillingSession<'a> {
             estimate_every,
             max_tracking_m: 0.0,
             thrust,
+            breakthrough: BreakthroughDetector::new(BreakthroughParams::default()),
+            breakthroughs_s: Vec::new(),
             path: VecDeque::new(),
         }
     }
@@ -197,6 +206,7 @@ impl<'a> DrillingSession<'a> {
             ticks: planner.ticks(),
             max_tracking_error_m: self.max_tracking_m,
             completion: planner.completion().to_vec(),
+            breakthroughs_s: self.breakthroughs_s.clone(),
         }
     }
 
@@ -230,7 +240,11 @@ impl<'a> DrillingSession<'a> {
                 self.path.pop_front();
             }
             if let Some(&(_, angle, z, lap)) = self.path.front() {
-                self.parts.planner.sense(angle, z, lap, reading.in_contact);
+                self.parts.planner.sense(angle, z, lap, &reading);
+                if let Some(found) = self.breakthrough.push(&reading) {
+                    self.breakthroughs_s.push(found.time_s);
+                    self.parts.planner.broke_through(angle);
+                }
             }
         }
         Ok(())
