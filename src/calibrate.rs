@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use anyhow::{Context, bail, ensure};
 use serde::{Deserialize, Serialize};
 use trepan_core::calibration::{
-    Calibration, ReliabilityBin, expected_calibration_error, reliability,
+    Calibration, ReadingSpread, ReliabilityBin, expected_calibration_error, reliability,
 };
 use trepan_core::scenario::Scenario;
 use trepan_core::session::{CompletionEstimator, EstimatorError, Observation, OracleEstimator};
@@ -52,10 +52,28 @@ pub struct CalibrationFile {
     pub calibrated: Vec<ReliabilityBin>,
     /// Expected calibration error of the calibrated readings.
     pub calibrated_error: f64,
+    /// The calibrated readings on held-out trials (`--evaluate --write-spread`): where the
+    /// reading's uncertainty comes from when present, else from `calibrated`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub held_out: Option<HeldOut>,
 }
 
-/// Reads a model directory's calibration, naming the file in every error.
-pub fn load(dir: &std::path::Path) -> anyhow::Result<Calibration> {
+/// The calibration measured on trials it was not fitted on.
+#[derive(Debug, Serialize, Deserialize)]
+pub struct HeldOut {
+    /// The trials, [first, last + 1).
+    pub trials: [u64; 2],
+    /// Pairs measured.
+    pub pairs: usize,
+    /// The calibrated readings' reliability there (with each bin's truth spread).
+    pub calibrated: Vec<ReliabilityBin>,
+    /// Their expected calibration error.
+    pub calibrated_error: f64,
+}
+
+/// Reads a model directory's calibration, naming the file in every error, with the spread of
+/// its calibrated readings (none in a file written before it was kept).
+pub fn load(dir: &std::path::Path) -> anyhow::Result<(Calibration, Option<ReadingSpread>)> {
     let path = dir.join(CALIBRATION_FILE);
     let text = std::fs::read_to_string(&path).with_context(|| {
         format!(
@@ -65,7 +83,12 @@ pub fn load(dir: &std::path::Path) -> anyhow::Result<Calibration> {
     })?;
     let file: CalibrationFile = serde_json::from_str(&text)
         .with_context(|| format!("{} is not a valid calibration file", path.display()))?;
-    Ok(file.calibration)
+    let curve = file
+        .held_out
+        .as_ref()
+        .map_or(&file.calibrated, |h| &h.calibrated);
+    let spread = ReadingSpread::from_curve(curve);
+    Ok((file.calibration, spread))
 }
 
 /// The network beside the oracle: returns the truth, keeps (reading, truth) pairs.
@@ -122,7 +145,7 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     // Raw: the pairs are the network's own readings, whatever the scenario's method.
     let network = open_raw_network(&scenario, &model)?;
     let existing = if args.evaluate {
-        Some(load(&model)?)
+        Some(load(&model)?.0)
     } else {
         None
     };
@@ -173,11 +196,28 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     );
     table("raw", &raw, raw_error);
     table("calibrated", &calibrated, calibrated_error);
+    // Empty bins have no means (NaN, which JSON cannot hold).
+    let filled = |bins: Vec<ReliabilityBin>| bins.into_iter().filter(|b| b.count > 0).collect();
+    let path = model.join(CALIBRATION_FILE);
+    if args.write_spread {
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let mut file: CalibrationFile = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a valid calibration file", path.display()))?;
+        file.held_out = Some(HeldOut {
+            trials: [args.first_trial, last],
+            pairs: pairs.len(),
+            calibrated: filled(calibrated),
+            calibrated_error,
+        });
+        let text = serde_json::to_string_pretty(&file)?;
+        write_atomically(&path, |tmp| Ok(std::fs::write(tmp, &text)?))?;
+        println!("wrote the held-out spread into {}", path.display());
+        return Ok(());
+    }
     if args.evaluate {
         return Ok(());
     }
-    // Empty bins have no means (NaN, which JSON cannot hold).
-    let filled = |bins: Vec<ReliabilityBin>| bins.into_iter().filter(|b| b.count > 0).collect();
     let (raw, calibrated) = (filled(raw), filled(calibrated));
     let file = CalibrationFile {
         calibration,
@@ -188,8 +228,8 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
         raw_error,
         calibrated,
         calibrated_error,
+        held_out: None,
     };
-    let path = model.join(CALIBRATION_FILE);
     if path.exists() && !args.force {
         bail!("{} exists; --force replaces it", path.display());
     }
@@ -209,7 +249,10 @@ mod tests {
 
     #[test]
     fn the_shipped_calibration_reads_the_floor_as_finished() {
-        let c = load(&shipped()).unwrap();
+        let (c, spread) = load(&shipped()).unwrap();
+        let spread = spread.expect("the shipped calibration states its spread");
+        // Finished points read with a small spread, mid-range ones with a wide one.
+        assert!(spread.std_at(0.97) < spread.std_at(0.5), "{spread:?}");
         assert_eq!(c.apply(0.0), 0.0);
         // Its fit: readings of 0.8-0.9 stood for a mean truth of 0.934, 0.9-1.0 for 0.997.
         assert!(c.apply(0.87) > 0.9, "{}", c.apply(0.87));

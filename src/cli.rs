@@ -38,6 +38,9 @@ pub enum Command {
     /// Fit the network's per-point calibration on held-out oracle trials (calibration.json
     /// beside the weights), or --evaluate the shipped one on other trials.
     Calibrate(CalibrateArgs),
+    /// Train the force model (completion from one pass's force window) on oracle trials and
+    /// measure it on held-out ones.
+    TrainForce(TrainForceArgs),
     /// Draw the paper's Fig. 4: constrained and periodic cubic splines through random depths.
     Spline(SplineArgs),
     /// The shell's height spread along the circle that the clamp's tilt and the operator's
@@ -245,7 +248,45 @@ pub struct CalibrateArgs {
     /// Measure the model's calibration.json on these trials instead of fitting a new one.
     #[arg(long)]
     pub evaluate: bool,
+    /// With --evaluate: store the calibrated readings' spread on these trials in
+    /// calibration.json (`held_out`), the reading's uncertainty; the knots stay as they are.
+    #[arg(long, requires = "evaluate")]
+    pub write_spread: bool,
     /// Replace an existing calibration.json.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `trepan train-force`.
+#[derive(Debug, Args)]
+pub struct TrainForceArgs {
+    /// The scenario (its eggs and a method that reads force; the oracle drives).
+    pub scenario: PathBuf,
+    /// Where to write force.json, force.bpk and metrics.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Training trials.
+    #[arg(long, default_value_t = 24, value_parser = clap::value_parser!(u64).range(1..))]
+    pub trials: u64,
+    /// First training trial index (off the image network's and the calibration's ranges).
+    #[arg(long, default_value_t = 200_000)]
+    pub first_trial: u64,
+    /// Held-out trials the metrics are measured on.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u64).range(1..))]
+    pub test_trials: u64,
+    /// First held-out trial index.
+    #[arg(long, default_value_t = 300_000)]
+    pub first_test_trial: u64,
+    /// Passes over the training windows.
+    #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u32).range(1..))]
+    pub epochs: u32,
+    /// Seed of the weights and the shuffling.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Trials run at once (default: one per CPU).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Replace a force model already in --out.
     #[arg(long)]
     pub force: bool,
 }

@@ -18,6 +18,7 @@ mod render;
 mod report;
 mod spline_figure;
 mod train;
+mod train_force;
 mod trial;
 
 use std::process::ExitCode;
@@ -45,6 +46,7 @@ fn main() -> ExitCode {
         Command::Train(args) => train::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Eval(args) => eval::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Calibrate(args) => calibrate::run(&args).map(|()| ExitCode::SUCCESS),
+        Command::TrainForce(args) => train_force::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Spline(args) => spline_figure::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Placement(args) => placement::run(&args).map(|()| ExitCode::SUCCESS),
         Command::FakeController(args) => fake::run(&args).map(|()| ExitCode::SUCCESS),

@@ -468,6 +468,10 @@ impl<E: CompletionEstimator> CompletionEstimator for RecordedEstimator<'_, E> {
     fn inspection(&self) -> Option<&Inspection> {
         self.inner.inspection()
     }
+
+    fn uncertainty(&self) -> Option<&[f64]> {
+        self.inner.uncertainty()
+    }
 }
 
 /// The network's completion crop as a heatmap and its drill mask.

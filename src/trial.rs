@@ -13,6 +13,7 @@ use trepan_core::outcome::{Outcome, TrialReport};
 use trepan_core::scenario::{Backend, PerceptionKind, Scenario};
 use trepan_core::session::{Agreement, CompletionEstimator, Observer, OracleEstimator, Platform};
 use trepan_net::estimator::NetworkEstimator;
+use trepan_net::force_net::ForceNetEstimator;
 use trepan_sim::platform::SimPlatform;
 use trepan_sim::trial::Trial;
 
@@ -51,9 +52,13 @@ pub fn open_network(scenario: &Scenario, model: Option<&Path>) -> anyhow::Result
     let network = open_raw_network(scenario, dir)?;
     // trepan's method reads calibrated completions; the paper's and the journal's raw ones.
     if scenario.planner.method == Method::Trepan {
-        let calibration = crate::calibrate::load(dir)
+        let (calibration, spread) = crate::calibrate::load(dir)
             .context("the trepan method reads the network's calibrated completion")?;
-        return Ok(network.with_calibration(calibration));
+        let network = network.with_calibration(calibration);
+        return Ok(match spread {
+            Some(spread) => network.with_spread(spread),
+            None => network,
+        });
     }
     Ok(network)
 }
@@ -71,6 +76,11 @@ pub fn run_trial(
     require_sim(scenario, "trepan trial")?;
     let mut trial =
         Trial::new(scenario, seed).with_context(|| format!("cannot set up trial {seed}"))?;
+    if let Some(dir) = &scenario.perception.force_model {
+        let force = ForceNetEstimator::open(dir)
+            .with_context(|| format!("cannot open the force model in {}", dir.display()))?;
+        trial = trial.with_force_estimator(Box::new(force));
+    }
     let mut network = match perception {
         PerceptionKind::Oracle => None,
         PerceptionKind::Network => Some(open_network(scenario, model)?),

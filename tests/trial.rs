@@ -2,11 +2,12 @@
 //! determinism.
 
 use serde_json::Value;
+use trepan_core::force_window::PassWindow;
 use trepan_core::outcome::{Cause, Outcome, RuptureKind, TrialReport};
 use trepan_core::scenario::Scenario;
 use trepan_core::session::{
-    Agreement, CompletionEstimator, EstimatorError, Observation, Observer, OracleEstimator,
-    TickRecord,
+    Agreement, CompletionEstimator, EstimatorError, ForceEstimate, ForceEstimator, Observation,
+    Observer, OracleEstimator, TickRecord,
 };
 use trepan_sim::egg::EggParams;
 use trepan_sim::trial::Trial;
@@ -320,4 +321,49 @@ fn trial_cli_names_bad_input() {
         "{}",
         stdout(&out)
     );
+}
+
+/// Counts the windows it reads and says every point is half done, surely.
+struct CountingForce(std::sync::Arc<std::sync::Mutex<Vec<usize>>>);
+
+impl ForceEstimator for CountingForce {
+    fn estimate(&mut self, window: &PassWindow) -> Result<ForceEstimate, EstimatorError> {
+        self.0.lock().unwrap().push(window.point);
+        Ok(ForceEstimate {
+            completion: 0.5,
+            std: 1e-3,
+        })
+    }
+}
+
+#[test]
+fn a_trepan_trial_gives_each_pass_to_the_force_estimator_and_the_oracle_outweighs_it() {
+    let scenario = Scenario::load(root().join("scenarios/paper-egg-trepan.toml")).unwrap();
+    let plain = run(&scenario, nominal_egg(2.0), &mut OracleEstimator);
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let trial = Trial::with_egg(&scenario, 1, nominal_egg(2.0))
+        .unwrap()
+        .with_force_estimator(Box::new(CountingForce(seen.clone())));
+    let with_force = trial.run("test", &mut OracleEstimator, Vec::new()).0;
+    // The oracle states no uncertainty: the force model's reading is never weighed in.
+    assert_eq!(with_force.outcome, plain.outcome, "{}", with_force.detail);
+    assert_eq!(with_force.drilling_time_s, plain.drilling_time_s);
+    let seen = seen.lock().unwrap();
+    assert_eq!(seen.len(), with_force.pass_windows.len());
+    // Every point passed several times once the surface is known, each window labelled.
+    let laps = with_force.drilling_time_s / 25.0;
+    assert!(
+        seen.len() as f64 > 15.0 * laps,
+        "{} windows in {laps:.1} laps",
+        seen.len()
+    );
+    for p in 0..30 {
+        assert!(seen.contains(&p), "point {p} never read");
+    }
+    for w in &with_force.pass_windows {
+        let truth = w.truth.expect("the simulator labels its windows");
+        assert!((0.0..=1.0).contains(&truth));
+        assert_eq!(w.features.len(), trepan_core::force_window::BINS);
+        assert!(w.features.iter().flatten().all(|v| v.is_finite()));
+    }
 }

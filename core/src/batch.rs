@@ -433,6 +433,7 @@ mod tests {
                 height_spread_mm: Some(1.2),
             },
             force: None,
+            pass_windows: Vec::new(),
         }
     }
 

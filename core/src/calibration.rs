@@ -225,29 +225,79 @@ pub struct ReliabilityBin {
     pub mean_reading: f64,
     /// Their mean truth (NaN when empty).
     pub mean_truth: f64,
+    /// The standard deviation of their truths (NaN when empty; 0 in files written before it
+    /// was kept).
+    #[serde(default)]
+    pub std_truth: f64,
 }
 
 /// The calibration curve of `pairs` (reading, truth) in `bins` equal bins of the reading over
 /// [0, 1].
 pub fn reliability(pairs: &[(f64, f64)], bins: usize) -> Vec<ReliabilityBin> {
     let bins = bins.max(1);
-    let mut sums = vec![(0.0, 0.0, 0u64); bins];
+    let mut sums = vec![(0.0, 0.0, 0.0, 0u64); bins];
     for &(r, t) in pairs {
         let k = ((r.clamp(0.0, 1.0) * bins as f64) as usize).min(bins - 1);
         sums[k].0 += r;
         sums[k].1 += t;
-        sums[k].2 += 1;
+        sums[k].2 += t * t;
+        sums[k].3 += 1;
     }
     sums.iter()
         .enumerate()
-        .map(|(k, &(r, t, n))| ReliabilityBin {
-            low: k as f64 / bins as f64,
-            high: (k + 1) as f64 / bins as f64,
-            count: n,
-            mean_reading: r / n as f64,
-            mean_truth: t / n as f64,
+        .map(|(k, &(r, t, tt, n))| {
+            let mean_truth = t / n as f64;
+            ReliabilityBin {
+                low: k as f64 / bins as f64,
+                high: (k + 1) as f64 / bins as f64,
+                count: n,
+                mean_reading: r / n as f64,
+                mean_truth,
+                std_truth: (tt / n as f64 - mean_truth * mean_truth).max(0.0).sqrt(),
+            }
         })
         .collect()
+}
+
+/// How far the truth may be from a calibrated reading: per bin of the reading, the root mean
+/// square of the truth about it (its spread and the bin's remaining bias), from the
+/// calibrated curve of the fitted pairs. A reading's uncertainty is its bin's figure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReadingSpread {
+    bins: Vec<ReliabilityBin>,
+    /// For a reading in no filled bin: the largest figure.
+    widest: f64,
+}
+
+impl ReadingSpread {
+    /// From a calibrated curve; `None` unless every filled bin has a spread (files written
+    /// before it was kept have none).
+    pub fn from_curve(curve: &[ReliabilityBin]) -> Option<Self> {
+        let bins: Vec<ReliabilityBin> = curve.iter().filter(|b| b.count > 0).copied().collect();
+        if bins.is_empty()
+            || bins
+                .iter()
+                .any(|b| b.std_truth.is_nan() || b.std_truth <= 0.0)
+        {
+            return None;
+        }
+        let widest = bins.iter().map(rms).fold(0.0, f64::max);
+        Some(Self { bins, widest })
+    }
+
+    /// The uncertainty (a standard deviation) of a calibrated reading.
+    pub fn std_at(&self, reading: f64) -> f64 {
+        let last = self.bins.len() - 1;
+        self.bins
+            .iter()
+            .enumerate()
+            .find(|(k, b)| reading >= b.low && (reading < b.high || *k == last))
+            .map_or(self.widest, |(_, b)| rms(b))
+    }
+}
+
+fn rms(b: &ReliabilityBin) -> f64 {
+    b.std_truth.hypot(b.mean_truth - b.mean_reading)
 }
 
 /// The expected calibration error of a curve: the mean over pairs of |mean reading − mean
@@ -361,6 +411,30 @@ mod tests {
         assert_eq!(bins.iter().map(|b| b.count).sum::<u64>(), 100);
         assert!(bins[9].count > 0 && bins[9].high == 1.0);
         assert_eq!(expected_calibration_error(&reliability(&[], 10)), None);
+    }
+
+    #[test]
+    fn the_spread_of_a_reading_is_its_bins_truth_spread_and_bias() {
+        // Readings 0.25 with truths 0.2 and 0.4 (mean 0.3, σ 0.1, bias 0.05); readings 0.75
+        // standing exactly for 0.75.
+        let mut pairs = vec![(0.25, 0.2), (0.25, 0.4)];
+        pairs.extend([(0.75, 0.7), (0.75, 0.8)]);
+        let curve = reliability(&pairs, 4);
+        assert!((curve[1].std_truth - 0.1).abs() < 1e-12, "{curve:?}");
+        let spread = ReadingSpread::from_curve(&curve).unwrap();
+        assert!((spread.std_at(0.3) - 0.1f64.hypot(0.05)).abs() < 1e-12);
+        assert!((spread.std_at(0.8) - 0.05).abs() < 1e-12);
+        // A reading in an empty bin gets the widest figure.
+        assert!((spread.std_at(0.6) - 0.1f64.hypot(0.05)).abs() < 1e-12);
+        // A curve written before spreads were kept has none.
+        let old: Vec<ReliabilityBin> = curve
+            .iter()
+            .map(|b| ReliabilityBin {
+                std_truth: 0.0,
+                ..*b
+            })
+            .collect();
+        assert_eq!(ReadingSpread::from_curve(&old), None);
     }
 
     #[test]

@@ -20,6 +20,7 @@ use std::f64::consts::TAU;
 use serde::{Deserialize, Serialize};
 
 use crate::planner::Circle;
+use crate::session::ForceEstimate;
 use crate::surface::SurfaceModel;
 use crate::tracking::{SurfaceTracker, Thickness};
 
@@ -93,6 +94,16 @@ const TRUSTED_POINTS: usize = 10;
 /// 240 µm left).
 const TRUSTED_SPREAD: f64 = 0.1;
 
+/// The inverse-variance mean of a reading and the force model's (an exact reading, σ = 0,
+/// wins outright).
+fn weighed(c: f64, std: f64, force: ForceEstimate) -> f64 {
+    if std <= 0.0 {
+        return c;
+    }
+    let (w, w_force) = (std.powi(-2), force.std.powi(-2));
+    ((w * c + w_force * force.completion) / (w + w_force)).clamp(0.0, 1.0)
+}
+
 /// The per-point state a force-reading method keeps.
 #[derive(Debug, Clone)]
 pub struct MethodState {
@@ -104,6 +115,8 @@ pub struct MethodState {
     zone_thrust: Vec<f64>,
     /// The zone of the latest reading.
     reading_zone: Option<usize>,
+    /// The force model's latest reading of each point.
+    force: Vec<Option<ForceEstimate>>,
 }
 
 impl MethodState {
@@ -121,6 +134,7 @@ impl MethodState {
             thickness: None,
             zone_thrust: vec![0.0; circle.len()],
             reading_zone: None,
+            force: vec![None; circle.len()],
         })
     }
 
@@ -205,13 +219,22 @@ impl MethodState {
         Some(self.tracker.sampled_height(i)? - t.median_m)
     }
 
-    /// Trepan: the image's estimate fused with the completion the geometry implies,
-    /// (s − z_pass)/t̂, per point: the larger of the two, so that either can say a point is
-    /// done. The geometry runs low by the arm's lag over the thickness (its thickness estimate
-    /// carries the lag of mid-range points), so it speaks where the image under-reads a
-    /// finished point, the network's known failure (docs/network.md). Other methods: the
-    /// image's as it is. `levels` are the kept completions (for the thickness estimate).
-    pub fn fuse(&mut self, image: &[f64], levels: &[f64]) -> Vec<f64> {
+    /// Keeps the force model's reading of point `i` (trepan).
+    pub fn observe_force(&mut self, i: usize, read: ForceEstimate) {
+        if self.params.method == Method::Trepan {
+            self.force[i] = Some(read);
+        }
+    }
+
+    /// Trepan: the image's estimate weighed against the force model's reading where both
+    /// state their uncertainty (inverse-variance weights: the mean of two Gaussians' product),
+    /// and then the larger of that and the completion the geometry implies, (s − z_pass)/t̂,
+    /// so that either can say a point is done. The geometry runs low by the arm's lag over the
+    /// thickness (its thickness estimate carries the lag of mid-range points), so it speaks
+    /// where the image under-reads a finished point, the network's known failure
+    /// (docs/network.md). Other methods: the image's as it is. `levels` are the kept
+    /// completions (for the thickness estimate).
+    pub fn fuse(&mut self, image: &[f64], image_std: Option<&[f64]>, levels: &[f64]) -> Vec<f64> {
         if self.params.method != Method::Trepan {
             return image.to_vec();
         }
@@ -221,15 +244,18 @@ impl MethodState {
         {
             self.thickness = Some(t);
         }
-        let Some(t) = self.thickness else {
-            return image.to_vec();
-        };
         image
             .iter()
             .enumerate()
-            .map(|(i, &c_image)| match self.geometric(i, t) {
-                Some(c_geo) => c_image.max(c_geo),
-                None => c_image,
+            .map(|(i, &c_image)| {
+                let c = match (image_std.map(|s| s[i]), self.force[i]) {
+                    (Some(s_image), Some(force)) => weighed(c_image, s_image, force),
+                    _ => c_image,
+                };
+                match self.thickness.and_then(|t| self.geometric(i, t)) {
+                    Some(c_geo) => c.max(c_geo),
+                    None => c,
+                }
             })
             .collect()
     }
@@ -299,7 +325,7 @@ mod tests {
         let circle = Circle::new(30, 8e-3).unwrap();
         let mut state = MethodState::new(trepan(), &circle).unwrap();
         let image: Vec<f64> = (0..30).map(|i| i as f64 / 30.0).collect();
-        assert_eq!(state.fuse(&image, &image), image);
+        assert_eq!(state.fuse(&image, None, &image), image);
         assert_eq!(state.floor_z(0), None);
     }
 
@@ -337,6 +363,39 @@ mod tests {
         assert_eq!(state.on_thrust(355f64.to_radians(), 1.0), Some([0, 0, 1]));
         state.on_thrust(13f64.to_radians(), 0.01);
         assert!(state.may_lower(1), "a new pass read less");
+    }
+
+    #[test]
+    fn the_image_and_the_force_are_weighed_by_their_uncertainty() {
+        let circle = Circle::new(3, 8e-3).unwrap();
+        let mut state = MethodState::new(trepan(), &circle).unwrap();
+        let image = [0.5, 0.5, 0.5];
+        state.observe_force(
+            0,
+            ForceEstimate {
+                completion: 0.9,
+                std: 0.1,
+            },
+        );
+        state.observe_force(
+            1,
+            ForceEstimate {
+                completion: 0.9,
+                std: 0.2,
+            },
+        );
+        let fused = state.fuse(&image, Some(&[0.1, 0.1, 0.1]), &[0.0; 3]);
+        // Equal σ: the mean; a force reading twice as uncertain: a fifth of the way to it;
+        // no force reading: the image.
+        assert!((fused[0] - 0.7).abs() < 1e-12, "{fused:?}");
+        assert!((fused[1] - 0.58).abs() < 1e-12, "{fused:?}");
+        assert_eq!(fused[2], 0.5);
+        // An image without a stated uncertainty, or an exact one, stands alone.
+        assert_eq!(state.fuse(&image, None, &[0.0; 3]), image.to_vec());
+        assert_eq!(
+            state.fuse(&image, Some(&[0.0; 3]), &[0.0; 3]),
+            image.to_vec()
+        );
     }
 
     #[test]

@@ -211,6 +211,10 @@ pub struct TrialReport {
     /// before the force was modelled).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub force: Option<crate::force::ForceSummary>,
+    /// The force windows of the burr's passes (a method that reads force), labelled with the
+    /// true completion: the force model's training data. Not written to results.
+    #[serde(skip)]
+    pub pass_windows: Vec<crate::force_window::PassWindow>,
 }
 
 #[cfg(test)]

@@ -12,6 +12,7 @@ use nalgebra::{Unit, Vector3};
 
 use crate::contact::ThrustReading;
 use crate::method::{Method, MethodParams, MethodState};
+use crate::session::ForceEstimate;
 use crate::spline::{ClosedSpline, SplineError, SplineKind};
 
 /// Why the planner refused its input.
@@ -75,6 +76,23 @@ fn positive(name: &'static str, value: f64) -> Result<f64, PlannerError> {
         Ok(value)
     } else {
         Err(PlannerError::NotPositive { name, value })
+    }
+}
+
+/// One finite standard deviation ≥ 0 per point.
+fn check_std(std: &[f64], n: usize) -> Result<(), PlannerError> {
+    if std.len() != n {
+        return Err(PlannerError::CompletionLength {
+            expected: n,
+            got: std.len(),
+        });
+    }
+    match std.iter().find(|s| !(s.is_finite() && **s >= 0.0)) {
+        Some(&value) => Err(PlannerError::NotFinite {
+            name: "an estimate's standard deviation",
+            value,
+        }),
+        None => Ok(()),
     }
 }
 
@@ -463,12 +481,26 @@ impl Planner {
     /// fuses it with the geometry's first ([`MethodState::fuse`]) and holds the points that
     /// reach the hold completion.
     pub fn observe(&mut self, estimate: &[f64]) -> Result<(), PlannerError> {
+        self.observe_with(estimate, None)
+    }
+
+    /// [`observe`](Self::observe) with each value's standard deviation, when the estimator
+    /// states it: the trepan method then weighs the image against the force model's reading
+    /// ([`MethodState::fuse`]); other methods ignore it.
+    pub fn observe_with(
+        &mut self,
+        estimate: &[f64],
+        std: Option<&[f64]>,
+    ) -> Result<(), PlannerError> {
         let Some(state) = self.state.as_mut() else {
             return self.completion.observe(estimate);
         };
         // Checked before fusing: the fusion must not mask a broken estimate.
         self.completion.check(estimate)?;
-        let fused = state.fuse(estimate, self.completion.levels());
+        if let Some(std) = std {
+            check_std(std, estimate.len())?;
+        }
+        let fused = state.fuse(estimate, std, self.completion.levels());
         self.completion.observe(&fused)?;
         let lift = state.params().lift_m;
         for i in state.hold(self.completion.levels()) {
@@ -520,6 +552,30 @@ impl Planner {
         self.spline
             .rebuild(self.depth.depths())
             .expect("depths stay finite");
+    }
+
+    /// The force model's reading of point `i` after a pass ([`crate::session::ForceEstimator`]),
+    /// kept by the trepan method until the next pass and weighed against the image at the
+    /// next [`observe_with`](Self::observe_with); other methods ignore it.
+    pub fn observe_force(&mut self, i: usize, read: ForceEstimate) -> Result<(), PlannerError> {
+        let n = self.circle.len();
+        if i >= n {
+            return Err(PlannerError::CompletionLength {
+                expected: n,
+                got: i + 1,
+            });
+        }
+        if !(0.0..=1.0).contains(&read.completion) {
+            return Err(PlannerError::CompletionOutOfRange {
+                index: i,
+                value: read.completion,
+            });
+        }
+        positive("force estimate's standard deviation", read.std)?;
+        if let Some(state) = self.state.as_mut() {
+            state.observe_force(i, read);
+        }
+        Ok(())
     }
 
     /// The force showed a breakthrough with the burr at `angle_rad` ([`crate::breakthrough`]):
@@ -889,6 +945,45 @@ mod tests {
                 name: "start z",
                 ..
             })
+        ));
+    }
+
+    #[test]
+    fn a_broken_force_reading_or_uncertainty_is_refused() {
+        let mut p = params(30);
+        p.method = MethodParams {
+            method: Method::Trepan,
+            ..MethodParams::paper()
+        };
+        let mut planner = Planner::new(p, 0.0).unwrap();
+        let read = |completion, std| ForceEstimate { completion, std };
+        assert_eq!(
+            planner.observe_force(2, read(1.2, 0.1)),
+            Err(PlannerError::CompletionOutOfRange {
+                index: 2,
+                value: 1.2
+            })
+        );
+        assert!(matches!(
+            planner.observe_force(2, read(0.5, 0.0)),
+            Err(PlannerError::NotPositive { .. })
+        ));
+        assert!(matches!(
+            planner.observe_force(30, read(0.5, 0.1)),
+            Err(PlannerError::CompletionLength { .. })
+        ));
+        assert!(planner.observe_force(2, read(0.5, 0.1)).is_ok());
+        let image = vec![0.2; 30];
+        let mut std = vec![0.1; 30];
+        std[4] = f64::NAN;
+        assert!(matches!(
+            planner.observe_with(&image, Some(&std)),
+            Err(PlannerError::NotFinite { .. })
+        ));
+        assert_eq!(planner.completion(), &[0.0; 30][..], "nothing taken");
+        assert!(matches!(
+            planner.observe_with(&image, Some(&std[..29])),
+            Err(PlannerError::CompletionLength { .. })
         ));
     }
 

@@ -6,7 +6,7 @@ use std::f64::consts::TAU;
 use std::path::Path;
 
 use nalgebra::{Isometry3, Matrix3, Vector3};
-use trepan_core::calibration::Calibration;
+use trepan_core::calibration::{Calibration, ReadingSpread};
 use trepan_core::camera::Frame;
 use trepan_core::session::{CompletionEstimator, EstimatorError, Inspection, Observation};
 
@@ -30,6 +30,9 @@ pub struct NetworkEstimator {
     frames_without_area: usize,
     inspection: Option<Inspection>,
     calibration: Option<Calibration>,
+    /// The calibrated reading's uncertainty, and that of each point's last value.
+    spread: Option<ReadingSpread>,
+    last_std: Vec<f64>,
 }
 
 impl NetworkEstimator {
@@ -52,6 +55,8 @@ impl NetworkEstimator {
             frames_without_area: 0,
             inspection: None,
             calibration: None,
+            spread: None,
+            last_std: vec![0.0; points],
         }
     }
 
@@ -60,6 +65,13 @@ impl NetworkEstimator {
     /// inspection stay raw.
     pub fn with_calibration(mut self, calibration: Calibration) -> Self {
         self.calibration = Some(calibration);
+        self
+    }
+
+    /// States each calibrated value's uncertainty by `spread` (its bin's truth spread over the
+    /// calibration's pairs, [`CompletionEstimator::uncertainty`]); needs a calibration.
+    pub fn with_spread(mut self, spread: ReadingSpread) -> Self {
+        self.spread = Some(spread);
         self
     }
 
@@ -260,6 +272,11 @@ impl CompletionEstimator for NetworkEstimator {
                     for v in &mut self.last {
                         *v = c.apply(*v);
                     }
+                    if let Some(spread) = &self.spread {
+                        for (s, v) in self.last_std.iter_mut().zip(&self.last) {
+                            *s = spread.std_at(*v);
+                        }
+                    }
                 }
             }
             _ => self.frames_without_area += 1,
@@ -271,6 +288,11 @@ impl CompletionEstimator for NetworkEstimator {
     /// when it found none, or the circle was out of view).
     fn inspection(&self) -> Option<&Inspection> {
         self.inspection.as_ref()
+    }
+
+    /// The calibrated values' uncertainty, when the calibration has a spread.
+    fn uncertainty(&self) -> Option<&[f64]> {
+        (self.calibration.is_some() && self.spread.is_some()).then_some(self.last_std.as_slice())
     }
 }
 

@@ -10,6 +10,8 @@ pub mod cpu;
 pub mod data;
 pub mod estimator;
 pub mod eval;
+pub mod force_net;
+pub mod force_train;
 pub mod loss;
 pub mod model;
 pub mod predict;

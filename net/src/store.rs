@@ -61,17 +61,21 @@ pub fn write_whole(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
     std::fs::rename(&tmp, path).map_err(io)
 }
 
-/// Reads a model config.
-pub fn read_config(path: &Path) -> Result<CompletionNetConfig, ModelError> {
+/// Reads a JSON config file, naming it in every error.
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ModelError> {
     let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    let config: CompletionNetConfig =
-        serde_json::from_str(&text).map_err(|e| ModelError::Config {
-            path: path.to_path_buf(),
-            why: e.to_string(),
-        })?;
+    serde_json::from_str(&text).map_err(|e| ModelError::Config {
+        path: path.to_path_buf(),
+        why: e.to_string(),
+    })
+}
+
+/// Reads a model config.
+pub fn read_config(path: &Path) -> Result<CompletionNetConfig, ModelError> {
+    let config: CompletionNetConfig = read_json(path)?;
     config
         .validate()
         .map_err(|e: ConfigError| ModelError::Config {
@@ -100,26 +104,33 @@ pub fn save_weights(net: &CompletionNet, path: &Path) -> Result<(), ModelError> 
     write_whole(path, &bytes)
 }
 
-/// Loads weights from `path` into `net` (which fixes the expected shapes).
-pub fn load_weights(net: CompletionNet, path: &Path) -> Result<CompletionNet, ModelError> {
+/// Reads a burnpack record from `path`, naming the file in every error.
+pub fn read_record(path: &Path) -> Result<ModuleRecord, ModelError> {
     let bytes = std::fs::read(path).map_err(|source| ModelError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    let weights = |e: burn::store::RecordError| ModelError::Weights {
-        path: path.to_path_buf(),
-        why: e.to_string(),
-    };
     // The reader panics on some malformed inputs rather than returning an error; a corrupt
     // file must come back as an error naming it.
-    let record =
-        std::panic::catch_unwind(|| ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes)))
-            .map_err(|_| ModelError::Weights {
-                path: path.to_path_buf(),
-                why: "the burnpack reader rejected the file".into(),
-            })?
-            .map_err(weights)?;
-    net.try_load_record(record).map_err(weights)
+    std::panic::catch_unwind(|| ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes)))
+        .map_err(|_| ModelError::Weights {
+            path: path.to_path_buf(),
+            why: "the burnpack reader rejected the file".into(),
+        })?
+        .map_err(|e| ModelError::Weights {
+            path: path.to_path_buf(),
+            why: e.to_string(),
+        })
+}
+
+/// Loads weights from `path` into `net` (which fixes the expected shapes).
+pub fn load_weights(net: CompletionNet, path: &Path) -> Result<CompletionNet, ModelError> {
+    let record = read_record(path)?;
+    net.try_load_record(record)
+        .map_err(|e| ModelError::Weights {
+            path: path.to_path_buf(),
+            why: e.to_string(),
+        })
 }
 
 /// Opens a model directory on `device`: its config and its weights.

@@ -13,7 +13,7 @@ use trepan_core::kinematics::CVR038_URDF;
 use trepan_core::outcome::{EggReport, TrialReport};
 use trepan_core::scenario::{CameraConfig, Scenario};
 use trepan_core::session::{
-    CompletionEstimator, DrillingSession, LoopParts, LoopSetupError, Observer,
+    CompletionEstimator, DrillingSession, ForceEstimator, LoopParts, LoopSetupError, Observer,
 };
 
 use crate::band::{Band, BandError, BandParams, MembraneLaw};
@@ -119,9 +119,17 @@ pub struct Trial {
     judge: Judge,
     stop_completion: f64,
     burr_radius_m: f64,
+    /// Reads each pass's force window (the trepan method's force model).
+    force_estimator: Option<Box<dyn ForceEstimator>>,
 }
 
 impl Trial {
+    /// Reads each pass's force window with `estimator` ([`DrillingSession::with_force_estimator`]).
+    pub fn with_force_estimator(mut self, estimator: Box<dyn ForceEstimator>) -> Self {
+        self.force_estimator = Some(estimator);
+        self
+    }
+
     /// Draws the egg of `seed` and builds the scene, the band and the loop.
     pub fn new(scenario: &Scenario, seed: u64) -> Result<Self, TrialError> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -264,6 +272,7 @@ impl Trial {
             },
             burr_radius_m: sim.burr_radius_mm * 1e-3,
             stop_completion: scenario.planner.stop_completion,
+            force_estimator: None,
         })
     }
 
@@ -346,7 +355,11 @@ impl Trial {
         watch: impl FnMut(&SimPlatform),
     ) -> (TrialReport, SimPlatform) {
         let started = Instant::now();
+        let mut force = self.force_estimator.take();
         let mut session = DrillingSession::new(self.parts, estimator);
+        if let Some(force) = force.as_deref_mut() {
+            session = session.with_force_estimator(force);
+        }
         for observer in observers {
             session = session.observe_with(observer);
         }
@@ -385,6 +398,7 @@ impl Trial {
                 breakthroughs_detected: report.breakthroughs_s.len() as u32,
                 ..stats.force
             }),
+            pass_windows: report.pass_windows,
         };
         (trial, platform)
     }

@@ -34,6 +34,12 @@ fn model_fingerprint(scenario: &Scenario, dir: &std::path::Path) -> anyhow::Resu
             format!("cannot read the network's calibration {}", path.display())
         })?);
     }
+    if let Some(force) = &scenario.perception.force_model {
+        let path = force.join(trepan_net::force_net::FORCE_WEIGHTS_FILE);
+        bytes.extend(std::fs::read(&path).with_context(|| {
+            format!("cannot read the force model's weights {}", path.display())
+        })?);
+    }
     Ok(fnv1a64(&bytes))
 }
 

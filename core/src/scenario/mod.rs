@@ -228,10 +228,16 @@ impl Scenario {
         if !problems.is_empty() {
             return Err(invalid(problems));
         }
-        if let Some(model) = &mut scenario.perception.model
-            && model.is_relative()
+        for path in [
+            &mut scenario.perception.model,
+            &mut scenario.perception.force_model,
+        ]
+        .into_iter()
+        .flatten()
         {
-            *model = base_dir.join(&*model);
+            if path.is_relative() {
+                *path = base_dir.join(&*path);
+            }
         }
         if let Backend::Real(real) = &mut scenario.backend
             && let RealCameraConfig::Folder { path, .. } = &mut real.camera

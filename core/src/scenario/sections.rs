@@ -213,6 +213,11 @@ pub struct PerceptionConfig {
     /// Relative to the scenario file. Opened when a trial starts.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub model: Option<PathBuf>,
+    /// Trepan: directory of the force model (`trepan train-force`), whose reading of each
+    /// pass is weighed against the image's; none: the image and the geometry alone. Relative
+    /// to the scenario file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub force_model: Option<PathBuf>,
 }
 
 /// The completion estimator.

@@ -318,6 +318,12 @@ fn a_method_is_read_and_one_that_reads_force_needs_the_simulator() {
         "tool_tilt_deg = 55.0\nthrust_limit_mn = 0.0",
     ));
     assert_eq!(p.field, "planner.thrust_limit_mn", "{p:?}");
+    let p = problem(&edited(
+        "perception_hz = 5.0",
+        "perception_hz = 5.0\nforce_model = \"force-net\"",
+    ));
+    assert_eq!(p.field, "perception.force_model", "{p:?}");
+    assert!(p.message.contains("trepan"), "{p:?}");
     let p = real_problem("[planner]\n", "[planner]\nmethod = \"journal\"\n");
     assert_eq!(p.field, "planner.method", "{p:?}");
     assert!(p.message.contains("force sensor"), "{p:?}");

@@ -1,6 +1,7 @@
 //! Every value and relation check of a parsed scenario: each problem names its dotted field;
 //! [`super::error`] then finds it in the file.
 
+use crate::method::Method;
 use crate::scenario::error::FieldProblem;
 use crate::scenario::{Backend, Dist, PerceptionKind, RealCameraConfig, Scenario};
 
@@ -127,6 +128,15 @@ impl Scenario {
         v.fraction("planner.hold_completion", p.hold_completion);
         v.at_least("planner.lift_um", p.lift_um, 0.0);
         v.positive("planner.thrust_limit_mn", p.thrust_limit_mn);
+        if self.perception.force_model.is_some() && p.method != Method::Trepan {
+            v.fail(
+                "perception.force_model",
+                format!(
+                    "only the trepan method reads a force model; planner.method is \"{}\"",
+                    p.method.name()
+                ),
+            );
+        }
         if p.method.needs_force() && !matches!(self.backend, Backend::Sim) {
             v.fail(
                 "planner.method",

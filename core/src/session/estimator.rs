@@ -53,6 +53,12 @@ pub trait CompletionEstimator {
     fn inspection(&self) -> Option<&Inspection> {
         None
     }
+
+    /// The standard deviation of each value of the last estimate, if the estimator knows
+    /// it (one per point, each finite and ≥ 0).
+    fn uncertainty(&self) -> Option<&[f64]> {
+        None
+    }
 }
 
 impl<E: CompletionEstimator + ?Sized> CompletionEstimator for &mut E {
@@ -62,6 +68,10 @@ impl<E: CompletionEstimator + ?Sized> CompletionEstimator for &mut E {
 
     fn inspection(&self) -> Option<&Inspection> {
         (**self).inspection()
+    }
+
+    fn uncertainty(&self) -> Option<&[f64]> {
+        (**self).uncertainty()
     }
 }
 
@@ -73,6 +83,33 @@ impl<E: CompletionEstimator + ?Sized> CompletionEstimator for Box<E> {
     fn inspection(&self) -> Option<&Inspection> {
         (**self).inspection()
     }
+
+    fn uncertainty(&self) -> Option<&[f64]> {
+        (**self).uncertainty()
+    }
+}
+
+/// A completion read from the force of one pass over a point
+/// ([`crate::force_window::PassWindow`]), with its uncertainty.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForceEstimate {
+    /// Completion in [0, 1].
+    pub completion: f64,
+    /// Its standard deviation (> 0).
+    pub std: f64,
+}
+
+/// Turns one pass's force window into the completion of its point.
+///
+/// # Implementation
+/// - Return a completion in [0, 1] and a finite standard deviation > 0 for every window, or
+///   an error; never read `window.truth` (it is the simulator's label, for training only).
+pub trait ForceEstimator {
+    /// The estimate for this window.
+    fn estimate(
+        &mut self,
+        window: &crate::force_window::PassWindow,
+    ) -> Result<ForceEstimate, EstimatorError>;
 }
 
 /// The estimator that reads the simulator's exact completion.
@@ -139,6 +176,10 @@ impl<E: CompletionEstimator> CompletionEstimator for Agreement<E> {
 
     fn inspection(&self) -> Option<&Inspection> {
         self.inner.inspection()
+    }
+
+    fn uncertainty(&self) -> Option<&[f64]> {
+        self.inner.uncertainty()
     }
 }
 

@@ -11,7 +11,10 @@ mod estimator;
 mod platform;
 mod setup;
 
-pub use estimator::{Agreement, CompletionEstimator, EstimatorError, Inspection, OracleEstimator};
+pub use estimator::{
+    Agreement, CompletionEstimator, EstimatorError, ForceEstimate, ForceEstimator, Inspection,
+    OracleEstimator,
+};
 pub use platform::{Observation, Platform, PlatformError};
 pub use setup::{LoopParts, LoopSetupError};
 
@@ -23,6 +26,7 @@ use crate::arm::{Arm, ArmError, IdealArm};
 use crate::breakthrough::{BreakthroughDetector, BreakthroughParams};
 use crate::contact::{ContactParams, ThrustMonitor};
 use crate::control::{ControlError, ControlOutput, Controller, ToolGoal};
+use crate::force_window::{PassWindow, PassWindows};
 use crate::planner::{Planner, PlannerError};
 
 /// A read-only record of one control tick.
@@ -105,6 +109,9 @@ pub struct SessionReport {
     pub completion: Vec<f64>,
     /// When the force showed a breakthrough, seconds (a method that reads force).
     pub breakthroughs_s: Vec<f64>,
+    /// The force window of every pass over a point (a method that reads force), labelled
+    /// with the true completion where the platform knows it.
+    pub pass_windows: Vec<PassWindow>,
 }
 
 /// Timing of the loop.
@@ -131,6 +138,12 @@ pub struct DrillingSession<'a> {
     breakthrough: BreakthroughDetector,
     /// When they were detected.
     breakthroughs_s: Vec<f64>,
+    /// The force of each pass over a point.
+    windows: PassWindows,
+    /// The windows so far, labelled with the truth where the platform gives it.
+    pass_windows: Vec<PassWindow>,
+    /// Reads a point's completion from its window (trepan, optional).
+    force_estimator: Option<&'a mut dyn ForceEstimator>,
     /// Where the path was at the ticks since the last observation: time, angle, height, lap.
     path: VecDeque<(f64, f64, f64, u64)>,
 }
@@ -139,6 +152,7 @@ impl<'a> DrillingSession<'a> {
     /// A session over `parts` (their planner fresh, at tick 0).
     pub fn new(parts: LoopParts, estimator: &'a mut dyn CompletionEstimator) -> Self {
         let period = parts.planner.params().period_s;
+        let n_points = parts.planner.params().n_points;
         let estimate_every = ((1.0 / parts.timing.perception_hz) / period + 1e-9)
             .floor()
             .max(1.0) as u64;
@@ -158,8 +172,18 @@ impl<'a> DrillingSession<'a> {
             thrust,
             breakthrough: BreakthroughDetector::new(BreakthroughParams::default()),
             breakthroughs_s: Vec::new(),
+            windows: PassWindows::new(n_points),
+            pass_windows: Vec::new(),
+            force_estimator: None,
             path: VecDeque::new(),
         }
+    }
+
+    /// Reads each pass's force window with `estimator` and gives the planner its completion
+    /// ([`Planner::observe_force`]); a method that reads no force ignores it.
+    pub fn with_force_estimator(mut self, estimator: &'a mut dyn ForceEstimator) -> Self {
+        self.force_estimator = Some(estimator);
+        self
     }
 
     /// Adds an observer.
@@ -207,6 +231,7 @@ impl<'a> DrillingSession<'a> {
             max_tracking_error_m: self.max_tracking_m,
             completion: planner.completion().to_vec(),
             breakthroughs_s: self.breakthroughs_s.clone(),
+            pass_windows: self.pass_windows.clone(),
         }
     }
 
@@ -218,7 +243,10 @@ impl<'a> DrillingSession<'a> {
             .estimator
             .estimate(&observation)
             .map_err(SessionError::Estimate)?;
-        self.parts.planner.observe(&c).map_err(SessionError::Plan)
+        self.parts
+            .planner
+            .observe_with(&c, self.estimator.uncertainty())
+            .map_err(SessionError::Plan)
     }
 
     /// Gives the planner the thrust readings of the observation's force samples, each with
@@ -244,6 +272,31 @@ impl<'a> DrillingSession<'a> {
                 if let Some(found) = self.breakthrough.push(&reading) {
                     self.breakthroughs_s.push(found.time_s);
                     self.parts.planner.broke_through(angle);
+                }
+                // The surface sampled in the zone, or else the fit's there.
+                let depth = self.parts.planner.method_state().and_then(|state| {
+                    let tracker = state.tracker();
+                    let zone = tracker.zone(angle);
+                    let surface = tracker
+                        .sampled_height(zone)
+                        .or_else(|| tracker.height_at(zone).map(|(h, _)| h));
+                    surface.map(|s| s - z)
+                });
+                if let Some(mut window) = self.windows.push(&reading, angle, depth) {
+                    window.truth = observation
+                        .true_completion
+                        .as_ref()
+                        .and_then(|t| t.get(window.point).copied());
+                    if let Some(estimator) = self.force_estimator.as_mut() {
+                        let read = estimator
+                            .estimate(&window)
+                            .map_err(SessionError::Estimate)?;
+                        self.parts
+                            .planner
+                            .observe_force(window.point, read)
+                            .map_err(SessionError::Plan)?;
+                    }
+                    self.pass_windows.push(window);
                 }
             }
         }

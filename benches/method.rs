@@ -1,0 +1,121 @@
+//! The trepan method's per-observation and per-window work (docs/design.md, "Methods"), to
+//! set against the loop's period (33 ms at 30 Hz; an estimate every 200 ms at 5 Hz; a force
+//! window every 0.84 s per pass, 240 contact readings a second):
+//! - `method/trepan_fuse_30_points`: one observation of 30 points fused (image weighed against
+//!   the force model's reading, the geometry, the holds) and taken by the planner;
+//! - `method/contact_reading`: one force sample through the tare, the window, the contact and
+//!   the breakthrough detector;
+//! - `force_model/window`: the shipped force model reading one pass's window (burn `flex`).
+
+use std::hint::black_box;
+use std::path::Path;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::Vector3;
+use trepan_core::breakthrough::{BreakthroughDetector, BreakthroughParams};
+use trepan_core::contact::{ContactParams, ThrustMonitor, ThrustReading};
+use trepan_core::force::{ForceSample, Wrench};
+use trepan_core::force_window::{BINS, PassWindow};
+use trepan_core::method::{Method, MethodParams};
+use trepan_core::planner::{Planner, PlannerParams, StopRule};
+use trepan_core::session::{ForceEstimate, ForceEstimator};
+use trepan_core::spline::SplineKind;
+use trepan_net::force_net::ForceNetEstimator;
+
+const N: usize = 30;
+
+fn planner() -> Planner {
+    let params = PlannerParams {
+        n_points: N,
+        radius_m: 8e-3,
+        v0_m_per_s: 6e-6,
+        period_s: 1.0 / 30.0,
+        tangential_speed_m_per_s: 2e-3,
+        stop: StopRule::new(0.8, 0.85).unwrap(),
+        interpolation: SplineKind::Constrained,
+        tool_axis: -Vector3::z_axis(),
+        method: MethodParams {
+            method: Method::Trepan,
+            ..MethodParams::paper()
+        },
+    };
+    let mut planner = Planner::new(params, 0.0).unwrap();
+    // Two laps of contact all round: the surface fitted, every point passed.
+    for tick in 0..(2 * 25 * 30) {
+        let target = planner.target();
+        let reading = ThrustReading {
+            time_s: tick as f64 / 30.0,
+            thrust_n: 0.05,
+            force_n: 0.06,
+            in_contact: (tick / 10) % 2 == 0,
+        };
+        planner.sense(target.angle_rad, target.position_m.z, target.lap, &reading);
+        planner.tick();
+    }
+    for i in 0..N {
+        planner
+            .observe_force(
+                i,
+                ForceEstimate {
+                    completion: 0.4,
+                    std: 0.1,
+                },
+            )
+            .unwrap();
+    }
+    planner
+}
+
+fn bench(c: &mut Criterion) {
+    let image: Vec<f64> = (0..N).map(|i| 0.3 + 0.01 * i as f64).collect();
+    let std = vec![0.08; N];
+    let base = planner();
+    c.bench_function("method/trepan_fuse_30_points", |b| {
+        b.iter_batched_ref(
+            || base.clone(),
+            |p| p.observe_with(black_box(&image), Some(&std)).unwrap(),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+
+    let mut monitor = ThrustMonitor::new(ContactParams::default());
+    let mut detector = BreakthroughDetector::new(BreakthroughParams::default());
+    let sample = |k: u64| ForceSample {
+        time_s: k as f64 / 240.0,
+        wrench: Wrench::new(
+            Vector3::new(0.01, -0.02, 1.2 - 0.05 * ((k / 100) % 2) as f64),
+            Vector3::zeros(),
+        ),
+    };
+    let mut k = 0u64;
+    while monitor.tare().is_none() {
+        monitor.push(&sample(k));
+        k += 1;
+    }
+    c.bench_function("method/contact_reading", |b| {
+        b.iter(|| {
+            k += 1;
+            if let Some(r) = monitor.push(black_box(&sample(k))) {
+                black_box(detector.push(&r));
+            }
+        })
+    });
+
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut force = ForceNetEstimator::open(&root.join("assets/models/force-net"))
+        .unwrap_or_else(|e| panic!("the shipped force model: {e}"));
+    let window = PassWindow {
+        point: 3,
+        time_s: 100.0,
+        features: (0..BINS)
+            .map(|b| [0.6 + 0.02 * b as f32, 0.4, 2.0 + 0.05 * b as f32])
+            .collect(),
+        truth: None,
+    };
+    c.bench_function("force_model/window", |b| {
+        b.iter(|| force.estimate(black_box(&window)).unwrap())
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
