@@ -12,13 +12,18 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
-fn batch(scenario: &Path, perception: &str, trials: u32, extra: &[&str]) -> f64 {
-    let method = scenario
+/// The method a `paper-egg*.toml` scenario drills with, by its name.
+fn method_of(scenario: &Path) -> &str {
+    scenario
         .file_stem()
         .and_then(|s| s.to_str())
         .and_then(|s| s.strip_prefix("paper-egg-"))
         .filter(|m| *m != "oracle")
-        .unwrap_or("paper");
+        .unwrap_or("paper")
+}
+
+fn batch(scenario: &Path, perception: &str, trials: u32, extra: &[&str]) -> f64 {
+    let method = method_of(scenario);
     let dir = tempfile::tempdir().expect("a temporary directory");
     let started = Instant::now();
     let out = Command::new(env!("CARGO_BIN_EXE_trepan"))
@@ -77,7 +82,10 @@ fn main() {
                 .map(|_| batch(&scenario, perception, 20, &[]))
                 .collect();
             let mean = walls.iter().sum::<f64>() / walls.len() as f64;
-            println!("batch/{method}/{perception}_20_trials: mean {mean:.1} s over {runs} run(s)");
+            println!(
+                "batch/{}/{perception}_20_trials: mean {mean:.1} s over {runs} run(s)",
+                method_of(&scenario)
+            );
         }
     }
 }
