@@ -74,6 +74,17 @@ pub struct HeldOut {
 /// Reads a model directory's calibration, naming the file in every error, with the spread of
 /// its calibrated readings (none in a file written before it was kept).
 pub fn load(dir: &std::path::Path) -> anyhow::Result<(Calibration, Option<ReadingSpread>)> {
+    let file = read_file(dir)?;
+    let curve = file
+        .held_out
+        .as_ref()
+        .map_or(&file.calibrated, |h| &h.calibrated);
+    let spread = ReadingSpread::from_curve(curve);
+    Ok((file.calibration, spread))
+}
+
+/// Reads a model directory's whole `calibration.json`, naming the file in every error.
+fn read_file(dir: &std::path::Path) -> anyhow::Result<CalibrationFile> {
     let path = dir.join(CALIBRATION_FILE);
     let text = std::fs::read_to_string(&path).with_context(|| {
         format!(
@@ -81,14 +92,8 @@ pub fn load(dir: &std::path::Path) -> anyhow::Result<(Calibration, Option<Readin
             path.display()
         )
     })?;
-    let file: CalibrationFile = serde_json::from_str(&text)
-        .with_context(|| format!("{} is not a valid calibration file", path.display()))?;
-    let curve = file
-        .held_out
-        .as_ref()
-        .map_or(&file.calibrated, |h| &h.calibrated);
-    let spread = ReadingSpread::from_curve(curve);
-    Ok((file.calibration, spread))
+    serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a valid calibration file", path.display()))
 }
 
 /// The network beside the oracle: returns the truth, keeps (reading, truth) pairs.
@@ -145,7 +150,7 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     // Raw: the pairs are the network's own readings, whatever the scenario's method.
     let network = open_raw_network(&scenario, &model)?;
     let existing = if args.evaluate {
-        Some(load(&model)?.0)
+        Some(read_file(&model)?)
     } else {
         None
     };
@@ -178,8 +183,8 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     );
     let raw = reliability(&pairs, BINS);
     let raw_error = expected_calibration_error(&raw).unwrap_or(0.0);
-    let calibration = match existing {
-        Some(c) => c,
+    let calibration = match &existing {
+        Some(file) => file.calibration.clone(),
         None => anchored(Calibration::fit(&pairs)?)?,
     };
     let mapped: Vec<(f64, f64)> = pairs
@@ -199,11 +204,7 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     // Empty bins have no means (NaN, which JSON cannot hold).
     let filled = |bins: Vec<ReliabilityBin>| bins.into_iter().filter(|b| b.count > 0).collect();
     let path = model.join(CALIBRATION_FILE);
-    if args.write_spread {
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("cannot read {}", path.display()))?;
-        let mut file: CalibrationFile = serde_json::from_str(&text)
-            .with_context(|| format!("{} is not a valid calibration file", path.display()))?;
+    if let Some(mut file) = existing.filter(|_| args.write_spread) {
         file.held_out = Some(HeldOut {
             trials: [args.first_trial, last],
             pairs: pairs.len(),

@@ -63,9 +63,7 @@ pub struct ThrustReading {
 /// What the tare found.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tare {
-    /// The axial force's mean, newtons.
-    pub baseline_n: f64,
-    /// The force's mean vector in the sensor frame, newtons.
+    /// The force's mean vector in the sensor frame, newtons (its z: the axial force's).
     pub baseline_force_n: [f64; 3],
     /// Samples per window.
     pub window_samples: usize,
@@ -111,7 +109,8 @@ impl ThrustMonitor {
     fn finish_tare(&self, duration_s: f64) -> Tare {
         let values = &self.tare_values;
         let n = values.len().max(1);
-        let baseline_n = values.iter().sum::<f64>() / n as f64;
+        let baseline_force_n = self.tare_force_sum.map(|f| f / n as f64);
+        let baseline_n = baseline_force_n[2];
         let rate = n as f64 / duration_s.max(1e-9);
         let window_samples = ((self.params.window_s * rate).round() as usize).clamp(1, n);
         let means: Vec<f64> = values
@@ -124,9 +123,7 @@ impl ThrustMonitor {
         } else {
             0.0
         };
-        let baseline_force_n = self.tare_force_sum.map(|f| f / n as f64);
         Tare {
-            baseline_n,
             baseline_force_n,
             window_samples,
             window_std_n,
@@ -168,7 +165,7 @@ impl ThrustMonitor {
         let rise: [f64; 3] =
             std::array::from_fn(|k| self.window_sum[k] / count - tare.baseline_force_n[k]);
         // Contact pushes the burr back toward the handpiece: along −z of the sensor.
-        let mean = tare.baseline_n - self.window_sum[2] / count;
+        let mean = tare.baseline_force_n[2] - self.window_sum[2] / count;
         let level = if self.in_contact { 0.5 } else { 1.0 } * tare.threshold_n;
         self.in_contact = mean >= level;
         Some(ThrustReading {
@@ -232,7 +229,7 @@ mod tests {
         }
         let tare = monitor.tare().expect("tare after 1 s");
         assert_eq!(tare.window_samples, 8);
-        assert!((tare.baseline_n - 1.2).abs() < 1e-4, "{tare:?}");
+        assert!((tare.baseline_force_n[2] - 1.2).abs() < 1e-4, "{tare:?}");
         // Alternating ±6 mN averages to 0 over an even window: the floor of 10 mN holds.
         assert_eq!(tare.threshold_n, 0.010);
         // Thrust ramps from 0 at 2 s by 40 mN/s: the threshold is crossed near

@@ -9,11 +9,10 @@
 //! ÷ stiffness), and the force alone says how hard the cut was, not how deep: together they
 //! say how deep the burr really went, and against the shell's thickness, how far through.
 
-use std::f64::consts::TAU;
-
 use serde::{Deserialize, Serialize};
 
 use crate::contact::ThrustReading;
+use crate::planner::Circle;
 
 /// Bins of a window.
 pub const BINS: usize = 16;
@@ -43,7 +42,7 @@ pub struct PassWindow {
 /// Cuts the stream of readings into passes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PassWindows {
-    n: usize,
+    circle: Circle,
     zone: Option<usize>,
     /// (force, thrust, depth) of the readings of the present pass, SI.
     readings: Vec<[f64; CHANNELS]>,
@@ -52,19 +51,14 @@ pub struct PassWindows {
 }
 
 impl PassWindows {
-    /// For a circle of `n` points.
-    pub fn new(n: usize) -> Self {
+    /// For the points of `circle`.
+    pub fn new(circle: Circle) -> Self {
         Self {
-            n,
+            circle,
             zone: None,
             readings: Vec::new(),
             complete: true,
         }
-    }
-
-    /// The point whose zone holds `angle_rad`.
-    fn zone(&self, angle_rad: f64) -> usize {
-        ((angle_rad.rem_euclid(TAU) / TAU * self.n as f64).round() as usize) % self.n
     }
 
     /// Takes one reading with the burr at `angle_rad`, the path `depth_m` under the surface
@@ -76,7 +70,7 @@ impl PassWindows {
         angle_rad: f64,
         depth_m: Option<f64>,
     ) -> Option<PassWindow> {
-        let zone = self.zone(angle_rad);
+        let zone = self.circle.nearest(angle_rad);
         let mut finished = None;
         if self.zone != Some(zone) {
             if let Some(previous) = self.zone {
@@ -123,6 +117,8 @@ pub fn bin(readings: &[[f64; CHANNELS]]) -> Vec<[f32; CHANNELS]> {
 
 #[cfg(test)]
 mod tests {
+    use std::f64::consts::TAU;
+
     use super::*;
 
     fn reading(k: usize, force: f64) -> ThrustReading {
@@ -136,7 +132,7 @@ mod tests {
 
     #[test]
     fn a_pass_becomes_a_window_when_the_burr_leaves_its_zone() {
-        let mut windows = PassWindows::new(30);
+        let mut windows = PassWindows::new(Circle::new(30, 8e-3).unwrap());
         let zone = TAU / 30.0;
         // 200 readings across point 1's zone (6° to 18°), the force rising, 150 µm deep.
         let mut found = Vec::new();
@@ -170,7 +166,7 @@ mod tests {
     #[test]
     fn a_pass_without_a_surface_or_too_short_gives_nothing() {
         let zone = TAU / 30.0;
-        let mut windows = PassWindows::new(30);
+        let mut windows = PassWindows::new(Circle::new(30, 8e-3).unwrap());
         for k in 0..100 {
             let depth = (k != 50).then_some(100e-6);
             windows.push(&reading(k, 0.05), zone + 1e-3 * k as f64 / 100.0, depth);

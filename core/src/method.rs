@@ -15,8 +15,6 @@
 //! Journal and trepan need a force sensor: the session errors when the platform sends no
 //! samples.
 
-use std::f64::consts::TAU;
-
 use serde::{Deserialize, Serialize};
 
 use crate::planner::Circle;
@@ -175,9 +173,9 @@ impl MethodState {
         if self.params.method != Method::Trepan || force_n <= self.params.thrust_limit_n {
             return None;
         }
-        let n = self.held.len();
-        let ahead = (angle_rad.rem_euclid(TAU) / TAU * n as f64).ceil() as usize % n;
-        Some([zone, ahead, (ahead + 1) % n])
+        let circle = self.tracker.circle();
+        let ahead = circle.ahead(angle_rad);
+        Some([zone, ahead, (ahead + 1) % circle.len()])
     }
 
     /// Trepan: whether point `i` may be lowered, its latest pass having read at most the
@@ -270,17 +268,13 @@ impl MethodState {
         Some(((h - pass) / t.median_m).clamp(0.0, 1.0))
     }
 
-    /// Trepan: holds the point whose zone holds `angle_rad` (a breakthrough there); returns it
-    /// when it was not held yet.
-    pub fn hold_at(&mut self, angle_rad: f64) -> Option<usize> {
-        if self.params.method != Method::Trepan {
-            return None;
+    /// Trepan: holds point `i` (a breakthrough there); whether it was not held yet.
+    pub fn hold_point(&mut self, i: usize) -> bool {
+        if self.params.method != Method::Trepan || self.held[i] {
+            return false;
         }
-        let i = self.tracker.zone(angle_rad);
-        (!self.held[i]).then(|| {
-            self.held[i] = true;
-            i
-        })
+        self.held[i] = true;
+        true
     }
 
     /// Trepan: marks the points at or above the hold completion as held (for good); returns
@@ -330,19 +324,18 @@ mod tests {
     }
 
     #[test]
-    fn a_breakthrough_holds_the_point_of_its_zone_once() {
+    fn a_breakthrough_holds_a_point_once() {
         let circle = Circle::new(30, 8e-3).unwrap();
         let mut state = MethodState::new(trepan(), &circle).unwrap();
-        // 13° lies in point 1's zone (12° ± 6°).
-        assert_eq!(state.hold_at(13f64.to_radians()), Some(1));
-        assert_eq!(state.hold_at(11f64.to_radians()), None);
+        assert!(state.hold_point(1));
+        assert!(!state.hold_point(1), "held already");
         assert!(state.is_held(1) && !state.is_held(0) && !state.is_held(2));
         let journal = MethodParams {
             method: Method::Journal,
             ..MethodParams::paper()
         };
         let mut state = MethodState::new(journal, &circle).unwrap();
-        assert_eq!(state.hold_at(0.0), None, "only trepan holds points");
+        assert!(!state.hold_point(0), "only trepan holds points");
     }
 
     #[test]

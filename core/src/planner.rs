@@ -143,6 +143,16 @@ impl Circle {
         TAU * i as f64 / self.n as f64
     }
 
+    /// The point nearest to `angle_rad`: the point whose zone holds it.
+    pub fn nearest(&self, angle_rad: f64) -> usize {
+        ((angle_rad.rem_euclid(TAU) / TAU * self.n as f64).round() as usize) % self.n
+    }
+
+    /// The first point at or after `angle_rad` in the direction of travel (growing angles).
+    pub fn ahead(&self, angle_rad: f64) -> usize {
+        ((angle_rad.rem_euclid(TAU) / TAU * self.n as f64).ceil() as usize) % self.n
+    }
+
     /// The x–y position on the circle at an angle.
     pub fn xy(&self, angle_rad: f64) -> [f64; 2] {
         let (sin, cos) = angle_rad.sin_cos();
@@ -321,6 +331,13 @@ impl DepthLaw {
             self.starts[i] += z_m - self.z[i];
             self.z[i] = self.starts[i] - self.descent[i].value();
         }
+    }
+
+    /// Raises point i by `by_m`: a held point off its floor, so that the burr no longer cuts
+    /// or rubs there while the others finish.
+    pub fn lift(&mut self, i: usize, by_m: f64) {
+        let z = self.z[i];
+        self.move_to(i, z + by_m);
     }
 
     /// Current z_i of every point.
@@ -504,9 +521,7 @@ impl Planner {
         self.completion.observe(&fused)?;
         let lift = state.params().lift_m;
         for i in state.hold(self.completion.levels()) {
-            // Off the floor: the burr no longer cuts or rubs there while the others finish.
-            let z = self.depth.depths()[i];
-            self.depth.move_to(i, z + lift);
+            self.depth.lift(i, lift);
         }
         Ok(())
     }
@@ -586,13 +601,9 @@ impl Planner {
         let Some(state) = self.state.as_mut() else {
             return;
         };
-        let zone = state.tracker_mut().zone(angle_rad);
-        if self.completion.levels()[zone] < BREAKTHROUGH_PLAUSIBLE_FROM {
-            return;
-        }
-        if let Some(i) = state.hold_at(angle_rad) {
-            let z = self.depth.depths()[i];
-            self.depth.move_to(i, z + state.params().lift_m);
+        let i = self.circle.nearest(angle_rad);
+        if self.completion.levels()[i] >= BREAKTHROUGH_PLAUSIBLE_FROM && state.hold_point(i) {
+            self.depth.lift(i, state.params().lift_m);
             self.spline
                 .rebuild(self.depth.depths())
                 .expect("depths stay finite");
@@ -726,6 +737,17 @@ mod tests {
             interpolation: SplineKind::Constrained,
             tool_axis: -Vector3::z_axis(),
             method: MethodParams::paper(),
+        }
+    }
+
+    /// [`params`] for the trepan method.
+    fn trepan_params() -> PlannerParams {
+        PlannerParams {
+            method: MethodParams {
+                method: Method::Trepan,
+                ..MethodParams::paper()
+            },
+            ..params(30)
         }
     }
 
@@ -950,11 +972,7 @@ mod tests {
 
     #[test]
     fn a_broken_force_reading_or_uncertainty_is_refused() {
-        let mut p = params(30);
-        p.method = MethodParams {
-            method: Method::Trepan,
-            ..MethodParams::paper()
-        };
+        let p = trepan_params();
         let mut planner = Planner::new(p, 0.0).unwrap();
         let read = |completion, std| ForceEstimate { completion, std };
         assert_eq!(
@@ -989,11 +1007,7 @@ mod tests {
 
     #[test]
     fn a_breakthrough_holds_and_lifts_a_point_only_once_it_is_half_done() {
-        let mut p = params(30);
-        p.method = MethodParams {
-            method: Method::Trepan,
-            ..MethodParams::paper()
-        };
+        let p = trepan_params();
         let mut planner = Planner::new(p, 0.0).unwrap();
         let angle = planner.circle().angle(4);
         let mut image = vec![0.2; 30];
@@ -1023,11 +1037,7 @@ mod tests {
     #[test]
     fn trepan_never_commands_a_point_below_its_depth_cap() {
         const SHELL: f64 = 300e-6;
-        let mut p = params(30);
-        p.method = MethodParams {
-            method: Method::Trepan,
-            ..MethodParams::paper()
-        };
+        let p = trepan_params();
         let slope = 2f64.to_radians().tan();
         let surface = |angle: f64| slope * 8e-3 * angle.sin();
         let mut planner = Planner::new(p, surface(TAU / 4.0) + 100e-6).unwrap();

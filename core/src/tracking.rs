@@ -15,8 +15,6 @@
 //! the cut by the arm's lag, but the same lag is in every point's figure, so the completion
 //! the geometry implies, (s − z)/t̂, carries it consistently.
 
-use std::f64::consts::TAU;
-
 use crate::planner::Circle;
 use crate::surface::{FittedSurface, SurfaceFit, SurfaceModel};
 
@@ -41,9 +39,8 @@ pub struct Thickness {
 /// Per-point surface and pass record of one trial.
 #[derive(Debug, Clone)]
 pub struct SurfaceTracker {
-    n: usize,
+    circle: Circle,
     xy: Vec<[f64; 2]>,
-    radius_m: f64,
     model: SurfaceModel,
     contacts: SurfaceFit,
     /// The model's fit, or the plane's until the model's has contacts enough.
@@ -62,9 +59,8 @@ impl SurfaceTracker {
     pub fn new(circle: &Circle, model: SurfaceModel, sample_noise_m: f64) -> Self {
         let n = circle.len();
         Self {
-            n,
+            circle: *circle,
             xy: (0..n).map(|i| circle.xy(circle.angle(i))).collect(),
-            radius_m: circle.radius_m(),
             model,
             contacts: SurfaceFit::new(circle.radius_m(), sample_noise_m),
             fitted: None,
@@ -76,9 +72,14 @@ impl SurfaceTracker {
         }
     }
 
+    /// The circle.
+    pub fn circle(&self) -> &Circle {
+        &self.circle
+    }
+
     /// The point whose zone holds `angle_rad` (the nearest point).
     pub fn zone(&self, angle_rad: f64) -> usize {
-        ((angle_rad.rem_euclid(TAU) / TAU * self.n as f64).round() as usize) % self.n
+        self.circle.nearest(angle_rad)
     }
 
     /// One contact reading with the burr at `angle_rad`, its path at `z_m`, in lap `lap`.
@@ -96,10 +97,7 @@ impl SurfaceTracker {
         if !transition || !fresh {
             return false;
         }
-        let (x, y) = {
-            let (s, c) = angle_rad.sin_cos();
-            (self.radius_m * c, self.radius_m * s)
-        };
+        let [x, y] = self.circle.xy(angle_rad);
         self.zone_surface[zone].get_or_insert(z_m);
         self.contacts.add(x, y, z_m);
         self.plane_fitted = self.contacts.fit(SurfaceModel::Plane);
@@ -154,6 +152,13 @@ impl SurfaceTracker {
         self.height_at(i).map(|(h, _)| h)
     }
 
+    /// The surface at point `i` as well as it is known, metres: sampled in its zone, or else
+    /// the fit's ([`height_at`](Self::height_at)); `None` before any fit.
+    pub fn surface_at(&self, i: usize) -> Option<f64> {
+        self.sampled_height(i)
+            .or_else(|| self.height_at(i).map(|(h, _)| h))
+    }
+
     /// The fitted plane's height at point `i` and its standard error, metres: where a
     /// never-touched point may start. The plane, not the model: a quadric fitted to the arc
     /// touched so far extrapolates far worse to the untouched side (docs/design.md,
@@ -175,7 +180,7 @@ impl SurfaceTracker {
     /// The thickness estimate from the points' completions, once enough points are in the
     /// middle range.
     pub fn thickness(&self, completion: &[f64]) -> Option<Thickness> {
-        let mut figures: Vec<f64> = (0..self.n)
+        let mut figures: Vec<f64> = (0..self.circle.len())
             .filter_map(|i| {
                 let c = completion[i];
                 if !(THICKNESS_FROM..=THICKNESS_TO).contains(&c) || !self.touched(i) {
@@ -211,6 +216,8 @@ fn median(values: &mut [f64]) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    use std::f64::consts::TAU;
+
     use super::*;
 
     const R: f64 = 8e-3;

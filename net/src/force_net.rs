@@ -19,7 +19,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use trepan_core::force_window::{BINS, CHANNELS, PassWindow};
 use trepan_core::session::{EstimatorError, ForceEstimate, ForceEstimator};
 
-use crate::store::{ModelError, read_json, read_record, write_json, write_whole};
+use crate::store::{ModelError, load_weights, read_json, save_weights, write_json};
 
 /// The force model's configuration file in a model directory.
 pub const FORCE_CONFIG_FILE: &str = "force.json";
@@ -114,16 +114,7 @@ impl ForceNet {
     /// Saves `force.json` and `force.bpk` into `dir` (which must exist).
     pub fn save(&self, config: &ForceNetConfig, dir: &Path) -> Result<(), ModelError> {
         write_json(&dir.join(FORCE_CONFIG_FILE), config)?;
-        let path = dir.join(FORCE_WEIGHTS_FILE);
-        let bytes = self
-            .clone()
-            .into_record()
-            .into_bytes()
-            .map_err(|e| ModelError::Weights {
-                path: path.clone(),
-                why: e.to_string(),
-            })?;
-        write_whole(&path, &bytes)
+        save_weights(self, &dir.join(FORCE_WEIGHTS_FILE))
     }
 
     /// Opens a force model directory on `device`.
@@ -136,14 +127,7 @@ impl ForceNet {
                 why: "channels and hidden must be at least 1".into(),
             });
         }
-        let path = dir.join(FORCE_WEIGHTS_FILE);
-        let net = config
-            .init(device)
-            .try_load_record(read_record(&path)?)
-            .map_err(|e| ModelError::Weights {
-                path,
-                why: e.to_string(),
-            })?;
+        let net = load_weights(config.init(device), &dir.join(FORCE_WEIGHTS_FILE))?;
         Ok((config, net))
     }
 }

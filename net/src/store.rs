@@ -91,8 +91,8 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), Mode
     write_whole(path, format!("{text}\n").as_bytes())
 }
 
-/// Saves weights to `path`.
-pub fn save_weights(net: &CompletionNet, path: &Path) -> Result<(), ModelError> {
+/// Saves a module's weights to `path`.
+pub fn save_weights<M: Module>(net: &M, path: &Path) -> Result<(), ModelError> {
     let bytes = net
         .clone()
         .into_record()
@@ -105,7 +105,7 @@ pub fn save_weights(net: &CompletionNet, path: &Path) -> Result<(), ModelError> 
 }
 
 /// Reads a burnpack record from `path`, naming the file in every error.
-pub fn read_record(path: &Path) -> Result<ModuleRecord, ModelError> {
+fn read_record(path: &Path) -> Result<ModuleRecord, ModelError> {
     let bytes = std::fs::read(path).map_err(|source| ModelError::Io {
         path: path.to_path_buf(),
         source,
@@ -124,7 +124,7 @@ pub fn read_record(path: &Path) -> Result<ModuleRecord, ModelError> {
 }
 
 /// Loads weights from `path` into `net` (which fixes the expected shapes).
-pub fn load_weights(net: CompletionNet, path: &Path) -> Result<CompletionNet, ModelError> {
+pub fn load_weights<M: Module>(net: M, path: &Path) -> Result<M, ModelError> {
     let record = read_record(path)?;
     net.try_load_record(record)
         .map_err(|e| ModelError::Weights {

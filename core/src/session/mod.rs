@@ -152,7 +152,7 @@ impl<'a> DrillingSession<'a> {
     /// A session over `parts` (their planner fresh, at tick 0).
     pub fn new(parts: LoopParts, estimator: &'a mut dyn CompletionEstimator) -> Self {
         let period = parts.planner.params().period_s;
-        let n_points = parts.planner.params().n_points;
+        let circle = *parts.planner.circle();
         let estimate_every = ((1.0 / parts.timing.perception_hz) / period + 1e-9)
             .floor()
             .max(1.0) as u64;
@@ -172,7 +172,7 @@ impl<'a> DrillingSession<'a> {
             thrust,
             breakthrough: BreakthroughDetector::new(BreakthroughParams::default()),
             breakthroughs_s: Vec::new(),
-            windows: PassWindows::new(n_points),
+            windows: PassWindows::new(circle),
             pass_windows: Vec::new(),
             force_estimator: None,
             path: VecDeque::new(),
@@ -273,14 +273,9 @@ impl<'a> DrillingSession<'a> {
                     self.breakthroughs_s.push(found.time_s);
                     self.parts.planner.broke_through(angle);
                 }
-                // The surface sampled in the zone, or else the fit's there.
                 let depth = self.parts.planner.method_state().and_then(|state| {
                     let tracker = state.tracker();
-                    let zone = tracker.zone(angle);
-                    let surface = tracker
-                        .sampled_height(zone)
-                        .or_else(|| tracker.height_at(zone).map(|(h, _)| h));
-                    surface.map(|s| s - z)
+                    tracker.surface_at(tracker.zone(angle)).map(|s| s - z)
                 });
                 if let Some(mut window) = self.windows.push(&reading, angle, depth) {
                     window.truth = observation
