@@ -11,7 +11,7 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use nalgebra::Vector3;
+use nalgebra::{UnitQuaternion, Vector3};
 use trepan_core::breakthrough::{BreakthroughDetector, BreakthroughParams};
 use trepan_core::contact::{ContactParams, ThrustMonitor, ThrustReading};
 use trepan_core::force::{ForceSample, Wrench};
@@ -89,13 +89,13 @@ fn bench(c: &mut Criterion) {
     };
     let mut k = 0u64;
     while monitor.tare().is_none() {
-        monitor.push(&sample(k));
+        monitor.push(&sample(k), &UnitQuaternion::identity());
         k += 1;
     }
     c.bench_function("method/contact_reading", |b| {
         b.iter(|| {
             k += 1;
-            if let Some(r) = monitor.push(black_box(&sample(k))) {
+            if let Some(r) = monitor.push(black_box(&sample(k)), &UnitQuaternion::identity()) {
                 black_box(detector.push(&r));
             }
         })

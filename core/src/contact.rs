@@ -2,21 +2,37 @@
 //!
 //! The drill axis is the sensor's z ([`crate::force`]), and the drill's orientation is held
 //! fixed while it drills, so the handpiece's weight and the sensor's bias add a constant to the
-//! axial force. The monitor takes that constant as the mean of the first samples (a tare
-//! while the burr is still in the air: every method starts the burr above the shell), and
-//! reads the thrust as the axial force's rise above it, averaged over a short window to beat
-//! the noise. The tare also measures the noise: the threshold is a number of standard
-//! deviations of the window's mean over the tare (so the filter's correlation between samples
-//! is counted as it is), whatever the sensor. The burr is in contact while the thrust stays
-//! above the threshold; it leaves contact when the thrust falls below half of it (hysteresis,
-//! so noise at the threshold does not chatter).
+//! force. The monitor takes that constant as the mean of the first samples (a tare while the
+//! burr is still in the air: every method starts the burr above the shell), and reads the
+//! contact force as the window-averaged force vector's rise above it, and the thrust as that
+//! rise's axial share. The tare also measures the noise: the threshold is a number of standard
+//! deviations of the window's mean over the tare, on the noisiest axis (so the filter's
+//! correlation between samples is counted as it is, whatever the sensor). The burr is in
+//! contact while the contact force's magnitude stays above the threshold; it leaves contact
+//! when it falls below half of it (hysteresis, so noise at the threshold does not chatter).
 //!
-//! The thrust is the axial share of the contact force only: with the drill leaning, a groove
-//! wall can push the burr hard across its axis. The reading also gives the whole contact
-//! force, the window's mean force vector less the tare's, for what depends on how hard the
-//! burr is pressed whatever the direction (the trepan method's force-limited feed).
+//! **The weight turns with the tool.** The controller holds the drill's axis, not its turn
+//! about the axis, and the wrist turns a few degrees about it over a lap (up to 10–15° on a
+//! steep egg): the weight's share across the axis (about 1 N at a 55° lean) swings through the
+//! sensor's x and y, 0–65 mN in a lap of an oracle trial, as much as drilling pushes. So the
+//! weight is kept in the arm's base frame, where it does not move (straight down: the base
+//! stands level), and turned into the sensor's frame at each sample with the tool's
+//! orientation there (from the joint positions), and the sensor's bias is kept in the sensor's
+//! frame. With the handpiece's weight known ([`ContactParams::tool_weight_n`], a scale's
+//! figure) the tare separates the two; without it the whole tare is taken as weight and the
+//! bias turns with the tool, an error of bias × angle (50 mN × 0.25 rad: 10–15 mN in the air
+//! on hard eggs, enough to read as contact).
+//!
+//! Contact is read on the whole force, not the thrust: with the drill leaning, a groove wall
+//! pushes the burr across its axis, and the axial share can fall below the threshold while the
+//! burr cuts. Read on the thrust, contact came and went mid-cut, and each false "first
+//! contact" put a surface sample 140 µm below the shell (an oracle trial of seed 2023). The
+//! magnitude of a mean-zero vector whose axes each have at most σ exceeds kσ no more often than
+//! a χ with three degrees of freedom does (k = 6: about 10⁻⁷ per window).
 
 use std::collections::VecDeque;
+
+use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::force::ForceSample;
 
@@ -31,18 +47,22 @@ pub struct ContactParams {
     pub sigmas: f64,
     /// The threshold never falls below this, newtons.
     pub min_threshold_n: f64,
+    /// The weight hung on the sensor (the handpiece), newtons, if known.
+    pub tool_weight_n: Option<f64>,
 }
 
 impl Default for ContactParams {
     /// A 1 s tare, a 1/30 s window (the burr moves 67 µm at 2 mm/s), six standard
     /// deviations (five gave one false contact in 1000 s of noise, the tare's estimate of the
-    /// noise being itself uncertain), at least 10 mN (drilling an eggshell takes about 60 mN).
+    /// noise being itself uncertain), at least 10 mN (drilling an eggshell takes about 60 mN),
+    /// the tool's weight unknown.
     fn default() -> Self {
         Self {
             tare_s: 1.0,
             window_s: 1.0 / 30.0,
             sigmas: 6.0,
             min_threshold_n: 0.010,
+            tool_weight_n: None,
         }
     }
 }
@@ -63,11 +83,14 @@ pub struct ThrustReading {
 /// What the tare found.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tare {
-    /// The force's mean vector in the sensor frame, newtons (its z: the axial force's).
-    pub baseline_force_n: [f64; 3],
+    /// The weight in the arm's base frame, newtons (without a known weight: the tare's mean,
+    /// the bias with it).
+    pub weight_base_n: [f64; 3],
+    /// The sensor's bias in its own frame, newtons (zero without a known weight).
+    pub bias_n: [f64; 3],
     /// Samples per window.
     pub window_samples: usize,
-    /// Standard deviation of the window's mean, newtons.
+    /// Standard deviation of the window's mean on the noisiest axis, newtons.
     pub window_std_n: f64,
     /// The contact threshold, newtons.
     pub threshold_n: f64,
@@ -78,8 +101,8 @@ pub struct Tare {
 pub struct ThrustMonitor {
     params: ContactParams,
     first_time_s: Option<f64>,
-    tare_values: Vec<f64>,
-    tare_force_sum: [f64; 3],
+    /// The tare's samples: the force and the tool's orientation.
+    tare_samples: Vec<(Vector3<f64>, UnitQuaternion<f64>)>,
     tare: Option<Tare>,
     window: VecDeque<[f64; 3]>,
     window_sum: [f64; 3],
@@ -92,8 +115,7 @@ impl ThrustMonitor {
         Self {
             params,
             first_time_s: None,
-            tare_values: Vec::new(),
-            tare_force_sum: [0.0; 3],
+            tare_samples: Vec::new(),
             tare: None,
             window: VecDeque::new(),
             window_sum: [0.0; 3],
@@ -107,49 +129,77 @@ impl ThrustMonitor {
     }
 
     fn finish_tare(&self, duration_s: f64) -> Tare {
-        let values = &self.tare_values;
-        let n = values.len().max(1);
-        let baseline_force_n = self.tare_force_sum.map(|f| f / n as f64);
-        let baseline_n = baseline_force_n[2];
+        let samples = &self.tare_samples;
+        let n = samples.len().max(1);
+        let (weight_base, bias) = match self.params.tool_weight_n {
+            Some(w) => {
+                let weight = Vector3::new(0.0, 0.0, -w);
+                let bias = samples
+                    .iter()
+                    .map(|(f, tool)| f - tool.inverse() * weight)
+                    .sum::<Vector3<f64>>()
+                    / n as f64;
+                (weight, bias)
+            }
+            None => (
+                samples
+                    .iter()
+                    .map(|(f, tool)| tool * f)
+                    .sum::<Vector3<f64>>()
+                    / n as f64,
+                Vector3::zeros(),
+            ),
+        };
+        let residuals: Vec<Vector3<f64>> = samples
+            .iter()
+            .map(|(f, tool)| f - bias - tool.inverse() * weight_base)
+            .collect();
         let rate = n as f64 / duration_s.max(1e-9);
         let window_samples = ((self.params.window_s * rate).round() as usize).clamp(1, n);
-        let means: Vec<f64> = values
-            .windows(window_samples)
-            .map(|w| w.iter().sum::<f64>() / window_samples as f64)
-            .collect();
-        let window_std_n = if means.len() > 1 {
-            (means.iter().map(|m| (m - baseline_n).powi(2)).sum::<f64>() / (means.len() - 1) as f64)
-                .sqrt()
-        } else {
-            0.0
+        let axis_std = |k: usize| {
+            let means: Vec<f64> = residuals
+                .windows(window_samples)
+                .map(|w| w.iter().map(|r| r[k]).sum::<f64>() / window_samples as f64)
+                .collect();
+            if means.len() > 1 {
+                (means.iter().map(|m| m * m).sum::<f64>() / (means.len() - 1) as f64).sqrt()
+            } else {
+                0.0
+            }
         };
+        let window_std_n = (0..3).map(axis_std).fold(0.0, f64::max);
         Tare {
-            baseline_force_n,
+            weight_base_n: weight_base.into(),
+            bias_n: bias.into(),
             window_samples,
             window_std_n,
             threshold_n: (self.params.sigmas * window_std_n).max(self.params.min_threshold_n),
         }
     }
 
-    /// Takes one sample; a reading once the tare is done and the window is full.
-    pub fn push(&mut self, sample: &ForceSample) -> Option<ThrustReading> {
-        let axial = sample.wrench.force_n[2];
+    /// Takes one sample, with `tool` the sensor's orientation in the arm's base frame at its
+    /// time; a reading once the tare is done and the window is full.
+    pub fn push(
+        &mut self,
+        sample: &ForceSample,
+        tool: &UnitQuaternion<f64>,
+    ) -> Option<ThrustReading> {
+        let force: Vector3<f64> = sample.wrench.force_n.into();
         let first = *self.first_time_s.get_or_insert(sample.time_s);
         let Some(tare) = self.tare else {
-            if sample.time_s - first < self.params.tare_s || self.tare_values.is_empty() {
-                self.tare_values.push(axial);
-                for (sum, f) in self.tare_force_sum.iter_mut().zip(sample.wrench.force_n) {
-                    *sum += f;
-                }
+            if sample.time_s - first < self.params.tare_s || self.tare_samples.is_empty() {
+                self.tare_samples.push((force, *tool));
                 return None;
             }
             self.tare = Some(self.finish_tare(sample.time_s - first));
-            self.tare_values = Vec::new();
-            return self.push(sample);
+            self.tare_samples = Vec::new();
+            return self.push(sample, tool);
         };
-        let force = sample.wrench.force_n;
-        self.window.push_back(force);
-        for (sum, f) in self.window_sum.iter_mut().zip(force) {
+        let weight: Vector3<f64> = tare.weight_base_n.into();
+        let bias: Vector3<f64> = tare.bias_n.into();
+        let rise = force - bias - tool.inverse() * weight;
+        self.window.push_back(rise.into());
+        for (sum, f) in self.window_sum.iter_mut().zip(rise.iter()) {
             *sum += f;
         }
         if self.window.len() > tare.window_samples {
@@ -162,16 +212,15 @@ impl ThrustMonitor {
             return None;
         }
         let count = self.window.len() as f64;
-        let rise: [f64; 3] =
-            std::array::from_fn(|k| self.window_sum[k] / count - tare.baseline_force_n[k]);
-        // Contact pushes the burr back toward the handpiece: along −z of the sensor.
-        let mean = tare.baseline_force_n[2] - self.window_sum[2] / count;
+        let rise: [f64; 3] = std::array::from_fn(|k| self.window_sum[k] / count);
+        let force_n = rise.iter().map(|f| f * f).sum::<f64>().sqrt();
         let level = if self.in_contact { 0.5 } else { 1.0 } * tare.threshold_n;
-        self.in_contact = mean >= level;
+        self.in_contact = force_n >= level;
         Some(ThrustReading {
             time_s: sample.time_s,
-            thrust_n: mean,
-            force_n: rise.iter().map(|f| f * f).sum::<f64>().sqrt(),
+            // Contact pushes the burr back toward the handpiece: along −z of the sensor.
+            thrust_n: -rise[2],
+            force_n,
             in_contact: self.in_contact,
         })
     }
@@ -212,7 +261,10 @@ mod tests {
         (0..(seconds * HZ) as usize)
             .filter_map(|k| {
                 let t = k as f64 / HZ;
-                monitor.push(&sample(t, 1.2 - thrust(t) + NOISE * gaussian(&mut rng)))
+                monitor.push(
+                    &sample(t, 1.2 - thrust(t) + NOISE * gaussian(&mut rng)),
+                    &UnitQuaternion::identity(),
+                )
             })
             .collect()
     }
@@ -222,14 +274,17 @@ mod tests {
         // The tare's baseline and window.
         let mut monitor = ThrustMonitor::new(ContactParams::default());
         for k in 0..241 {
-            monitor.push(&sample(
-                k as f64 / HZ,
-                1.2 + NOISE * (if k % 2 == 0 { 1.0 } else { -1.0 }),
-            ));
+            monitor.push(
+                &sample(
+                    k as f64 / HZ,
+                    1.2 + NOISE * (if k % 2 == 0 { 1.0 } else { -1.0 }),
+                ),
+                &UnitQuaternion::identity(),
+            );
         }
         let tare = monitor.tare().expect("tare after 1 s");
         assert_eq!(tare.window_samples, 8);
-        assert!((tare.baseline_force_n[2] - 1.2).abs() < 1e-4, "{tare:?}");
+        assert!((tare.weight_base_n[2] - 1.2).abs() < 1e-4, "{tare:?}");
         // Alternating ±6 mN averages to 0 over an even window: the floor of 10 mN holds.
         assert_eq!(tare.threshold_n, 0.010);
         // Thrust ramps from 0 at 2 s by 40 mN/s: the threshold is crossed near
@@ -256,7 +311,7 @@ mod tests {
     }
 
     #[test]
-    fn a_push_across_the_axis_is_force_and_not_thrust() {
+    fn a_push_across_the_axis_is_contact_force_and_not_thrust() {
         let mut rng = ChaCha8Rng::seed_from_u64(4);
         let mut monitor = ThrustMonitor::new(ContactParams::default());
         let mut last = None;
@@ -265,11 +320,12 @@ mod tests {
             let push = if t > 2.0 { 0.08 } else { 0.0 };
             let mut s = sample(t, 1.2 + NOISE * gaussian(&mut rng));
             s.wrench.force_n[0] += push;
-            last = monitor.push(&s).or(last);
+            last = monitor.push(&s, &UnitQuaternion::identity()).or(last);
         }
         let last = last.expect("readings");
         assert!((last.force_n - 0.08).abs() < 0.01, "{last:?}");
-        assert!(last.thrust_n.abs() < 0.01 && !last.in_contact, "{last:?}");
+        // A groove wall pushing the burr sideways: in contact, with no thrust to speak of.
+        assert!(last.thrust_n.abs() < 0.01 && last.in_contact, "{last:?}");
     }
 
     #[test]
@@ -285,5 +341,89 @@ mod tests {
         );
         let mean: f64 = inside.clone().map(|r| r.thrust_n).sum::<f64>() / inside.count() as f64;
         assert!((mean - 0.06).abs() < 0.002, "{mean}");
+    }
+
+    /// A 1.2 N handpiece leaning 55° with the tool turning `turn(t)` about its axis: the
+    /// sensor's reading of the weight alone, with `bias` and noise on every axis.
+    fn leaning_with(
+        seconds: f64,
+        seed: u64,
+        params: ContactParams,
+        bias: Vector3<f64>,
+        turn: impl Fn(f64) -> f64,
+    ) -> Vec<ThrustReading> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut monitor = ThrustMonitor::new(params);
+        let lean = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 55f64.to_radians());
+        let weight = Vector3::new(0.0, 0.0, -1.2);
+        (0..(seconds * HZ) as usize)
+            .filter_map(|k| {
+                let t = k as f64 / HZ;
+                let tool = lean * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn(t));
+                let f = tool.inverse() * weight
+                    + bias
+                    + Vector3::from_fn(|_, _| NOISE / 3f64.sqrt() * gaussian(&mut rng));
+                monitor.push(
+                    &ForceSample {
+                        time_s: t,
+                        wrench: Wrench::new(f, Vector3::zeros()),
+                    },
+                    &tool,
+                )
+            })
+            .collect()
+    }
+
+    fn leaning(seconds: f64, seed: u64, turn: impl Fn(f64) -> f64) -> Vec<ThrustReading> {
+        leaning_with(
+            seconds,
+            seed,
+            ContactParams::default(),
+            Vector3::zeros(),
+            turn,
+        )
+    }
+
+    #[test]
+    fn a_known_weight_keeps_the_bias_from_turning_with_the_tool() {
+        // A 50 mN bias on each axis and a 15° turn: taken as weight, the bias turns and reads
+        // (|b_xy| 71 mN × 0.26 rad = 18 mN); with the handpiece's weight known it stays put.
+        let bias = Vector3::new(0.05, 0.05, 0.05);
+        let turn = |t: f64| (t - 1.0).max(0.0) * 1.5f64.to_radians();
+        let worst =
+            |readings: Vec<ThrustReading>| readings.iter().map(|r| r.force_n).fold(0.0, f64::max);
+        let unknown = worst(leaning_with(11.0, 6, ContactParams::default(), bias, turn));
+        assert!(unknown > 0.012, "{unknown} N");
+        let known = ContactParams {
+            tool_weight_n: Some(1.2),
+            ..ContactParams::default()
+        };
+        let known = worst(leaning_with(11.0, 6, known, bias, turn));
+        assert!(known < 0.008, "{known} N");
+    }
+
+    #[test]
+    fn the_weight_turning_with_the_tool_is_not_contact() {
+        // 4° about the axis over 10 s swings the weight's lateral 0.98 N by 69 mN in the
+        // sensor's frame; turned with the tool, the tare takes it all out.
+        let readings = leaning(11.0, 5, |t| (t - 1.0).max(0.0) * 0.4f64.to_radians());
+        let worst = readings.iter().map(|r| r.force_n).fold(0.0, f64::max);
+        assert!(worst < 0.010, "{worst} N");
+        assert!(readings.iter().all(|r| !r.in_contact));
+        // Without the tool's orientation (a tare fixed in the sensor frame) it would read
+        // as contact: the effect is real, not an artefact of the test.
+        let lean = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 55f64.to_radians());
+        let lateral = (lean.inverse() * Vector3::new(0.0, 0.0, -1.2)).xy().norm();
+        assert!(lateral * 4f64.to_radians() > 0.05);
+    }
+
+    #[test]
+    fn noise_on_every_axis_never_reads_as_contact() {
+        // The threshold is set on the noisiest axis: the magnitude of three axes' noise stays
+        // under it (χ with three degrees of freedom over six: about 10⁻⁷ per window).
+        let alarms = (0..1000)
+            .filter(|&seed| leaning(2.0, seed, |_| 0.0).iter().any(|r| r.in_contact))
+            .count();
+        assert_eq!(alarms, 0);
     }
 }

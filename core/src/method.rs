@@ -8,9 +8,9 @@
 //!   stop rule. The journal's force LSTM is not reproduced: force enters through the surface.
 //! - **trepan** (ours): the surface fitted as a quadric; each point stops at the hold
 //!   completion and is lifted off its floor while the others finish, and drilling ends when
-//!   every point is held; the image's completion is fused with the completion the geometry
-//!   implies (surface, pass height and the egg's thickness estimate), and no point is ever
-//!   commanded below its surface by more than the estimated thickness.
+//!   every point is held; the image's calibrated completion is weighed against the force
+//!   model's where one is given; the feed is force-limited; and no point is ever commanded
+//!   below its surface by more than the egg's thickness estimate.
 //!
 //! Journal and trepan need a force sensor: the session errors when the platform sends no
 //! samples.
@@ -225,13 +225,15 @@ impl MethodState {
     }
 
     /// Trepan: the image's estimate weighed against the force model's reading where both
-    /// state their uncertainty (inverse-variance weights: the mean of two Gaussians' product),
-    /// and then the larger of that and the completion the geometry implies, (s − z_pass)/t̂,
-    /// so that either can say a point is done. The geometry runs low by the arm's lag over the
-    /// thickness (its thickness estimate carries the lag of mid-range points), so it speaks
-    /// where the image under-reads a finished point, the network's known failure
-    /// (docs/network.md). Other methods: the image's as it is. `levels` are the kept
-    /// completions (for the thickness estimate).
+    /// state their uncertainty (inverse-variance weights: the mean of two Gaussians' product).
+    /// Other methods: the image's as it is. `levels` are the kept completions (for the
+    /// thickness estimate that caps each point's depth, [`floor_z`](Self::floor_z)).
+    ///
+    /// The geometry's completion, (s − z_pass)/t̂, is not fused: once the surface samples
+    /// were right it over-read (the path runs ahead of the cut by the arm's lag, and t̂ rests
+    /// on the network's own mid-range readings), and taken as the larger of it and the
+    /// image's it held points with 120–140 µm of shell left: 3 of the first 6 network trials
+    /// of seed 2023, against none without it (docs/design.md, "Methods").
     pub fn fuse(&mut self, image: &[f64], image_std: Option<&[f64]>, levels: &[f64]) -> Vec<f64> {
         if self.params.method != Method::Trepan {
             return image.to_vec();
@@ -245,27 +247,13 @@ impl MethodState {
         image
             .iter()
             .enumerate()
-            .map(|(i, &c_image)| {
-                let c = match (image_std.map(|s| s[i]), self.force[i]) {
+            .map(
+                |(i, &c_image)| match (image_std.map(|s| s[i]), self.force[i]) {
                     (Some(s_image), Some(force)) => weighed(c_image, s_image, force),
                     _ => c_image,
-                };
-                match self.thickness.and_then(|t| self.geometric(i, t)) {
-                    Some(c_geo) => c.max(c_geo),
-                    None => c,
-                }
-            })
+                },
+            )
             .collect()
-    }
-
-    /// The completion the geometry implies at point `i` with thickness `t`.
-    fn geometric(&self, i: usize, t: Thickness) -> Option<f64> {
-        if !self.tracker.touched(i) {
-            return None;
-        }
-        let h = self.tracker.sampled_height(i)?;
-        let pass = self.tracker.pass_z(i)?;
-        Some(((h - pass) / t.median_m).clamp(0.0, 1.0))
     }
 
     /// Trepan: holds point `i` (a breakthrough there); whether it was not held yet.

@@ -1058,6 +1058,8 @@ mod tests {
             let i = ((target.angle_rad / TAU * n as f64).round() as usize) % n;
             deepest_cut[i] = deepest_cut[i].max(s - z);
             if tick % 6 == 0 {
+                // An image that never reads above 0.8 (below the hold completion): only the
+                // cap stops the points.
                 let image: Vec<f64> = deepest_cut
                     .iter()
                     .map(|d| (d / SHELL).clamp(0.0, 0.8))
@@ -1073,7 +1075,6 @@ mod tests {
                 lowest_below_surface = lowest_below_surface.max(below);
             }
         }
-        assert!(planner.is_done(), "every point held within 15 min");
         let state = planner.method_state().unwrap();
         let t = state.thickness().expect("a trusted thickness");
         // Within 10 %: the test reads a zone's deepest cut, a little deeper than at its point.
@@ -1083,6 +1084,15 @@ mod tests {
             lowest_below_surface <= t.median_m + 15e-6,
             "commanded {lowest_below_surface} below the surface, thickness {}",
             t.median_m
+        );
+        // The points did reach the cap: it, not the image, stopped them.
+        assert!(
+            lowest_below_surface >= t.median_m - 15e-6,
+            "{lowest_below_surface}"
+        );
+        assert!(
+            !planner.is_done(),
+            "the under-reading image never holds a point"
         );
     }
 }

@@ -36,6 +36,13 @@ pub struct Thickness {
     pub points: usize,
 }
 
+/// The first surface sample in a zone: where on the circle, and the height.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ZoneSample {
+    xy: [f64; 2],
+    z_m: f64,
+}
+
 /// Per-point surface and pass record of one trial.
 #[derive(Debug, Clone)]
 pub struct SurfaceTracker {
@@ -48,8 +55,13 @@ pub struct SurfaceTracker {
     plane_fitted: Option<FittedSurface>,
     first_contact_lap: Vec<Option<u64>>,
     pass_z: Vec<Option<f64>>,
+    /// The path's height at each point's last pass before its zone was first touched: the
+    /// surface there is below it.
+    air_z: Vec<Option<f64>>,
+    /// The path's height at each point's first pass once touched: the surface is above it.
+    contact_z: Vec<Option<f64>>,
     /// The first surface sample taken in each zone.
-    zone_surface: Vec<Option<f64>>,
+    zone_surface: Vec<Option<ZoneSample>>,
     was_in_contact: bool,
 }
 
@@ -67,6 +79,8 @@ impl SurfaceTracker {
             plane_fitted: None,
             first_contact_lap: vec![None; n],
             pass_z: vec![None; n],
+            air_z: vec![None; n],
+            contact_z: vec![None; n],
             zone_surface: vec![None; n],
             was_in_contact: false,
         }
@@ -98,7 +112,7 @@ impl SurfaceTracker {
             return false;
         }
         let [x, y] = self.circle.xy(angle_rad);
-        self.zone_surface[zone].get_or_insert(z_m);
+        self.zone_surface[zone].get_or_insert(ZoneSample { xy: [x, y], z_m });
         self.contacts.add(x, y, z_m);
         self.plane_fitted = self.contacts.fit(SurfaceModel::Plane);
         self.fitted = match self.model {
@@ -118,6 +132,27 @@ impl SurfaceTracker {
     fn at_point(&self, surface: &FittedSurface, i: usize) -> (f64, f64) {
         let [x, y] = self.xy[i];
         (surface.height_m(x, y), surface.std_m(x, y))
+    }
+
+    /// A zone's sample carried to its point along the fitted surface: the sample can lie
+    /// anywhere in the zone (12° of a 30-point circle, 1.7 mm of an 8 mm one), and on a
+    /// steep egg the shell falls hundreds of microns across it (measured: 200–400 µm on hard
+    /// eggs, where the uncarried sample made the geometry call points done with 140–160 µm
+    /// of shell left). The fit's slope is good where its offset may not be.
+    fn at_point_from(&self, sample: ZoneSample, i: usize) -> f64 {
+        let surface = if self.all_touched() {
+            self.fitted.as_ref()
+        } else {
+            self.plane_fitted.as_ref()
+        };
+        match surface {
+            Some(surface) => {
+                let [x, y] = self.xy[i];
+                let [sx, sy] = sample.xy;
+                sample.z_m + surface.height_m(x, y) - surface.height_m(sx, sy)
+            }
+            None => sample.z_m,
+        }
     }
 
     /// Whether point `i`'s zone has been in contact.
@@ -144,12 +179,28 @@ impl SurfaceTracker {
 
     /// The surface at point `i`, metres, where it is known without extrapolating: sampled in
     /// its own zone, or else the fit's once every zone has been touched (the fit then
-    /// interpolates between samples all round).
+    /// interpolates between samples all round) if it lies between the path's heights at the
+    /// point's last pass in the air and its first in contact, and else halfway between them.
+    /// The burr met the shell there between those two passes, a lap's descent apart, whatever
+    /// the fit says: samples come only where
+    /// contact starts or ends, and a zone inside a long arc of contact has none, so the fit
+    /// can be far off there (measured: 180 µm above the shell on a near-level egg, which made
+    /// the geometry call the point done with 240 µm of shell left).
     pub fn sampled_height(&self, i: usize) -> Option<f64> {
-        if self.zone_surface[i].is_some() || !self.all_touched() {
-            return self.zone_surface[i];
+        if let Some(sample) = self.zone_surface[i] {
+            return Some(self.at_point_from(sample, i));
         }
-        self.height_at(i).map(|(h, _)| h)
+        if !self.all_touched() {
+            return None;
+        }
+        let (h, _) = self.height_at(i)?;
+        Some(match (self.contact_z[i], self.air_z[i]) {
+            // A fit outside the bracket is wrong there and says nothing more: the middle.
+            (Some(below), Some(above)) if below <= above && !(below..=above).contains(&h) => {
+                0.5 * (below + above)
+            }
+            _ => h,
+        })
     }
 
     /// The surface at point `i` as well as it is known, metres: sampled in its zone, or else
@@ -170,6 +221,11 @@ impl SurfaceTracker {
     /// Records that the burr passed point `i` with the path at `z_m`.
     pub fn passed(&mut self, i: usize, z_m: f64) {
         self.pass_z[i] = Some(z_m);
+        if !self.touched(i) {
+            self.air_z[i] = Some(z_m);
+        } else if self.contact_z[i].is_none() {
+            self.contact_z[i] = Some(z_m);
+        }
     }
 
     /// The path's height when the burr last passed point `i`.
@@ -251,6 +307,17 @@ mod tests {
             assert!(std < 10e-6);
         }
         assert!(fitted.contacts() >= 4, "{}", fitted.contacts());
+        // A zone's own sample, taken where contact started or ended in the zone (up to 6°
+        // from its point, 44 µm of this slope), is carried to the point along the fit.
+        let mut carried = 0;
+        for i in 0..30 {
+            if let Some(s) = tracker.sampled_height(i) {
+                let truth = surface(circle.angle(i));
+                assert!((s - truth).abs() < 8e-6, "point {i}: {s} against {truth}");
+                carried += 1;
+            }
+        }
+        assert!(carried >= 2, "{carried}");
         // Zones on the high side were touched; the lowest (270°) not yet after 600 µm of the
         // 838 µm spread.
         assert!(tracker.touched(circle.len() / 4));
@@ -286,5 +353,41 @@ mod tests {
         assert!(t.spread_m < 1e-6, "{t:?}");
         // Too few mid-range points: none.
         assert!(tracker.thickness(&[0.95; 30]).is_none());
+    }
+
+    #[test]
+    fn a_fit_outside_the_passes_bracket_gives_way_to_their_middle() {
+        let circle = Circle::new(30, R).unwrap();
+        let mut tracker = SurfaceTracker::new(&circle, SurfaceModel::Plane, 5e-6);
+        // Lap 0: every point passed in the air at 0.
+        for i in 0..30 {
+            tracker.passed(i, 0.0);
+        }
+        // Lap 1, the path at -150 µm: contact flickers over the first 60° with the readings'
+        // heights on a false slope, then holds all round with no transition.
+        for k in 0..60 {
+            let a = (k as f64).to_radians();
+            tracker.on_reading(a, -150e-6 + 1e-6 * k as f64, 1, k % 4 < 2);
+        }
+        for k in 60..360 {
+            tracker.on_reading((k as f64).to_radians(), -150e-6, 1, true);
+        }
+        for i in 0..30 {
+            tracker.passed(i, -150e-6);
+        }
+        // The plane through the flicker's samples is far off on the other side ...
+        let (fit, _) = tracker.height_at(15).expect("a fit");
+        assert!(!(-150e-6..=0.0).contains(&fit), "{fit}");
+        // ... where the shell was met between the two passes: halfway.
+        assert!((tracker.sampled_height(15).unwrap() + 75e-6).abs() < 1e-12);
+        // A zone with a sample of its own keeps it.
+        assert!(tracker.sampled_height(1).unwrap() > -150e-6);
+        // Where the fit lies inside the bracket it stands.
+        for i in 6..30 {
+            let (h, _) = tracker.height_at(i).unwrap();
+            if (-150e-6..=0.0).contains(&h) {
+                assert_eq!(tracker.sampled_height(i), Some(h));
+            }
+        }
     }
 }

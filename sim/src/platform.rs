@@ -8,6 +8,7 @@ use trepan_core::arm::{Arm, ArmError, HeldVelocity};
 use trepan_core::force::{ForceSummary, Wrench};
 use trepan_core::kinematics::SerialChain;
 use trepan_core::outcome::{Rupture, RuptureCause, RuptureKind};
+use trepan_core::scenario::STANDARD_GRAVITY;
 use trepan_core::session::{Observation, Platform, PlatformError};
 
 use rand::SeedableRng;
@@ -413,7 +414,8 @@ impl SimPlatform {
                 + to_sensor
                     * (-normal.try_normalize(0.0).unwrap_or_else(Vector3::zeros))
                     * d.burr_radius_m;
-            let weight = to_sensor * Vector3::new(0.0, 0.0, -9.81 * d.handpiece_mass_kg);
+            let weight =
+                to_sensor * Vector3::new(0.0, 0.0, -STANDARD_GRAVITY * d.handpiece_mass_kg);
             let wrench = Wrench::of_force_at(to_sensor * normal, burr_in_sensor)
                 .plus(&Wrench::of_force_at(to_sensor * cutting, contact_point))
                 .plus(&Wrench::of_force_at(

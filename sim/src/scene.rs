@@ -10,6 +10,7 @@ use std::path::Path;
 
 use rapier3d::prelude::*;
 use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
+use trepan_core::scenario::STANDARD_GRAVITY;
 
 /// Why the scene could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -153,7 +154,7 @@ impl Scene {
             ..Default::default()
         };
         let mut scene = Self {
-            gravity: Vector::new(0.0, 0.0, -9.81),
+            gravity: Vector::new(0.0, 0.0, -STANDARD_GRAVITY as Real),
             params,
             pipeline: PhysicsPipeline::new(),
             islands: IslandManager::new(),

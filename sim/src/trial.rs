@@ -276,6 +276,11 @@ impl Trial {
         })
     }
 
+    /// The egg as placed, in the drilling frame.
+    pub fn placed_egg(&self) -> &Egg {
+        &self.placed_egg
+    }
+
     /// Gives the platform the scenario's camera, looking down at the drilling frame's origin.
     /// The look is drawn from the trial seed when the scenario asks for it.
     pub fn attach_camera(&mut self) -> Result<(), RenderError> {

@@ -3,7 +3,7 @@
 //! fire when the burr goes through a shell, and neither on the sensor's noise alone nor while
 //! the burr cuts along a groove.
 
-use nalgebra::Vector3;
+use nalgebra::{UnitQuaternion, Vector3};
 use trepan_core::breakthrough::{Breakthrough, BreakthroughDetector, BreakthroughParams};
 use trepan_core::contact::{ContactParams, ThrustMonitor};
 use trepan_core::force::Wrench;
@@ -78,8 +78,10 @@ impl Chain {
         let in_sensor = Vector3::new(world.x, -world.y, -world.z);
         self.sensor
             .step(time_s, &Wrench::new(in_sensor, Vector3::zeros()), true);
+        // The sensor's orientation in the world: half a turn about x.
+        let tool = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
         for sample in self.sensor.take() {
-            if let Some(reading) = self.monitor.push(&sample)
+            if let Some(reading) = self.monitor.push(&sample, &tool)
                 && let Some(found) = self.detector.push(&reading)
             {
                 self.found.push(found);

@@ -264,4 +264,17 @@ impl Scenario {
             Backend::Real(real) => real.max_time_min * 60.0,
         }
     }
+
+    /// The weight hung on the force sensor, newtons, where the scenario knows it: the
+    /// simulator's handpiece (`[sim.force_sensor] handpiece_mass_g`, what a scale would say
+    /// of a real one); the real backend has no force sensor yet.
+    pub fn tool_weight_n(&self) -> Option<f64> {
+        match &self.backend {
+            Backend::Sim => Some(self.sim.force_sensor.handpiece_mass_g * 1e-3 * STANDARD_GRAVITY),
+            Backend::Real(_) => None,
+        }
+    }
 }
+
+/// Standard gravity, m/s² (the simulated sensor's weight uses the same).
+pub const STANDARD_GRAVITY: f64 = 9.80665;

@@ -18,13 +18,13 @@ pub use estimator::{
 pub use platform::{Observation, Platform, PlatformError};
 pub use setup::{LoopParts, LoopSetupError};
 
-use nalgebra::Vector3;
+use nalgebra::{UnitQuaternion, Vector3};
 
 use std::collections::VecDeque;
 
 use crate::arm::{Arm, ArmError, IdealArm};
 use crate::breakthrough::{BreakthroughDetector, BreakthroughParams};
-use crate::contact::{ContactParams, ThrustMonitor};
+use crate::contact::ThrustMonitor;
 use crate::control::{ControlError, ControlOutput, Controller, ToolGoal};
 use crate::force_window::{PassWindow, PassWindows};
 use crate::planner::{Planner, PlannerError};
@@ -144,8 +144,19 @@ pub struct DrillingSession<'a> {
     pass_windows: Vec<PassWindow>,
     /// Reads a point's completion from its window (trepan, optional).
     force_estimator: Option<&'a mut dyn ForceEstimator>,
-    /// Where the path was at the ticks since the last observation: time, angle, height, lap.
-    path: VecDeque<(f64, f64, f64, u64)>,
+    /// Where the path and the tool were at the ticks since the last observation.
+    path: VecDeque<PathRecord>,
+}
+
+/// Where the path and the tool were at one tick, for the force samples taken during it.
+#[derive(Debug, Clone, Copy)]
+struct PathRecord {
+    time_s: f64,
+    angle_rad: f64,
+    z_m: f64,
+    lap: u64,
+    /// The tool's (the force sensor's) orientation in the arm's base frame.
+    tool: UnitQuaternion<f64>,
 }
 
 impl<'a> DrillingSession<'a> {
@@ -162,7 +173,7 @@ impl<'a> DrillingSession<'a> {
             .method
             .method
             .needs_force()
-            .then(|| ThrustMonitor::new(ContactParams::default()));
+            .then(|| ThrustMonitor::new(parts.contact));
         Self {
             parts,
             estimator,
@@ -260,39 +271,47 @@ impl<'a> DrillingSession<'a> {
             return Err(SessionError::NoForce(method.name()));
         }
         for sample in &observation.force {
-            let Some(reading) = monitor.push(sample) else {
-                continue;
-            };
             // The path's place at the last tick that began at or before the sample.
-            while self.path.len() > 1 && self.path[1].0 <= reading.time_s {
+            while self.path.len() > 1 && self.path[1].time_s <= sample.time_s {
                 self.path.pop_front();
             }
-            if let Some(&(_, angle, z, lap)) = self.path.front() {
-                self.parts.planner.sense(angle, z, lap, &reading);
-                if let Some(found) = self.breakthrough.push(&reading) {
-                    self.breakthroughs_s.push(found.time_s);
-                    self.parts.planner.broke_through(angle);
+            let Some(&PathRecord {
+                angle_rad: angle,
+                z_m: z,
+                lap,
+                tool,
+                ..
+            }) = self.path.front()
+            else {
+                continue;
+            };
+            let Some(reading) = monitor.push(sample, &tool) else {
+                continue;
+            };
+            self.parts.planner.sense(angle, z, lap, &reading);
+            if let Some(found) = self.breakthrough.push(&reading) {
+                self.breakthroughs_s.push(found.time_s);
+                self.parts.planner.broke_through(angle);
+            }
+            let depth = self.parts.planner.method_state().and_then(|state| {
+                let tracker = state.tracker();
+                tracker.surface_at(tracker.zone(angle)).map(|s| s - z)
+            });
+            if let Some(mut window) = self.windows.push(&reading, angle, depth) {
+                window.truth = observation
+                    .true_completion
+                    .as_ref()
+                    .and_then(|t| t.get(window.point).copied());
+                if let Some(estimator) = self.force_estimator.as_mut() {
+                    let read = estimator
+                        .estimate(&window)
+                        .map_err(SessionError::Estimate)?;
+                    self.parts
+                        .planner
+                        .observe_force(window.point, read)
+                        .map_err(SessionError::Plan)?;
                 }
-                let depth = self.parts.planner.method_state().and_then(|state| {
-                    let tracker = state.tracker();
-                    tracker.surface_at(tracker.zone(angle)).map(|s| s - z)
-                });
-                if let Some(mut window) = self.windows.push(&reading, angle, depth) {
-                    window.truth = observation
-                        .true_completion
-                        .as_ref()
-                        .and_then(|t| t.get(window.point).copied());
-                    if let Some(estimator) = self.force_estimator.as_mut() {
-                        let read = estimator
-                            .estimate(&window)
-                            .map_err(SessionError::Estimate)?;
-                        self.parts
-                            .planner
-                            .observe_force(window.point, read)
-                            .map_err(SessionError::Plan)?;
-                    }
-                    self.pass_windows.push(window);
-                }
+                self.pass_windows.push(window);
             }
         }
         Ok(())
@@ -319,16 +338,26 @@ impl<'a> DrillingSession<'a> {
         }
         let planner = &self.parts.planner;
         let target = planner.target();
+        let q = platform.arm().joint_positions();
         if self.thrust.is_some() {
-            self.path.push_back((
-                platform.time_s(),
-                target.angle_rad,
-                target.position_m.z,
-                target.lap,
-            ));
+            let tool = self
+                .parts
+                .chain()
+                .forward(&q)
+                .map(|pose| pose.rotation)
+                .map_err(|e| SessionError::Control(ControlError::Kinematics(e)));
+            match tool {
+                Ok(tool) => self.path.push_back(PathRecord {
+                    time_s: platform.time_s(),
+                    angle_rad: target.angle_rad,
+                    z_m: target.position_m.z,
+                    lap: target.lap,
+                    tool,
+                }),
+                Err(e) => return Some(SessionEnd::Error(e)),
+            }
         }
         let goal = ToolGoal::from_target(&self.parts.drilling_frame, &target);
-        let q = platform.arm().joint_positions();
         let control = self.parts.controller.step(&q, &goal, None);
         if target.lap >= 1 {
             self.max_tracking_m = self.max_tracking_m.max(control.position_error_m);
@@ -475,6 +504,7 @@ mod tests {
                 max_time_s: 600.0,
             },
             drilling_frame: frame,
+            contact: crate::contact::ContactParams::default(),
         };
         let q0 = parts.start_pose().unwrap();
         let platform = FlatPlatform {

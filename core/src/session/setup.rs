@@ -4,6 +4,7 @@
 
 use nalgebra::Isometry3;
 
+use crate::contact::ContactParams;
 use crate::control::{ControlError, Controller, ToolGoal};
 use crate::kinematics::{KinematicsError, SerialChain, poses};
 use crate::planner::{Planner, PlannerError};
@@ -46,6 +47,8 @@ pub struct LoopParts {
     pub timing: SessionTiming,
     /// The drilling frame in the arm's base frame.
     pub drilling_frame: Isometry3<f64>,
+    /// How the force sensor's stream is read (methods that read force).
+    pub contact: ContactParams,
 }
 
 impl LoopParts {
@@ -71,6 +74,10 @@ impl LoopParts {
                 max_time_s: scenario.max_time_s(),
             },
             drilling_frame,
+            contact: ContactParams {
+                tool_weight_n: scenario.tool_weight_n(),
+                ..ContactParams::default()
+            },
         })
     }
 
