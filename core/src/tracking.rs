@@ -140,12 +140,7 @@ impl SurfaceTracker {
     /// eggs, where the uncarried sample made the geometry call points done with 140–160 µm
     /// of shell left). The fit's slope is good where its offset may not be.
     fn at_point_from(&self, sample: ZoneSample, i: usize) -> f64 {
-        let surface = if self.all_touched() {
-            self.fitted.as_ref()
-        } else {
-            self.plane_fitted.as_ref()
-        };
-        match surface {
+        match self.current_fit() {
             Some(surface) => {
                 let [x, y] = self.xy[i];
                 let [sx, sy] = sample.xy;
@@ -169,12 +164,17 @@ impl SurfaceTracker {
     /// The fitted surface's height at point `i` and its standard error, metres: the model's
     /// once every zone has been touched (it then interpolates), the plane's before.
     pub fn height_at(&self, i: usize) -> Option<(f64, f64)> {
-        let surface = if self.all_touched() {
+        Some(self.at_point(self.current_fit()?, i))
+    }
+
+    /// The fit to read heights from: the model's once every zone has been touched (it then
+    /// interpolates), the plane's before.
+    fn current_fit(&self) -> Option<&FittedSurface> {
+        if self.all_touched() {
             self.fitted.as_ref()
         } else {
             self.plane_fitted.as_ref()
-        };
-        Some(self.at_point(surface?, i))
+        }
     }
 
     /// The surface at point `i`, metres, where it is known without extrapolating: sampled in
