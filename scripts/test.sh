@@ -9,6 +9,12 @@ scripts/setup.sh
 # setup.sh has just installed Mesa's software renderer: a test that finds no graphics adapter
 # fails rather than skips (TREPAN_REQUIRE_ADAPTER=0 lets it skip).
 export TREPAN_REQUIRE_ADAPTER="${TREPAN_REQUIRE_ADAPTER:-1}"
+# A one-node Slurm cluster for the cluster test (tests/slurm.rs), which then fails rather than
+# skips where it is missing (TREPAN_REQUIRE_SLURM=0 and no slurm-up lets it skip).
+if [ "${TREPAN_REQUIRE_SLURM:-1}" = 1 ]; then
+  scripts/slurm-up.sh
+fi
+export TREPAN_REQUIRE_SLURM="${TREPAN_REQUIRE_SLURM:-1}"
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 # The V4L2 camera is behind a feature (bindgen needs libclang): lint it, and build the tests

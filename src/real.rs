@@ -4,14 +4,18 @@
 //! motor off.
 
 use std::io::{BufRead, IsTerminal, Write};
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use serde::Serialize;
 use trepan_core::error::chain;
 use trepan_core::scenario::{PerceptionKind, RealConfig, Scenario};
-use trepan_core::session::{CompletionEstimator, DrillingSession, Observation, SessionEnd};
+use trepan_core::session::{
+    AsyncEstimator, CompletionEstimator, DrillingSession, Observation, SessionEnd,
+};
 use trepan_hw::cobotta::{CobottaArm, CobottaLink, ShutdownReport};
 use trepan_hw::real::{RealPlatform, RealSetup};
+use trepan_hw::schedule::PeriodStats;
 
 use crate::cli::{PerceptionChoice, TrialArgs};
 use crate::trial::open_network;
@@ -30,9 +34,44 @@ struct RealReport {
     watchdog_holds: u64,
     buf_full: u64,
     overruns: u64,
+    /// The control loop's periods (the slave cycle's own are `cycles` and `overruns`).
+    loop_period: Option<LoopPeriod>,
+    /// Whether the loop's and the slave cycle's threads ran under SCHED_FIFO.
+    loop_realtime: bool,
+    cycle_realtime: bool,
+    /// Estimates the perception worker published.
+    estimates: u64,
     fault: Option<String>,
     shutdown: Vec<ShutdownStep>,
 }
+
+/// The control loop's period statistics, milliseconds.
+#[derive(Debug, Serialize)]
+struct LoopPeriod {
+    period_ms: f64,
+    ticks: u64,
+    p50_ms: f64,
+    p99_ms: f64,
+    max_ms: f64,
+    overruns: u64,
+}
+
+impl From<PeriodStats> for LoopPeriod {
+    fn from(s: PeriodStats) -> Self {
+        Self {
+            period_ms: s.period_s * 1e3,
+            ticks: s.ticks,
+            p50_ms: s.p50_s * 1e3,
+            p99_ms: s.p99_s * 1e3,
+            max_ms: s.max_s * 1e3,
+            overruns: s.overruns,
+        }
+    }
+}
+
+/// The perception worker's first estimate must come within this (or the staleness limit, if
+/// longer) before the arm is put in slave mode.
+const FIRST_ESTIMATE_WITHIN_S: f64 = 10.0;
 
 /// One step of the shutdown sequence: `error` is null when it succeeded.
 #[derive(Debug, Serialize)]
@@ -168,6 +207,22 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
         "stopping: holding the arm, leaving slave mode, motor off …",
         false,
     )?;
+    // Perception gets its own thread (the camera and the network), started and read once
+    // before slave mode: the loop never waits on either (docs/hardware.md, "Timing").
+    let epoch = Instant::now();
+    let staleness_s = real.estimate_staleness_ms * 1e-3;
+    let mut perception = AsyncEstimator::start(
+        camera,
+        Box::new(network),
+        setup.drilling_frame(),
+        RealPlatform::clock_from(epoch),
+        staleness_s,
+    );
+    perception
+        .wait_first(Duration::from_secs_f64(
+            FIRST_ESTIMATE_WITHIN_S.max(staleness_s),
+        ))
+        .context("perception's worker")?;
     guard
         .link()
         .engage(real.ext_speed_percent as f32)
@@ -186,10 +241,21 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
         }
     };
     eprintln!("armed: drilling (Ctrl-C stops)");
-    let mut platform = RealPlatform::new(arm, camera, setup.drilling_frame(), interrupted);
+    let mut platform =
+        RealPlatform::starting_at(epoch, arm, None, setup.drilling_frame(), interrupted);
+    // The loop's thread (this one) under SCHED_FIFO, after the perception worker was spawned
+    // (which must not inherit it).
+    let realtime = trepan_hw::realtime::raise_current_thread(trepan_hw::realtime::LOOP_PRIORITY);
+    if let Err(why) = &realtime {
+        eprintln!("warning: the control loop runs without real-time scheduling: {why}");
+    }
+    let loop_start_s = epoch.elapsed().as_secs_f64();
     let points = p.n_points;
-    let report = DrillingSession::new(parts, &mut network).run(&mut platform);
+    let report = DrillingSession::new(parts, &mut perception).run(&mut platform);
+    let period = platform.period_stats();
     let (shutdown, stats, fault) = platform.into_arm().finish();
+    let estimates = perception.published();
+    drop(perception);
     print_shutdown(&shutdown);
     let end = match &report.end {
         SessionEnd::StopRule => "stop rule".to_owned(),
@@ -206,7 +272,7 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
         controller: name,
         armed: true,
         end,
-        drilling_time_s: report.drilling_time_s,
+        drilling_time_s: report.drilling_time_s - loop_start_s,
         completed_points: completed,
         points,
         slv_moves: stats.slv_moves,
@@ -214,6 +280,10 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
         watchdog_holds: stats.watchdog_holds,
         buf_full: stats.buf_full,
         overruns: stats.overruns,
+        loop_period: period.map(LoopPeriod::from),
+        loop_realtime: realtime.is_ok(),
+        cycle_realtime: stats.realtime,
+        estimates,
         fault: fault.as_deref().map(|f| chain(f)),
         shutdown: shutdown
             .steps
@@ -227,6 +297,12 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string(&out)?);
     } else {
+        if let Some(lp) = &out.loop_period {
+            println!(
+                "loop period {:.1} ms: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms over {} ticks, {} overruns; {} estimates",
+                lp.period_ms, lp.p50_ms, lp.p99_ms, lp.max_ms, lp.ticks, lp.overruns, estimates
+            );
+        }
         println!(
             "real run on {}: {} after {:.1} s; {}/{} points at ≥ {:.0} % completion; {} slvMove targets in {} cycles ({} watchdog holds, {} E_BUF_FULL, {} overruns)",
             out.controller,

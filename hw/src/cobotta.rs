@@ -304,6 +304,8 @@ pub struct CycleStats {
     pub buf_full: u64,
     /// Cycles that started more than one cycle late.
     pub overruns: u64,
+    /// Whether the cycle thread got real-time scheduling ([`crate::realtime`]).
+    pub realtime: bool,
 }
 
 struct ArmState {
@@ -364,7 +366,12 @@ impl CobottaArm {
         let shared = state.clone();
         let thread = thread::Builder::new()
             .name("cobotta-slave".into())
-            .spawn(move || run_cycle(link, envelope, config, q0, &shared))
+            .spawn(move || {
+                let realtime =
+                    crate::realtime::raise_current_thread(crate::realtime::CYCLE_PRIORITY).is_ok();
+                lock(&shared).stats.realtime = realtime;
+                run_cycle(link, envelope, config, q0, &shared)
+            })
             .map_err(|e| {
                 (
                     DriverError::Thread(e.to_string()),

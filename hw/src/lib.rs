@@ -7,4 +7,6 @@ pub mod camera;
 pub mod cobotta;
 pub mod fake;
 pub mod real;
+pub mod realtime;
 pub mod safety;
+pub mod schedule;

@@ -19,6 +19,7 @@ use crate::bcap::{Client, ClientConfig, Protocol};
 use crate::camera::FolderCamera;
 use crate::cobotta::{CobottaArm, CobottaLink, CycleConfig, DriverError, LinkConfig};
 use crate::safety::Envelope;
+use crate::schedule::{PeriodStats, TickSchedule};
 
 /// Why the real platform could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -178,7 +179,7 @@ impl RealSetup {
     }
 
     /// The configured camera, with its model in the arm's base frame.
-    pub fn open_camera(&self) -> Result<Box<dyn Camera>, SetupError> {
+    pub fn open_camera(&self) -> Result<Box<dyn Camera + Send>, SetupError> {
         let model = self.camera_model;
         match &self.real.camera {
             RealCameraConfig::Folder { path, fps } => {
@@ -218,22 +219,42 @@ impl RealSetup {
     }
 }
 
-/// The COBOTTA and camera as core's [`Platform`], in real time: a tick waits for the next
-/// control period on a fixed schedule from the start.
+/// The COBOTTA (and, read on the loop's thread, the camera) as core's [`Platform`], in real
+/// time: a tick waits for the next control period on a fixed schedule that restarts after an
+/// overrun ([`TickSchedule`]).
 pub struct RealPlatform {
     arm: CobottaArm,
-    camera: Box<dyn Camera>,
+    /// The camera when perception runs on the loop's thread; `None` when an
+    /// [`AsyncEstimator`](trepan_core::session::AsyncEstimator) owns it.
+    camera: Option<Box<dyn Camera>>,
     frame: Isometry3<f64>,
+    /// The platform clock's zero.
     started: Instant,
-    ticks: u64,
+    /// When the platform was built: the schedule's first period starts here.
+    built: Instant,
+    schedule: Option<TickSchedule>,
     interrupted: Arc<AtomicBool>,
 }
 
 impl RealPlatform {
-    /// The platform over a running arm. `interrupted` (set by a Ctrl-C handler) halts it.
+    /// The platform over a running arm, its clock starting now. `camera` is read at each
+    /// observation (perception on the loop's thread), or `None` where perception has its own
+    /// thread. `interrupted` (set by a Ctrl-C handler) halts it.
     pub fn new(
         arm: CobottaArm,
-        camera: Box<dyn Camera>,
+        camera: Option<Box<dyn Camera>>,
+        frame: Isometry3<f64>,
+        interrupted: Arc<AtomicBool>,
+    ) -> Self {
+        Self::starting_at(Instant::now(), arm, camera, frame, interrupted)
+    }
+
+    /// [`new`](Self::new) with the platform clock's zero at `started` (shared with a
+    /// perception worker through [`clock`](Self::clock_from)).
+    pub fn starting_at(
+        started: Instant,
+        arm: CobottaArm,
+        camera: Option<Box<dyn Camera>>,
         frame: Isometry3<f64>,
         interrupted: Arc<AtomicBool>,
     ) -> Self {
@@ -241,10 +262,21 @@ impl RealPlatform {
             arm,
             camera,
             frame,
-            started: Instant::now(),
-            ticks: 0,
+            started,
+            built: Instant::now(),
+            schedule: None,
             interrupted,
         }
+    }
+
+    /// The platform clock of a platform started at `started`: seconds since then.
+    pub fn clock_from(started: Instant) -> trepan_core::session::PlatformClock {
+        Arc::new(move || started.elapsed().as_secs_f64())
+    }
+
+    /// The control periods the loop ran at so far (`None` before the first tick).
+    pub fn period_stats(&self) -> Option<PeriodStats> {
+        self.schedule.as_ref().map(TickSchedule::stats)
     }
 
     /// The arm, to [`finish`](CobottaArm::finish) it: stop the cycle and shut down.
@@ -263,14 +295,21 @@ impl Platform for RealPlatform {
     }
 
     fn observe(&mut self) -> Result<Observation, PlatformError> {
-        let frame = self
-            .camera
-            .capture()
-            .map_err(|e| PlatformError::Camera(Box::new(e)))?;
+        let frame = match self.camera.as_mut() {
+            Some(camera) => {
+                let mut frame = camera
+                    .capture()
+                    .map_err(|e| PlatformError::Camera(Box::new(e)))?;
+                // Platform time, whatever the camera's own clock.
+                frame.time_s = self.started.elapsed().as_secs_f64();
+                Some(frame)
+            }
+            None => None,
+        };
         Ok(Observation {
             time_s: self.time_s(),
             true_completion: None,
-            frame: Some(frame),
+            frame,
             drilling_frame: self.frame,
             // No force/torque sensor is wired to the real platform yet.
             force: Vec::new(),
@@ -278,12 +317,15 @@ impl Platform for RealPlatform {
     }
 
     fn tick(&mut self, period_s: f64) -> Result<(), PlatformError> {
-        self.ticks += 1;
-        let due = self.started + Duration::from_secs_f64(period_s * self.ticks as f64);
-        let now = Instant::now();
-        if due > now {
-            std::thread::sleep(due - now);
+        let built = self.built;
+        let schedule = self
+            .schedule
+            .get_or_insert_with(|| TickSchedule::new(built, Duration::from_secs_f64(period_s)));
+        let wait = schedule.wait_at(Instant::now());
+        if !wait.is_zero() {
+            std::thread::sleep(wait);
         }
+        schedule.ticked(Instant::now());
         match self.arm.fault() {
             Some(fault) => Err(PlatformError::Arm(ArmError::Link(chain(&*fault)))),
             None => Ok(()),

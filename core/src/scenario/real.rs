@@ -79,6 +79,10 @@ pub struct RealConfig {
     /// A session that has not met the stop rule after this long ends.
     #[serde(default = "default_real_max_time_min")]
     pub max_time_min: f64,
+    /// Perception runs on its own thread; the loop halts (arm held, shut down) when its newest
+    /// estimate's frame is older than this.
+    #[serde(default = "default_estimate_staleness_ms")]
+    pub estimate_staleness_ms: f64,
     /// Where frames come from.
     pub camera: RealCameraConfig,
 }
@@ -107,6 +111,9 @@ pub enum RealCameraConfig {
     },
 }
 
+fn default_estimate_staleness_ms() -> f64 {
+    1500.0
+}
 fn default_bcap_port() -> u16 {
     5007
 }

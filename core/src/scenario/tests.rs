@@ -228,6 +228,11 @@ fn real_backend_is_validated() {
             "backend.real.clearance_mm",
         ),
         ("fps = 1.5", "fps = 0.0", "backend.real.camera.fps"),
+        (
+            "estimate_staleness_ms = 1500.0",
+            "estimate_staleness_ms = 100.0",
+            "backend.real.estimate_staleness_ms",
+        ),
     ] {
         let p = real_problem(from, to);
         assert_eq!(p.field, field, "{p:?}");

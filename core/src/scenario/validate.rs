@@ -63,6 +63,19 @@ impl Scenario {
         v.positive(&f("clearance_mm"), r.clearance_mm);
         v.positive(&f("depth_limit_mm"), r.depth_limit_mm);
         v.positive(&f("max_time_min"), r.max_time_min);
+        let perception_period_ms = 1e3 / self.perception.perception_hz;
+        if v.finite(&f("estimate_staleness_ms"), r.estimate_staleness_ms)
+            && perception_period_ms.is_finite()
+            && r.estimate_staleness_ms < perception_period_ms
+        {
+            v.fail(
+                &f("estimate_staleness_ms"),
+                format!(
+                    "must be ≥ the perception period (1000 / perception.perception_hz = {perception_period_ms:.0} ms), got {}",
+                    r.estimate_staleness_ms
+                ),
+            );
+        }
         if r.clearance_mm.is_finite() && r.clearance_mm <= self.planner.start_height_mm {
             v.fail(
                 &f("clearance_mm"),

@@ -11,6 +11,17 @@ pub enum EstimatorError {
     /// The observation lacks what the estimator reads.
     #[error("the estimator needs {0}, which this platform does not provide")]
     Missing(&'static str),
+    /// The newest estimate is older than the loop accepts (perception off the loop's thread,
+    /// [`crate::session::AsyncEstimator`]).
+    #[error("the newest estimate is {age_s:.2} s old, over the {limit_s:.2} s limit{}", cause.as_deref().map(|c| format!(" (perception's last failure: {c})")).unwrap_or_default())]
+    Stale {
+        /// Its frame's age, seconds (infinite: none yet).
+        age_s: f64,
+        /// The limit, seconds.
+        limit_s: f64,
+        /// The worker's latest failure, if it failed.
+        cause: Option<String>,
+    },
     /// Anything else.
     #[error("{0}")]
     Other(String),

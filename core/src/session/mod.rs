@@ -7,9 +7,12 @@
 //! the real arm; the platform ([`Platform`]) and the estimator ([`CompletionEstimator`]) are
 //! what differ.
 
+mod asynchronous;
 mod estimator;
 mod platform;
 mod setup;
+
+pub use asynchronous::{AsyncEstimator, PlatformClock};
 
 pub use estimator::{
     Agreement, CompletionEstimator, EstimatorError, ForceEstimate, ForceEstimator, Inspection,

@@ -74,6 +74,9 @@ pub struct FakeStats {
     pub watchdog_ms: Option<u64>,
     /// The last `ExtSpeed` (speed, accel, decel percent).
     pub ext_speed: Option<[f32; 3]>,
+    /// The largest change of any joint from one `slvMove` target to the next, degrees (a
+    /// target that jumps after the loop fell behind shows here).
+    pub max_step_deg: f64,
 }
 
 impl FakeStats {

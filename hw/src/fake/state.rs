@@ -260,6 +260,12 @@ impl State {
                 if !inside {
                     return Err(Hresult::E_INVALIDARG);
                 }
+                let step = target
+                    .iter()
+                    .zip(&self.stats.q_deg)
+                    .map(|(t, q)| (t - q).abs())
+                    .fold(0.0, f64::max);
+                self.stats.max_step_deg = self.stats.max_step_deg.max(step);
                 // An ideal servo: the joints are at the target by the next cycle.
                 self.stats.q_deg.copy_from_slice(&target[..6]);
                 return Ok(Some(self.joints()));

@@ -1,0 +1,215 @@
+//! The whole real loop in real time against the fake controller, with perception on its own
+//! thread ([`AsyncEstimator`]) and an estimator made slow on purpose: the loop keeps its
+//! period, the arm's watchdog never holds, and an estimator that stalls past the staleness
+//! limit halts the run with the arm held and the full shutdown.
+//!
+//! Its own test binary, its tests one at a time, so no other test competes for the CPUs while
+//! periods are timed.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use trepan_core::scenario::Scenario;
+use trepan_core::session::{
+    AsyncEstimator, CompletionEstimator, DrillingSession, EstimatorError, Observation, SessionEnd,
+    SessionError,
+};
+use trepan_hw::cobotta::{CobottaArm, SHUTDOWN_CALLS};
+use trepan_hw::fake::{FakeConfig, FakeController, FakeStats};
+use trepan_hw::real::{RealPlatform, RealSetup};
+use trepan_hw::schedule::PeriodStats;
+
+/// A reading every `delay`: each point's completion rises over `rise` from the first call;
+/// once `stalled` is set, a call blocks until it is cleared.
+struct SlowEstimator {
+    points: usize,
+    delay: Duration,
+    rise: Duration,
+    started: Option<Instant>,
+    stalled: Arc<AtomicBool>,
+}
+
+impl CompletionEstimator for SlowEstimator {
+    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
+        assert!(observation.frame.is_some(), "the worker reads the camera");
+        while self.stalled.load(Ordering::SeqCst) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        std::thread::sleep(self.delay);
+        let started = *self.started.get_or_insert_with(Instant::now);
+        let c = (started.elapsed().as_secs_f64() / self.rise.as_secs_f64()).min(1.0);
+        Ok(vec![c; self.points])
+    }
+}
+
+fn scenario(port: u16) -> Scenario {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let path = root.join("scenarios/real-cobotta.toml");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("port = 5007", &format!("port = {port}"));
+    Scenario::from_toml_str(&text, &path, &root.join("scenarios")).unwrap()
+}
+
+struct Run {
+    end: SessionEnd,
+    period: PeriodStats,
+    watchdog_holds: u64,
+    shutdown_complete: bool,
+    fake: FakeStats,
+    /// Seconds from the stall to the end of the session (with a stall).
+    halted_after_stall_s: Option<f64>,
+    /// The largest joint step one slave cycle allows at the controller's speed bounds, degrees.
+    step_bound_deg: f64,
+}
+
+/// One loop at a time: two timed loops on two CPUs would time each other.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Runs the loop with a reading every `delay`, stalling it `stall_after` into the run.
+fn run(delay: Duration, stall_after: Option<Duration>) -> Run {
+    let _alone = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let placeholder = scenario(5007);
+    let setup = RealSetup::new(&placeholder).unwrap();
+    let fake = FakeController::start(FakeConfig {
+        port: 0,
+        q0_deg: setup.start_pose().unwrap().map(f64::to_degrees),
+        ..FakeConfig::default()
+    })
+    .unwrap();
+    let scenario = scenario(fake.addr().port());
+    let setup = RealSetup::new(&scenario).unwrap();
+    let real = setup.config().clone();
+    let stalled = Arc::new(AtomicBool::new(false));
+    let epoch = Instant::now();
+    let mut perception = AsyncEstimator::start(
+        setup.open_camera().unwrap(),
+        Box::new(SlowEstimator {
+            points: scenario.planner.n_points,
+            delay,
+            rise: Duration::from_secs(8),
+            started: None,
+            stalled: Arc::clone(&stalled),
+        }),
+        setup.drilling_frame(),
+        RealPlatform::clock_from(epoch),
+        real.estimate_staleness_ms * 1e-3,
+    );
+    perception.wait_first(Duration::from_secs(10)).unwrap();
+    let mut link = setup.connect().unwrap();
+    link.engage(real.ext_speed_percent as f32).unwrap();
+    let parts = setup.parts().clone();
+    let fastest = parts
+        .controller
+        .velocity_bounds()
+        .iter()
+        .fold(0.0_f64, |m, v| m.max(v.abs()));
+    let step_bound_deg = (fastest * real.cycle_ms * 1e-3).to_degrees();
+    let arm = CobottaArm::start(
+        link,
+        setup.envelope().clone(),
+        parts.controller.velocity_bounds(),
+        setup.cycle_config(),
+    )
+    .map_err(|(e, _)| e)
+    .unwrap();
+    let mut platform = RealPlatform::starting_at(
+        epoch,
+        arm,
+        None,
+        setup.drilling_frame(),
+        Arc::new(AtomicBool::new(false)),
+    );
+    // The loop's thread under SCHED_FIFO where the privilege allows (as `trepan trial` does).
+    let realtime = trepan_hw::realtime::raise_current_thread(trepan_hw::realtime::LOOP_PRIORITY);
+    println!("loop thread real-time: {realtime:?}");
+    let stall_at = stall_after.map(|after| Instant::now() + after);
+    let staller = stall_at.map(|at| {
+        let stalled = Arc::clone(&stalled);
+        std::thread::spawn(move || {
+            std::thread::sleep(at.saturating_duration_since(Instant::now()));
+            stalled.store(true, Ordering::SeqCst);
+        })
+    });
+    let report = DrillingSession::new(parts, &mut perception).run(&mut platform);
+    let halted_after_stall_s = stall_at.map(|at| at.elapsed().as_secs_f64());
+    let period = platform.period_stats().unwrap();
+    let (shutdown, stats, fault) = platform.into_arm().finish();
+    assert!(fault.is_none(), "{fault:?}");
+    // Let a stalled worker go, so that dropping the estimator can join it.
+    if let Some(s) = staller {
+        s.join().unwrap();
+    }
+    stalled.store(false, Ordering::SeqCst);
+    drop(perception);
+    Run {
+        end: report.end,
+        period,
+        watchdog_holds: stats.watchdog_holds,
+        shutdown_complete: shutdown.complete(),
+        fake: fake.stop(),
+        halted_after_stall_s,
+        step_bound_deg,
+    }
+}
+
+fn assert_shut_down(stats: &FakeStats) {
+    let calls = &stats.sequence[stats.sequence.len() - SHUTDOWN_CALLS.len()..];
+    assert_eq!(calls, SHUTDOWN_CALLS);
+    assert!(!stats.motor_on && stats.mode == 0 && !stats.arm_taken);
+}
+
+#[test]
+fn a_slow_estimator_off_the_loop_leaves_its_period_and_the_arm_alone() {
+    let r = run(Duration::from_millis(300), None);
+    assert!(matches!(r.end, SessionEnd::StopRule), "{:?}", r.end);
+    let p = r.period;
+    println!(
+        "loop period {:.1} ms: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms over {} ticks, {} overruns; largest slvMove step {:.4}°",
+        p.period_s * 1e3,
+        p.p50_s * 1e3,
+        p.p99_s * 1e3,
+        p.max_s * 1e3,
+        p.ticks,
+        p.overruns,
+        r.fake.max_step_deg
+    );
+    assert!(p.ticks > 100, "{p:?}");
+    assert!(p.p99_s <= 1.1 * p.period_s, "{p:?}");
+    assert!((p.p50_s - p.period_s).abs() <= 0.05 * p.period_s, "{p:?}");
+    assert_eq!(r.watchdog_holds, 0, "the arm's command watchdog held it");
+    // No jump: one cycle's step stays within what the joint speed bounds allow in a cycle.
+    assert!(
+        r.fake.max_step_deg <= r.step_bound_deg,
+        "{} > {}",
+        r.fake.max_step_deg,
+        r.step_bound_deg
+    );
+    assert!(r.shutdown_complete);
+    assert_shut_down(&r.fake);
+}
+
+#[test]
+fn a_stalled_estimator_halts_the_run_holds_the_arm_and_shuts_down() {
+    let r = run(Duration::from_millis(50), Some(Duration::from_secs(3)));
+    match &r.end {
+        SessionEnd::Error(SessionError::Estimate(EstimatorError::Stale {
+            age_s, limit_s, ..
+        })) => {
+            assert!(*age_s > *limit_s, "{age_s} {limit_s}");
+        }
+        other => panic!("expected a stale estimate, got {other:?}"),
+    }
+    // Stale once the last frame before the stall is older than 1.5 s, noticed at the next
+    // reading of the mailbox (every 200 ms).
+    let after = r.halted_after_stall_s.unwrap();
+    assert!(
+        (1.4..2.2).contains(&after),
+        "halted {after:.2} s after the stall"
+    );
+    assert_eq!(r.watchdog_holds, 0);
+    assert!(r.shutdown_complete);
+    assert_shut_down(&r.fake);
+}
