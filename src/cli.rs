@@ -48,6 +48,8 @@ pub enum Command {
     Placement(PlacementArgs),
     /// Serve a fake DENSO b-CAP controller (TCP and UDP) for dry runs of the real backend.
     FakeController(FakeControllerArgs),
+    /// Serve a fake ATI Net F/T force/torque sensor (RDT over UDP) for dry runs.
+    FakeForceSensor(FakeForceSensorArgs),
 }
 
 /// `trepan check`.
@@ -179,6 +181,44 @@ pub struct TrialArgs {
     /// Real backend: the controller's address, confirming --arm without the prompt.
     #[arg(long, requires = "arm")]
     pub confirm_address: Option<std::net::IpAddr>,
+}
+
+/// `trepan fake-force-sensor`.
+#[derive(Debug, Args)]
+pub struct FakeForceSensorArgs {
+    /// UDP port (the sensor's RDT port is 49152).
+    #[arg(long, default_value_t = 49152)]
+    pub port: u16,
+    /// Address to listen on (loopback unless told otherwise).
+    #[arg(long, default_value = "127.0.0.1")]
+    pub bind: std::net::IpAddr,
+    /// Records per second.
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate_hz: f64,
+    /// Counts per newton (the calibration the client must be configured with).
+    #[arg(long, default_value_t = 1_000_000.0)]
+    pub counts_per_n: f64,
+    /// Counts per newton metre.
+    #[arg(long, default_value_t = 1_000_000.0)]
+    pub counts_per_n_m: f64,
+    /// A constant load on the sensor: Fx,Fy,Fz in newtons.
+    #[arg(long, value_delimiter = ',', num_args = 3, default_values_t = [0.0, 0.0, 0.0])]
+    pub force_n: Vec<f64>,
+    /// Leave out every k-th record (0: none).
+    #[arg(long, default_value_t = 0)]
+    pub drop_every: u32,
+    /// Send every k-th record after the next (0: none).
+    #[arg(long, default_value_t = 0)]
+    pub swap_every: u32,
+    /// Send every k-th record twice (0: none).
+    #[arg(long, default_value_t = 0)]
+    pub duplicate_every: u32,
+    /// Report a fault in the status word from this record on.
+    #[arg(long)]
+    pub bad_status_from: Option<u32>,
+    /// Send nothing after this record.
+    #[arg(long)]
+    pub silent_after: Option<u32>,
 }
 
 /// `trepan fake-controller`.

@@ -1,4 +1,5 @@
-//! `trepan fake-controller`: a fake DENSO b-CAP controller on loopback for dry runs.
+//! `trepan fake-controller` and `trepan fake-force-sensor`: a fake DENSO b-CAP controller
+//! and a fake ATI Net F/T sensor on loopback, for dry runs.
 
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -6,9 +7,10 @@ use std::time::Duration;
 use anyhow::Context;
 use trepan_core::scenario::Scenario;
 use trepan_hw::fake::{FakeConfig, FakeController};
+use trepan_hw::netft::fake::{FakeNetFt, FakeNetFtConfig, FakeNetFtFaults};
 use trepan_hw::real::RealSetup;
 
-use crate::cli::FakeControllerArgs;
+use crate::cli::{FakeControllerArgs, FakeForceSensorArgs};
 
 pub fn run(args: &FakeControllerArgs) -> anyhow::Result<()> {
     let mut config = FakeConfig {
@@ -48,6 +50,58 @@ pub fn run(args: &FakeControllerArgs) -> anyhow::Result<()> {
             .collect::<Vec<_>>()
             .join(", "),
         stats.faults_applied
+    );
+    Ok(())
+}
+
+pub fn run_force(args: &FakeForceSensorArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.rate_hz.is_finite() && args.rate_hz > 0.0 && args.rate_hz <= 10_000.0,
+        "--rate-hz must lie in (0, 10000], got {}",
+        args.rate_hz
+    );
+    for (name, v) in [
+        ("--counts-per-n", args.counts_per_n),
+        ("--counts-per-n-m", args.counts_per_n_m),
+    ] {
+        anyhow::ensure!(v.is_finite() && v > 0.0, "{name} must be > 0, got {v}");
+    }
+    let sensor = FakeNetFt::start(FakeNetFtConfig {
+        bind: args.bind,
+        port: args.port,
+        rate_hz: args.rate_hz,
+        counts_per_n: args.counts_per_n,
+        counts_per_n_m: args.counts_per_n_m,
+        faults: FakeNetFtFaults {
+            drop_every: args.drop_every,
+            swap_every: args.swap_every,
+            duplicate_every: args.duplicate_every,
+            bad_status_from: args.bad_status_from,
+            silent_after: args.silent_after,
+        },
+    })
+    .with_context(|| format!("cannot listen on {}:{}", args.bind, args.port))?;
+    let f = &args.force_n;
+    sensor.set_load(trepan_core::force::Wrench::new(
+        nalgebra::Vector3::new(f[0], f[1], f[2]),
+        nalgebra::Vector3::zeros(),
+    ));
+    let stop = crate::interrupt::flag("", true)?;
+    eprintln!(
+        "fake Net F/T on udp:{} at {} Hz, {} counts/N; Ctrl-C stops",
+        sensor.addr(),
+        args.rate_hz,
+        args.counts_per_n
+    );
+    while !stop.load(Ordering::SeqCst) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let stats = sensor.stop();
+    eprintln!(
+        "stopped; {} request(s), {} record(s) sent, {} bad request(s)",
+        stats.requests.len(),
+        stats.sent,
+        stats.bad_requests
     );
     Ok(())
 }

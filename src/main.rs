@@ -50,6 +50,7 @@ fn main() -> ExitCode {
         Command::Spline(args) => spline_figure::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Placement(args) => placement::run(&args).map(|()| ExitCode::SUCCESS),
         Command::FakeController(args) => fake::run(&args).map(|()| ExitCode::SUCCESS),
+        Command::FakeForceSensor(args) => fake::run_force(&args).map(|()| ExitCode::SUCCESS),
     };
     outcome.unwrap_or_else(|error| {
         eprintln!("error: {error:#}");

@@ -223,6 +223,23 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
             FIRST_ESTIMATE_WITHIN_S.max(staleness_s),
         ))
         .context("perception's worker")?;
+    // The force/torque sensor, biased with the arm still at the start.
+    let force = match setup.connect_force_sensor(RealPlatform::clock_from(epoch)) {
+        Some(client) => {
+            let mut client = client.context("the force/torque sensor")?;
+            std::thread::sleep(Duration::from_millis(100));
+            let first = client.take().context("the force/torque sensor")?;
+            if first.is_empty() {
+                bail!("the force/torque sensor sent no record within 100 ms of the start");
+            }
+            eprintln!(
+                "force/torque sensor streaming ({} records in 100 ms)",
+                first.len()
+            );
+            Some(client)
+        }
+        None => None,
+    };
     guard
         .link()
         .engage(real.ext_speed_percent as f32)
@@ -243,6 +260,9 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
     eprintln!("armed: drilling (Ctrl-C stops)");
     let mut platform =
         RealPlatform::starting_at(epoch, arm, None, setup.drilling_frame(), interrupted);
+    if let Some(client) = force {
+        platform = platform.with_force(Box::new(client));
+    }
     // The loop's thread (this one) under SCHED_FIFO, after the perception worker was spawned
     // (which must not inherit it).
     let realtime = trepan_hw::realtime::raise_current_thread(trepan_hw::realtime::LOOP_PRIORITY);

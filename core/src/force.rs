@@ -57,6 +57,18 @@ pub struct ForceSample {
     pub wrench: Wrench,
 }
 
+/// A stream of samples from a real sensor's client, for a platform to put into its
+/// observations.
+///
+/// # Implementation
+/// `take` returns the samples received since the last call, oldest first, stamped in
+/// platform time; once the stream has failed (lost or stale records, a sensor fault, a dead
+/// link) it returns that failure on every call.
+pub trait ForceSource: Send {
+    /// The samples since the last call.
+    fn take(&mut self) -> Result<Vec<ForceSample>, Box<dyn std::error::Error + Send + Sync>>;
+}
+
 /// How a trial loaded the tool, for the trial report: the true contact (what a perfect sensor
 /// without the handpiece's weight would show) and what the sensor made of it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]

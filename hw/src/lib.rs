@@ -6,6 +6,7 @@ pub mod bcap;
 pub mod camera;
 pub mod cobotta;
 pub mod fake;
+pub mod netft;
 pub mod real;
 pub mod realtime;
 pub mod safety;

@@ -11,6 +11,7 @@ use nalgebra::Isometry3;
 use trepan_core::arm::{Arm, ArmError};
 use trepan_core::camera::{Camera, CameraError, CameraModel};
 use trepan_core::error::chain;
+use trepan_core::force::ForceSource;
 use trepan_core::kinematics::KinematicsError;
 use trepan_core::scenario::{RealCameraConfig, RealConfig, Scenario, TransportKind};
 use trepan_core::session::{LoopParts, LoopSetupError, Observation, Platform, PlatformError};
@@ -178,6 +179,23 @@ impl RealSetup {
         )
     }
 
+    /// Biases the configured force/torque sensor and starts its stream, stamped by `clock`
+    /// (`None` when the scenario has no `[backend.real.force_sensor]`).
+    pub fn connect_force_sensor(
+        &self,
+        clock: trepan_core::session::PlatformClock,
+    ) -> Option<Result<crate::netft::NetFtClient, crate::netft::NetFtError>> {
+        let fs = self.real.force_sensor.as_ref()?;
+        let config = crate::netft::NetFtConfig {
+            addr: SocketAddr::new(fs.address, fs.port),
+            counts_per_n: fs.counts_per_n,
+            counts_per_n_m: fs.counts_per_n_m,
+            stale_after: Duration::from_secs_f64(fs.stale_after_ms * 1e-3),
+            max_lost: fs.max_lost,
+        };
+        Some(crate::netft::NetFtClient::connect(&config, clock))
+    }
+
     /// The configured camera, with its model in the arm's base frame.
     pub fn open_camera(&self) -> Result<Box<dyn Camera + Send>, SetupError> {
         let model = self.camera_model;
@@ -233,6 +251,8 @@ pub struct RealPlatform {
     /// When the platform was built: the schedule's first period starts here.
     built: Instant,
     schedule: Option<TickSchedule>,
+    /// The force/torque sensor's stream, if one is fitted.
+    force: Option<Box<dyn ForceSource>>,
     interrupted: Arc<AtomicBool>,
 }
 
@@ -265,8 +285,16 @@ impl RealPlatform {
             started,
             built: Instant::now(),
             schedule: None,
+            force: None,
             interrupted,
         }
+    }
+
+    /// Puts the force/torque sensor's samples (stamped by the same platform clock) into each
+    /// observation; a failed stream is a platform error, which ends the run.
+    pub fn with_force(mut self, source: Box<dyn ForceSource>) -> Self {
+        self.force = Some(source);
+        self
     }
 
     /// The platform clock of a platform started at `started`: seconds since then.
@@ -295,6 +323,10 @@ impl Platform for RealPlatform {
     }
 
     fn observe(&mut self) -> Result<Observation, PlatformError> {
+        let force = match self.force.as_mut() {
+            Some(source) => source.take().map_err(PlatformError::Force)?,
+            None => Vec::new(),
+        };
         let frame = match self.camera.as_mut() {
             Some(camera) => {
                 let mut frame = camera
@@ -311,8 +343,7 @@ impl Platform for RealPlatform {
             true_completion: None,
             frame,
             drilling_frame: self.frame,
-            // No force/torque sensor is wired to the real platform yet.
-            force: Vec::new(),
+            force,
         })
     }
 

@@ -122,3 +122,18 @@ proptest! {
         let _ = Packet::decode(&bytes);
     }
 }
+
+proptest! {
+    /// Any datagram is a Net F/T record, a request, or a typed error; none panics, and what
+    /// decodes encodes back to the same bytes.
+    #[test]
+    fn random_bytes_never_panic_the_rdt_codec(bytes in proptest::collection::vec(any::<u8>(), 0..80)) {
+        use trepan_hw::netft::codec::{Record, Request};
+        if let Ok(r) = Record::decode(&bytes) {
+            prop_assert_eq!(r.encode().to_vec(), bytes.clone());
+        }
+        if let Ok(r) = Request::decode(&bytes) {
+            prop_assert_eq!(r.encode().to_vec(), bytes);
+        }
+    }
+}

@@ -11,13 +11,18 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use nalgebra::Vector3;
+use trepan_core::force::Wrench;
 use trepan_core::scenario::Scenario;
 use trepan_core::session::{
-    AsyncEstimator, CompletionEstimator, DrillingSession, EstimatorError, Observation, SessionEnd,
-    SessionError,
+    AsyncEstimator, CompletionEstimator, DrillingSession, EstimatorError, Observation,
+    PlatformError, SessionEnd, SessionError,
 };
 use trepan_hw::cobotta::{CobottaArm, SHUTDOWN_CALLS};
 use trepan_hw::fake::{FakeConfig, FakeController, FakeStats};
+use trepan_hw::netft::codec::Command;
+use trepan_hw::netft::fake::{FakeNetFt, FakeNetFtConfig, FakeNetFtFaults, FakeNetFtStats};
+use trepan_hw::netft::{NetFtClient, NetFtConfig};
 use trepan_hw::real::{RealPlatform, RealSetup};
 use trepan_hw::schedule::PeriodStats;
 
@@ -63,13 +68,15 @@ struct Run {
     halted_after_stall_s: Option<f64>,
     /// The largest joint step one slave cycle allows at the controller's speed bounds, degrees.
     step_bound_deg: f64,
+    sensor: FakeNetFtStats,
 }
 
 /// One loop at a time: two timed loops on two CPUs would time each other.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// Runs the loop with a reading every `delay`, stalling it `stall_after` into the run.
-fn run(delay: Duration, stall_after: Option<Duration>) -> Run {
+/// Runs the loop with a reading every `delay`, stalling it `stall_after` into the run, with a
+/// fake force/torque sensor streaming at 1 kHz (with `sensor_faults`).
+fn run(delay: Duration, stall_after: Option<Duration>, sensor_faults: FakeNetFtFaults) -> Run {
     let _alone = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let placeholder = scenario(5007);
     let setup = RealSetup::new(&placeholder).unwrap();
@@ -98,6 +105,25 @@ fn run(delay: Duration, stall_after: Option<Duration>) -> Run {
         real.estimate_staleness_ms * 1e-3,
     );
     perception.wait_first(Duration::from_secs(10)).unwrap();
+    let sensor = FakeNetFt::start(FakeNetFtConfig {
+        port: 0,
+        faults: sensor_faults,
+        ..FakeNetFtConfig::default()
+    })
+    .unwrap();
+    // The handpiece's weight on the sensor, which the client's bias takes out.
+    sensor.set_load(Wrench::new(Vector3::new(0.0, 0.0, 0.6), Vector3::zeros()));
+    let force = NetFtClient::connect(
+        &NetFtConfig {
+            addr: sensor.addr(),
+            counts_per_n: 1e6,
+            counts_per_n_m: 1e6,
+            stale_after: Duration::from_millis(50),
+            max_lost: 10,
+        },
+        RealPlatform::clock_from(epoch),
+    )
+    .unwrap();
     let mut link = setup.connect().unwrap();
     link.engage(real.ext_speed_percent as f32).unwrap();
     let parts = setup.parts().clone();
@@ -121,7 +147,8 @@ fn run(delay: Duration, stall_after: Option<Duration>) -> Run {
         None,
         setup.drilling_frame(),
         Arc::new(AtomicBool::new(false)),
-    );
+    )
+    .with_force(Box::new(force));
     // The loop's thread under SCHED_FIFO where the privilege allows (as `trepan trial` does).
     let realtime = trepan_hw::realtime::raise_current_thread(trepan_hw::realtime::LOOP_PRIORITY);
     println!("loop thread real-time: {realtime:?}");
@@ -150,6 +177,7 @@ fn run(delay: Duration, stall_after: Option<Duration>) -> Run {
         watchdog_holds: stats.watchdog_holds,
         shutdown_complete: shutdown.complete(),
         fake: fake.stop(),
+        sensor: sensor.stop(),
         halted_after_stall_s,
         step_bound_deg,
     }
@@ -163,7 +191,7 @@ fn assert_shut_down(stats: &FakeStats) {
 
 #[test]
 fn a_slow_estimator_off_the_loop_leaves_its_period_and_the_arm_alone() {
-    let r = run(Duration::from_millis(300), None);
+    let r = run(Duration::from_millis(300), None, FakeNetFtFaults::default());
     assert!(matches!(r.end, SessionEnd::StopRule), "{:?}", r.end);
     let p = r.period;
     println!(
@@ -189,11 +217,42 @@ fn a_slow_estimator_off_the_loop_leaves_its_period_and_the_arm_alone() {
     );
     assert!(r.shutdown_complete);
     assert_shut_down(&r.fake);
+    // The sensor streamed through the whole run, and was biased and stopped.
+    assert!(r.sensor.sent > 5_000, "{:?}", r.sensor.sent);
+    assert_eq!(
+        r.sensor.requests,
+        [Command::SetBias, Command::StartStreaming, Command::Stop]
+    );
+}
+
+#[test]
+fn a_force_sensor_that_falls_silent_halts_the_run_and_shuts_down() {
+    let r = run(
+        Duration::from_millis(50),
+        None,
+        FakeNetFtFaults {
+            silent_after: Some(3_000),
+            ..FakeNetFtFaults::default()
+        },
+    );
+    match &r.end {
+        SessionEnd::Error(SessionError::Observe(PlatformError::Force(e))) => {
+            assert!(e.to_string().contains("no record for"), "{e}");
+        }
+        other => panic!("expected the force sensor's failure, got {other:?}"),
+    }
+    assert_eq!(r.watchdog_holds, 0);
+    assert!(r.shutdown_complete);
+    assert_shut_down(&r.fake);
 }
 
 #[test]
 fn a_stalled_estimator_halts_the_run_holds_the_arm_and_shuts_down() {
-    let r = run(Duration::from_millis(50), Some(Duration::from_secs(3)));
+    let r = run(
+        Duration::from_millis(50),
+        Some(Duration::from_secs(3)),
+        FakeNetFtFaults::default(),
+    );
     match &r.end {
         SessionEnd::Error(SessionError::Estimate(EstimatorError::Stale {
             age_s, limit_s, ..

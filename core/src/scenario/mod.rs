@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::ControllerConfig;
 
 pub use error::{FieldProblem, Location, ScenarioError};
-pub use real::{RealCameraConfig, RealConfig, TransportKind};
+pub use real::{NetFtSensorConfig, RealCameraConfig, RealConfig, TransportKind};
 pub use sections::{
     CameraConfig, Dist, EggConfig, ForceSensorConfig, PerceptionConfig, PerceptionKind,
     PlannerConfig, SimConfig, TrialsConfig,

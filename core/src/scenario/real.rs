@@ -85,6 +85,42 @@ pub struct RealConfig {
     pub estimate_staleness_ms: f64,
     /// Where frames come from.
     pub camera: RealCameraConfig,
+    /// The force/torque sensor between the flange and the handpiece, if one is fitted (the
+    /// journal and trepan methods need it).
+    #[serde(default)]
+    pub force_sensor: Option<NetFtSensorConfig>,
+}
+
+/// `[backend.real.force_sensor]`: an ATI Net F/T over RDT (docs/hardware.md,
+/// "Force/torque sensor").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetFtSensorConfig {
+    /// The Net F/T box's address.
+    pub address: std::net::IpAddr,
+    /// Its RDT port.
+    #[serde(default = "default_rdt_port")]
+    pub port: u16,
+    /// Counts per newton, from the sensor's calibration (its web page or `netftcalapi.xml`).
+    pub counts_per_n: f64,
+    /// Counts per newton metre, from the same calibration.
+    pub counts_per_n_m: f64,
+    /// No record for this long halts the run.
+    #[serde(default = "default_stale_after_ms")]
+    pub stale_after_ms: f64,
+    /// At most this many records may be missing in one gap of the sequence.
+    #[serde(default = "default_max_lost")]
+    pub max_lost: u32,
+}
+
+fn default_rdt_port() -> u16 {
+    49152
+}
+fn default_stale_after_ms() -> f64 {
+    50.0
+}
+fn default_max_lost() -> u32 {
+    10
 }
 
 /// `[backend.real.camera]`.

@@ -297,7 +297,7 @@ fn locations_count_characters_from_one() {
 }
 
 #[test]
-fn a_method_is_read_and_one_that_reads_force_needs_the_simulator() {
+fn a_method_is_read_and_one_that_reads_force_needs_a_sensor() {
     let s = Scenario::from_toml_str(
         &edited(
             "tool_tilt_deg = 55.0",
@@ -329,7 +329,17 @@ fn a_method_is_read_and_one_that_reads_force_needs_the_simulator() {
     ));
     assert_eq!(p.field, "perception.force_model", "{p:?}");
     assert!(p.message.contains("trepan"), "{p:?}");
+    // The real backend runs a method that reads force only with its sensor configured.
     let p = real_problem("[planner]\n", "[planner]\nmethod = \"journal\"\n");
-    assert_eq!(p.field, "planner.method", "{p:?}");
+    assert_eq!(p.field, "backend.real.force_sensor", "{p:?}");
     assert!(p.message.contains("force sensor"), "{p:?}");
+    let with_sensor = REAL.replace("[planner]\n", "[planner]\nmethod = \"journal\"\n").replace(
+        "[backend.real.camera]",
+        "[backend.real.force_sensor]\naddress = \"127.0.0.1\"\ncounts_per_n = 1e6\ncounts_per_n_m = 1e6\n\n[backend.real.camera]",
+    );
+    let s = parse(&with_sensor).unwrap();
+    let fs = s.backend.real().unwrap().force_sensor.as_ref().unwrap();
+    assert_eq!((fs.port, fs.max_lost), (49152, 10));
+    let p = problem(&with_sensor.replace("counts_per_n = 1e6", "counts_per_n = 0.0"));
+    assert_eq!(p.field, "backend.real.force_sensor.counts_per_n", "{p:?}");
 }

@@ -85,6 +85,22 @@ impl Scenario {
                 ),
             );
         }
+        match &r.force_sensor {
+            Some(fs) => {
+                let g = |name: &str| format!("backend.real.force_sensor.{name}");
+                v.positive(&g("counts_per_n"), fs.counts_per_n);
+                v.positive(&g("counts_per_n_m"), fs.counts_per_n_m);
+                v.positive(&g("stale_after_ms"), fs.stale_after_ms);
+            }
+            None if self.planner.method.needs_force() => v.fail(
+                &f("force_sensor"),
+                format!(
+                    "planner.method \"{}\" reads a force sensor: add [backend.real.force_sensor]",
+                    self.planner.method.name()
+                ),
+            ),
+            None => {}
+        }
         match &r.camera {
             RealCameraConfig::Folder { fps, .. } => v.positive("backend.real.camera.fps", *fps),
             RealCameraConfig::V4l2 {
@@ -146,15 +162,6 @@ impl Scenario {
                 "perception.force_model",
                 format!(
                     "only the trepan method reads a force model; planner.method is \"{}\"",
-                    p.method.name()
-                ),
-            );
-        }
-        if p.method.needs_force() && !matches!(self.backend, Backend::Sim) {
-            v.fail(
-                "planner.method",
-                format!(
-                    "\"{}\" reads a force sensor, and the real backend has none; use \"paper\"",
                     p.method.name()
                 ),
             );

@@ -34,6 +34,9 @@ pub enum PlatformError {
     /// The camera gave no image.
     #[error("camera")]
     Camera(#[source] Box<dyn std::error::Error + Send + Sync>),
+    /// The force/torque sensor's stream failed.
+    #[error("force/torque sensor")]
+    Force(#[source] Box<dyn std::error::Error + Send + Sync>),
     /// Anything else the platform reports (physics blew up, …).
     #[error("{0}")]
     Other(String),
