@@ -234,6 +234,9 @@ pub struct FakeControllerArgs {
     /// operator would have jogged it; without it the arm starts at HOME_POSE.
     #[arg(long)]
     pub scenario: Option<PathBuf>,
+    /// The servo's first-order time constant, ms (0: the joints reach each target at once).
+    #[arg(long, default_value_t = 0.0)]
+    pub servo_lag_ms: f64,
     /// Inject a fault: TARGET@N:FAULT[*COUNT], e.g. slvMove@100:drop, slvMove@50:delay=500,
     /// slvMove@10:error=0x80004005, slvMove@10:executing=50/20, slvMove@5:buf_full*3,
     /// slvMove@20:garbage, slvMove@20:disconnect. Repeatable.

@@ -13,9 +13,15 @@ use trepan_hw::real::RealSetup;
 use crate::cli::{FakeControllerArgs, FakeForceSensorArgs};
 
 pub fn run(args: &FakeControllerArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.servo_lag_ms.is_finite() && args.servo_lag_ms >= 0.0,
+        "--servo-lag-ms must be ≥ 0, got {}",
+        args.servo_lag_ms
+    );
     let mut config = FakeConfig {
         bind: args.bind,
         port: args.port,
+        servo_time_constant_ms: args.servo_lag_ms,
         ..FakeConfig::default()
     };
     if let Some(path) = &args.scenario {
@@ -42,14 +48,15 @@ pub fn run(args: &FakeControllerArgs) -> anyhow::Result<()> {
     }
     let stats = fake.stop();
     eprintln!(
-        "stopped; calls: {}; faults applied: {}",
+        "stopped; calls: {}; faults applied: {}; watchdog stops: {}",
         stats
             .calls
             .iter()
             .map(|(k, v)| format!("{k} {v}"))
             .collect::<Vec<_>>()
             .join(", "),
-        stats.faults_applied
+        stats.faults_applied,
+        stats.watchdog_stops
     );
     Ok(())
 }

@@ -340,3 +340,117 @@ fn client_errors_are_typed() {
     let _ = DriverError::BufferFull { streak: 0 };
     let _ = Fault::Drop;
 }
+
+/// An engaged link (slave mode, no cycle thread) to a fake with `config`, and the start pose.
+fn engaged_link(
+    s: &RealSetup,
+    config: FakeConfig,
+    watchdog_ms: u64,
+) -> (FakeController, CobottaLink, [f64; 6]) {
+    let q = s.start_pose().unwrap();
+    let fake = FakeController::start(FakeConfig {
+        port: 0,
+        q0_deg: q.map(f64::to_degrees),
+        ..config
+    })
+    .unwrap();
+    let client = Client::connect(fake.addr(), Protocol::Udp, ClientConfig::default()).unwrap();
+    let mut link = CobottaLink::open(
+        client,
+        &LinkConfig {
+            controller_watchdog_ms: watchdog_ms,
+            invoke_timeout_ms: 180_000,
+            ext_speed_percent: 20.0,
+            settle: Duration::ZERO,
+        },
+    )
+    .unwrap();
+    link.engage(20.0).unwrap();
+    (fake, link, q)
+}
+
+#[test]
+fn the_controller_watchdog_stops_the_arm_and_slave_mode_waits_to_be_entered_again() {
+    let s = scenario();
+    let (fake, mut link, q) = engaged_link(&s, FakeConfig::default(), 100);
+    assert!(link.slv_move(&q).is_ok());
+    // Silence past the 100 ms watchdog: the controller stops the arm and leaves slave mode.
+    sleep(Duration::from_millis(150));
+    match link.slv_move(&q) {
+        Err(DriverError::Bcap(BcapError::Remote { hresult, .. })) => {
+            assert_eq!(hresult, Hresult::E_FAIL)
+        }
+        other => panic!("slvMove after the watchdog: {other:?}"),
+    }
+    let st = fake.stats();
+    assert_eq!(st.watchdog_stops, 1);
+    assert_eq!(st.mode, 0, "slave mode ended");
+    assert!(st.motor_on, "the motor stays on");
+    // Entered again, slave mode takes targets.
+    link.engage(20.0).unwrap();
+    assert!(link.slv_move(&q).is_ok());
+    assert!(link.shutdown().complete());
+    assert_eq!(fake.stop().watchdog_stops, 1);
+}
+
+#[test]
+fn the_drivers_cycle_keeps_the_watchdog_fed_while_the_loop_stalls() {
+    // A loop that stops commanding for longer than the controller's 400 ms watchdog: the
+    // driver's own cycle holds the arm (its command deadline) and keeps sending targets, so
+    // the controller's watchdog never fires.
+    let s = scenario();
+    let fake = fake(&s);
+    let mut arm = engaged_arm(&s, &fake, Protocol::Udp);
+    arm.command(&[0.002, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+    sleep(Duration::from_millis(600));
+    let stats = arm.stats();
+    assert!(stats.watchdog_holds > 0, "{stats:?}");
+    let seen = fake.stats();
+    assert_eq!(seen.watchdog_stops, 0);
+    assert_eq!(seen.mode, 0x102, "still in slave mode");
+    let (shutdown, _, fault) = arm.finish();
+    assert!(fault.is_none() && shutdown.complete());
+}
+
+#[test]
+fn a_lagging_servo_reaches_its_target_and_the_driver_reads_where_it_is() {
+    let s = scenario();
+    let (fake, mut link, q) = engaged_link(
+        &s,
+        FakeConfig {
+            servo_time_constant_ms: 30.0,
+            ..FakeConfig::default()
+        },
+        400,
+    );
+    let mut target = q;
+    target[0] += 1f64.to_radians();
+    // The first reply, at once: the joint has barely started toward a target 1° away.
+    let first = link.slv_move(&target).unwrap().unwrap();
+    assert!((first[0] - q[0]).to_degrees().abs() < 0.2, "{first:?}");
+    // Held for ten time constants (every 8 ms, as the cycle would), it gets there.
+    let mut last = first;
+    let start = Instant::now();
+    let mut readings = Vec::new();
+    while start.elapsed() < Duration::from_millis(300) {
+        sleep(Duration::from_millis(8));
+        last = link.slv_move(&target).unwrap().unwrap();
+        readings.push(last[0]);
+    }
+    assert!((last[0] - target[0]).to_degrees().abs() < 0.01, "{last:?}");
+    // Monotone approach: a first-order lag does not overshoot.
+    assert!(readings.windows(2).all(|w| w[1] >= w[0] - 1e-12));
+    assert!(readings.iter().all(|&x| x <= target[0] + 1e-9));
+    // A target outside the joint range is refused, not clamped.
+    let mut outside = target;
+    outside[2] = 200f64.to_radians();
+    assert!(matches!(
+        link.slv_move(&outside),
+        Err(DriverError::Bcap(BcapError::Remote {
+            hresult: Hresult::E_INVALIDARG,
+            ..
+        }))
+    ));
+    assert!(link.shutdown().complete());
+    drop(fake);
+}

@@ -38,6 +38,9 @@ pub struct FakeConfig {
     pub lower_deg: [f64; 6],
     /// Upper joint limits, degrees.
     pub upper_deg: [f64; 6],
+    /// The servo's first-order time constant, ms: the joints approach each `slvMove` target
+    /// as 1 − e^(−t/τ) (0: at the target at once). Not a measured COBOTTA figure.
+    pub servo_time_constant_ms: f64,
 }
 
 impl Default for FakeConfig {
@@ -49,6 +52,7 @@ impl Default for FakeConfig {
             q0_deg: [0.0, 30.0, 100.0, 0.0, 50.0, 0.0],
             lower_deg: [-150.0, -60.0, 18.0, -170.0, -95.0, -170.0],
             upper_deg: [150.0, 100.0, 140.0, 170.0, 135.0, 170.0],
+            servo_time_constant_ms: 0.0,
         }
     }
 }
@@ -77,6 +81,11 @@ pub struct FakeStats {
     /// The largest change of any joint from one `slvMove` target to the next, degrees (a
     /// target that jumps after the loop fell behind shows here).
     pub max_step_deg: f64,
+    /// Times the watchdog (`ServiceStart` `WDT=`) expired in slave mode: the arm stopped and
+    /// slave mode ended (the motor stays on; `slvMove` is refused until it is entered again).
+    pub watchdog_stops: u64,
+    /// The last `slvMove` target, degrees (the joints approach it through the servo's lag).
+    pub target_deg: [f64; 6],
 }
 
 impl FakeStats {
@@ -102,8 +111,12 @@ impl FakeController {
             state: Mutex::new(State {
                 stats: FakeStats {
                     q_deg: config.q0_deg,
+                    target_deg: config.q0_deg,
                     ..FakeStats::default()
                 },
+                servo_tau_s: config.servo_time_constant_ms * 1e-3,
+                servo_at: std::time::Instant::now(),
+                last_request: None,
                 lower: config.lower_deg,
                 upper: config.upper_deg,
                 next_handle: 1,

@@ -5,6 +5,7 @@
 use std::collections::HashMap;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Mutex, MutexGuard};
+use std::time::Instant;
 
 use super::{FakeStats, Fault, FaultRule};
 use crate::bcap::{Array, Hresult, Packet, Variant, func};
@@ -18,6 +19,12 @@ pub(super) struct State {
     pub(super) robots: Vec<i32>,
     pub(super) variables: HashMap<i32, String>,
     pub(super) faults: Vec<FaultRule>,
+    /// The servo's time constant, seconds (0: ideal).
+    pub(super) servo_tau_s: f64,
+    /// When the joints were last brought up to date.
+    pub(super) servo_at: Instant,
+    /// When the last request came (the watchdog's reference).
+    pub(super) last_request: Option<Instant>,
 }
 
 pub(super) struct Shared {
@@ -58,6 +65,37 @@ pub(super) fn target_of(request: &Packet) -> String {
 }
 
 impl State {
+    /// Brings the joints up to `now` through the servo's first-order lag.
+    fn advance_servo(&mut self, now: Instant) {
+        let dt = now.saturating_duration_since(self.servo_at).as_secs_f64();
+        self.servo_at = now;
+        let s = &mut self.stats;
+        let reach = if self.servo_tau_s > 0.0 {
+            1.0 - (-dt / self.servo_tau_s).exp()
+        } else {
+            1.0
+        };
+        for (q, t) in s.q_deg.iter_mut().zip(&s.target_deg) {
+            *q += (t - *q) * reach;
+        }
+    }
+
+    /// A request at `now`: a watchdog that expired since the last one, in slave mode, has
+    /// stopped the arm where it was and ended slave mode (the motor stays on).
+    fn watch(&mut self, now: Instant) {
+        if let (Some(wdt_ms), Some(last)) = (self.stats.watchdog_ms, self.last_request) {
+            let expired_at = last + std::time::Duration::from_millis(wdt_ms);
+            if self.stats.mode != 0 && now > expired_at {
+                self.advance_servo(expired_at);
+                self.stats.target_deg = self.stats.q_deg;
+                self.stats.mode = 0;
+                self.stats.watchdog_stops += 1;
+            }
+        }
+        self.last_request = Some(now);
+        self.advance_servo(now);
+    }
+
     /// The fault for the `index`-th call of `target`, consuming one application.
     fn fault_for(&mut self, target: &str, index: u64) -> Option<Fault> {
         let rule = self
@@ -262,12 +300,16 @@ impl State {
                 }
                 let step = target
                     .iter()
-                    .zip(&self.stats.q_deg)
+                    .zip(&self.stats.target_deg)
                     .map(|(t, q)| (t - q).abs())
                     .fold(0.0, f64::max);
                 self.stats.max_step_deg = self.stats.max_step_deg.max(step);
-                // An ideal servo: the joints are at the target by the next cycle.
-                self.stats.q_deg.copy_from_slice(&target[..6]);
+                // The joints follow through the servo's lag (at once when ideal); the reply
+                // is where they are now.
+                self.stats.target_deg.copy_from_slice(&target[..6]);
+                if self.servo_tau_s <= 0.0 {
+                    self.stats.q_deg = self.stats.target_deg;
+                }
                 return Ok(Some(self.joints()));
             }
             "CurJnt" | "HighCurJntEx" => return Ok(Some(self.joints())),
@@ -282,6 +324,8 @@ impl Shared {
     /// Runs a request (or finds it answered) and decides the fault, under one lock.
     pub(super) fn answer(&self, request: &Packet, cached: Option<(&Packet, &str)>) -> Answer {
         let mut state = self.lock();
+        // Any request, a retry too, shows the client alive.
+        state.watch(Instant::now());
         if let Some((previous, target)) = cached {
             // A UDP retry of a call already run: the cached reply under the new serial.
             let index = state.stats.count(target);
