@@ -19,7 +19,7 @@ use trepan_core::session::{
     PlatformError, SessionEnd, SessionError,
 };
 use trepan_hw::cobotta::{CobottaArm, SHUTDOWN_CALLS};
-use trepan_hw::fake::{FakeConfig, FakeController, FakeStats};
+use trepan_hw::fake::{FakeConfig, FakeController, FakeStats, FaultRule};
 use trepan_hw::netft::codec::Command;
 use trepan_hw::netft::fake::{FakeNetFt, FakeNetFtConfig, FakeNetFtFaults, FakeNetFtStats};
 use trepan_hw::netft::{NetFtClient, NetFtConfig};
@@ -60,6 +60,8 @@ fn scenario(port: u16) -> Scenario {
 
 struct Run {
     end: SessionEnd,
+    /// Platform time the session ran.
+    loop_time_s: f64,
     period: PeriodStats,
     watchdog_holds: u64,
     shutdown_complete: bool,
@@ -69,6 +71,9 @@ struct Run {
     /// The largest joint step one slave cycle allows at the controller's speed bounds, degrees.
     step_bound_deg: f64,
     sensor: FakeNetFtStats,
+    /// Shutdown steps attempted, and the driver's fault if one stopped it.
+    shutdown_steps: usize,
+    fault: Option<String>,
 }
 
 /// One loop at a time: two timed loops on two CPUs would time each other.
@@ -77,6 +82,16 @@ static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 /// Runs the loop with a reading every `delay`, stalling it `stall_after` into the run, with a
 /// fake force/torque sensor streaming at 1 kHz (with `sensor_faults`).
 fn run(delay: Duration, stall_after: Option<Duration>, sensor_faults: FakeNetFtFaults) -> Run {
+    run_with(delay, stall_after, sensor_faults, &[])
+}
+
+/// [`run`] with faults injected into the fake controller.
+fn run_with(
+    delay: Duration,
+    stall_after: Option<Duration>,
+    sensor_faults: FakeNetFtFaults,
+    controller_faults: &[FaultRule],
+) -> Run {
     let _alone = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let placeholder = scenario(5007);
     let setup = RealSetup::new(&placeholder).unwrap();
@@ -86,6 +101,9 @@ fn run(delay: Duration, stall_after: Option<Duration>, sensor_faults: FakeNetFtF
         ..FakeConfig::default()
     })
     .unwrap();
+    for rule in controller_faults {
+        fake.inject(rule.clone());
+    }
     let scenario = scenario(fake.addr().port());
     let setup = RealSetup::new(&scenario).unwrap();
     let real = setup.config().clone();
@@ -164,7 +182,6 @@ fn run(delay: Duration, stall_after: Option<Duration>, sensor_faults: FakeNetFtF
     let halted_after_stall_s = stall_at.map(|at| at.elapsed().as_secs_f64());
     let period = platform.period_stats().unwrap();
     let (shutdown, stats, fault) = platform.into_arm().finish();
-    assert!(fault.is_none(), "{fault:?}");
     // Let a stalled worker go, so that dropping the estimator can join it.
     if let Some(s) = staller {
         s.join().unwrap();
@@ -173,9 +190,12 @@ fn run(delay: Duration, stall_after: Option<Duration>, sensor_faults: FakeNetFtF
     drop(perception);
     Run {
         end: report.end,
+        loop_time_s: report.drilling_time_s,
         period,
         watchdog_holds: stats.watchdog_holds,
         shutdown_complete: shutdown.complete(),
+        shutdown_steps: shutdown.steps.len(),
+        fault: fault.map(|f| f.to_string()),
         fake: fake.stop(),
         sensor: sensor.stop(),
         halted_after_stall_s,
@@ -192,6 +212,7 @@ fn assert_shut_down(stats: &FakeStats) {
 #[test]
 fn a_slow_estimator_off_the_loop_leaves_its_period_and_the_arm_alone() {
     let r = run(Duration::from_millis(300), None, FakeNetFtFaults::default());
+    assert!(r.fault.is_none(), "{:?}", r.fault);
     assert!(matches!(r.end, SessionEnd::StopRule), "{:?}", r.end);
     let p = r.period;
     println!(
@@ -271,4 +292,118 @@ fn a_stalled_estimator_halts_the_run_holds_the_arm_and_shuts_down() {
     assert_eq!(r.watchdog_holds, 0);
     assert!(r.shutdown_complete);
     assert_shut_down(&r.fake);
+}
+
+/// Threads and open file descriptors of this process (Linux).
+fn threads_and_fds() -> (usize, usize) {
+    let count = |dir: &str| std::fs::read_dir(dir).map_or(0, |d| d.count());
+    (count("/proc/self/task"), count("/proc/self/fd"))
+}
+
+/// xorshift64*: the soak's faults reproduce from its seed.
+struct Draw(u64);
+
+impl Draw {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n
+    }
+}
+
+/// The real loop against both fakes, session after session with random faults on both links,
+/// for `TREPAN_SOAK_S` seconds of loop time (default 1800): no panic, every session that a
+/// fault ends runs every shutdown step, and no thread or socket outlives its session.
+/// `scripts/long-tests.sh` runs it (about 35 min).
+#[test]
+#[ignore = "a 30-minute soak: scripts/long-tests.sh"]
+fn soak_with_random_faults_on_both_links() {
+    let total_s: f64 = std::env::var("TREPAN_SOAK_S")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1800.0);
+    let mut draw = Draw(0x7265_7061_6e5f_736f);
+    let before = threads_and_fds();
+    let (mut loop_s, mut sessions, mut completed, mut faulted, mut dead_links) = (0.0, 0, 0, 0, 0);
+    let mut ends: std::collections::BTreeMap<String, u32> = Default::default();
+    while loop_s < total_s {
+        // Controller faults: transient ones the driver rides out, and now and then one that
+        // ends the session.
+        let at = 50 + draw.below(2000);
+        let rule = match draw.below(8) {
+            0 => format!("slvMove@{at}:drop*1"),
+            1 => format!("slvMove@{at}:buf_full*2"),
+            2 => format!("slvMove@{at}:executing=2/5*1"),
+            3 => format!("slvMove@{at}:delay=30*1"),
+            4 => format!("slvMove@{at}:disconnect"),
+            5 => format!("slvMove@{at}:error=0x80004005*1"),
+            6 => format!("slvMove@{at}:garbage*1"),
+            _ => String::new(),
+        };
+        let rules: Vec<FaultRule> = if rule.is_empty() {
+            Vec::new()
+        } else {
+            vec![rule.parse().unwrap()]
+        };
+        // Sensor faults: drops, swaps and repeats within the client's limits, and now and
+        // then a fault status or silence.
+        let record = 2_000 + draw.below(10_000) as u32;
+        let sensor = FakeNetFtFaults {
+            drop_every: [0, 0, 50, 200][draw.below(4) as usize],
+            swap_every: [0, 0, 97, 301][draw.below(4) as usize],
+            duplicate_every: [0, 0, 89][draw.below(3) as usize],
+            bad_status_from: (draw.below(10) == 0).then_some(record),
+            silent_after: (draw.below(10) == 0).then_some(record),
+        };
+        let stall = (draw.below(10) == 0).then(|| Duration::from_millis(1000 + draw.below(8000)));
+        let r = run_with(Duration::from_millis(100), stall, sensor, &rules);
+        sessions += 1;
+        loop_s += r.loop_time_s;
+        let kind = match &r.end {
+            SessionEnd::StopRule => "stop rule",
+            SessionEnd::Error(SessionError::Estimate(_)) => "estimate stale",
+            SessionEnd::Error(SessionError::Observe(_)) => "force sensor",
+            SessionEnd::Error(SessionError::Arm(_) | SessionError::Platform(_)) => "arm fault",
+            SessionEnd::Error(_) => "other error",
+            SessionEnd::Timeout => "timeout",
+            SessionEnd::Halted(_) => "halted",
+        };
+        *ends.entry(kind.to_owned()).or_default() += 1;
+        if matches!(r.end, SessionEnd::StopRule) {
+            completed += 1;
+        } else {
+            faulted += 1;
+        }
+        // Every session ends with every shutdown step tried; the controller saw them all
+        // unless its link was cut.
+        assert_eq!(
+            r.shutdown_steps,
+            SHUTDOWN_CALLS.len(),
+            "session {sessions} ({rule:?}, {sensor:?}): {:?}",
+            r.end
+        );
+        if r.shutdown_complete {
+            assert_shut_down(&r.fake);
+        } else {
+            // Only a dead link keeps the shutdown from the controller (its own watchdog then
+            // stops the arm).
+            let fault = r.fault.as_deref().unwrap_or_default();
+            assert!(
+                fault.contains("no reply"),
+                "session {sessions} ({rule:?}): shutdown incomplete without a dead link: {fault:?} {:?}",
+                r.end
+            );
+            dead_links += 1;
+        }
+    }
+    let after = threads_and_fds();
+    println!(
+        "soak: {sessions} sessions, {loop_s:.0} s of loop time; {completed} to the stop rule, {faulted} ended by a fault ({dead_links} with the link dead): {ends:?}; threads {} -> {}, fds {} -> {}",
+        before.0, after.0, before.1, after.1
+    );
+    assert_eq!(after, before, "threads or sockets outlived their sessions");
 }
