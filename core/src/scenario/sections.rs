@@ -209,6 +209,11 @@ pub struct PerceptionConfig {
     pub kind: PerceptionKind,
     /// Estimates per second; at most the control frequency.
     pub perception_hz: f64,
+    /// Simulator: each estimate reaches the planner this long after its observation, in
+    /// simulated time (a reading's latency, emulated deterministically; 0: at once). The real
+    /// backend's latency is its own.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub latency_ms: f64,
     /// Directory of the trained network (config + weights); required for `kind = "network"`.
     /// Relative to the scenario file. Opened when a trial starts.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -443,4 +448,8 @@ pub struct TrialsConfig {
     pub count: u64,
     /// The scenario seed; each trial's seed is derived from it.
     pub seed: u64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }

@@ -343,3 +343,28 @@ fn a_method_is_read_and_one_that_reads_force_needs_a_sensor() {
     let p = problem(&with_sensor.replace("counts_per_n = 1e6", "counts_per_n = 0.0"));
     assert_eq!(p.field, "backend.real.force_sensor.counts_per_n", "{p:?}");
 }
+
+#[test]
+fn a_reading_latency_is_the_simulators_and_not_negative() {
+    let s = parse(&edited(
+        "perception_hz = 5.0",
+        "perception_hz = 5.0\nlatency_ms = 300.0",
+    ))
+    .unwrap();
+    assert_eq!(s.perception.latency_ms, 300.0);
+    assert_eq!(
+        parse(DEFAULT_SCENARIO_TOML).unwrap().perception.latency_ms,
+        0.0
+    );
+    let p = problem(&edited(
+        "perception_hz = 5.0",
+        "perception_hz = 5.0\nlatency_ms = -1.0",
+    ));
+    assert_eq!(p.field, "perception.latency_ms", "{p:?}");
+    let p = real_problem(
+        "perception_hz = 5.0",
+        "perception_hz = 5.0\nlatency_ms = 300.0",
+    );
+    assert_eq!(p.field, "perception.latency_ms", "{p:?}");
+    assert!(p.message.contains("real backend"), "{p:?}");
+}

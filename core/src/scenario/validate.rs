@@ -417,6 +417,20 @@ impl Scenario {
 
         let q = &self.perception;
         v.positive("perception.perception_hz", q.perception_hz);
+        if v.finite("perception.latency_ms", q.latency_ms) {
+            if q.latency_ms < 0.0 {
+                v.fail(
+                    "perception.latency_ms",
+                    format!("must be ≥ 0, got {}", q.latency_ms),
+                );
+            } else if q.latency_ms > 0.0 && !matches!(self.backend, Backend::Sim) {
+                v.fail(
+                    "perception.latency_ms",
+                    "emulates a reading's latency in the simulator; the real backend's is its own (leave it out)"
+                        .to_owned(),
+                );
+            }
+        }
         if q.perception_hz.is_finite() && p.control_hz.is_finite() && q.perception_hz > p.control_hz
         {
             v.fail(

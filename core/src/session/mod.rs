@@ -122,6 +122,9 @@ pub struct SessionReport {
 pub struct SessionTiming {
     /// Estimates per second (at most one per control tick).
     pub perception_hz: f64,
+    /// Each estimate reaches the planner this long after its observation, platform time
+    /// (0: at once).
+    pub latency_s: f64,
     /// Give up after this long, seconds.
     pub max_time_s: f64,
 }
@@ -149,6 +152,16 @@ pub struct DrillingSession<'a> {
     force_estimator: Option<&'a mut dyn ForceEstimator>,
     /// Where the path and the tool were at the ticks since the last observation.
     path: VecDeque<PathRecord>,
+    /// Estimates read but not yet due at the planner (a latency), oldest first.
+    pending: VecDeque<PendingEstimate>,
+}
+
+/// An estimate on its way to the planner.
+#[derive(Debug, Clone)]
+struct PendingEstimate {
+    due_s: f64,
+    completion: Vec<f64>,
+    std: Option<Vec<f64>>,
 }
 
 /// Where the path and the tool were at one tick, for the force samples taken during it.
@@ -190,6 +203,7 @@ impl<'a> DrillingSession<'a> {
             pass_windows: Vec::new(),
             force_estimator: None,
             path: VecDeque::new(),
+            pending: VecDeque::new(),
         }
     }
 
@@ -257,10 +271,36 @@ impl<'a> DrillingSession<'a> {
             .estimator
             .estimate(&observation)
             .map_err(SessionError::Estimate)?;
-        self.parts
-            .planner
-            .observe_with(&c, self.estimator.uncertainty())
-            .map_err(SessionError::Plan)
+        let latency = self.parts.timing.latency_s;
+        if latency <= 0.0 {
+            return self
+                .parts
+                .planner
+                .observe_with(&c, self.estimator.uncertainty())
+                .map_err(SessionError::Plan);
+        }
+        self.pending.push_back(PendingEstimate {
+            due_s: observation.time_s + latency,
+            completion: c,
+            std: self.estimator.uncertainty().map(<[f64]>::to_vec),
+        });
+        Ok(())
+    }
+
+    /// Gives the planner the estimates whose latency has passed by `now_s`.
+    fn deliver_due(&mut self, now_s: f64) -> Result<(), SessionError> {
+        while self
+            .pending
+            .front()
+            .is_some_and(|p| p.due_s <= now_s + 1e-9)
+        {
+            let p = self.pending.pop_front().expect("checked");
+            self.parts
+                .planner
+                .observe_with(&p.completion, p.std.as_deref())
+                .map_err(SessionError::Plan)?;
+        }
+        Ok(())
     }
 
     /// Gives the planner the thrust readings of the observation's force samples, each with
@@ -337,6 +377,9 @@ impl<'a> DrillingSession<'a> {
         if tick.is_multiple_of(self.estimate_every)
             && let Err(e) = self.estimate(platform)
         {
+            return Some(SessionEnd::Error(e));
+        }
+        if let Err(e) = self.deliver_due(platform.time_s()) {
             return Some(SessionEnd::Error(e));
         }
         let planner = &self.parts.planner;
@@ -504,6 +547,7 @@ mod tests {
             controller,
             timing: SessionTiming {
                 perception_hz,
+                latency_s: 0.0,
                 max_time_s: 600.0,
             },
             drilling_frame: frame,
@@ -538,6 +582,41 @@ mod tests {
         );
         // 30 Hz control, 10 Hz estimates: every third tick.
         assert_eq!(session.estimate_every, 3);
+    }
+
+    #[test]
+    fn a_latency_keeps_each_estimate_from_the_planner_for_that_long() {
+        // The oracle's reading of tick k reaches the planner at the first tick at or after
+        // k·T + latency: the delayed planner's completion at time t is the prompt one's at
+        // the estimate's time, never anything newer.
+        let run = |latency_s: f64| {
+            let (mut parts, mut platform) = flat(10.0);
+            parts.timing.latency_s = latency_s;
+            let mut oracle = OracleEstimator;
+            let mut session = DrillingSession::new(parts, &mut oracle);
+            let mut seen = Vec::new();
+            for _ in 0..900 {
+                if session.step(&mut platform).is_some() {
+                    break;
+                }
+                seen.push((platform.time, session.planner().completion()[0]));
+            }
+            seen
+        };
+        let prompt = run(0.0);
+        let late = run(1.0);
+        // Nothing reaches the delayed planner in its first second.
+        assert!(
+            late.iter()
+                .take_while(|(t, _)| *t < 0.99)
+                .all(|(_, c)| *c == 0.0)
+        );
+        assert!(prompt.last().unwrap().1 > 0.2, "the prompt run drilled");
+        let mean = |v: &[(f64, f64)]| v.iter().map(|x| x.1).sum::<f64>() / v.len() as f64;
+        assert!(mean(&late) < mean(&prompt), "a late planner knows less");
+        // The trial is not the same trial once the planner hears later: it drills on longer
+        // before it sees a point done (deeper at the same time).
+        assert_ne!(prompt, late);
     }
 
     /// Says one estimate of the wrong length.

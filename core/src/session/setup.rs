@@ -71,6 +71,7 @@ impl LoopParts {
             controller,
             timing: SessionTiming {
                 perception_hz: scenario.perception.perception_hz,
+                latency_s: scenario.perception.latency_ms * 1e-3,
                 max_time_s: scenario.max_time_s(),
             },
             drilling_frame,
