@@ -279,23 +279,35 @@ mod tests {
         }
     }
 
+    /// An estimator over a counting camera (failing from the start with `failing`) and a
+    /// reading of `delay` that waits while `gate` is closed.
+    fn started(
+        delay: Duration,
+        failing: bool,
+        gate: &Arc<AtomicBool>,
+        clock: &PlatformClock,
+        staleness_s: f64,
+    ) -> AsyncEstimator {
+        AsyncEstimator::start(
+            Box::new(CountingCamera {
+                next: 0,
+                fail_after: failing.then_some(0),
+            }),
+            Box::new(SlowEstimator {
+                delay,
+                gate: Arc::clone(gate),
+            }),
+            Isometry3::identity(),
+            Arc::clone(clock),
+            staleness_s,
+        )
+    }
+
     #[test]
     fn the_loop_reads_the_newest_estimate_without_waiting_for_a_slow_one() {
         let (clock, start) = clock();
         let gate = Arc::new(AtomicBool::new(true));
-        let mut e = AsyncEstimator::start(
-            Box::new(CountingCamera {
-                next: 0,
-                fail_after: None,
-            }),
-            Box::new(SlowEstimator {
-                delay: Duration::from_millis(50),
-                gate: Arc::clone(&gate),
-            }),
-            Isometry3::identity(),
-            Arc::clone(&clock),
-            1.0,
-        );
+        let mut e = started(Duration::from_millis(50), false, &gate, &clock, 1.0);
         e.wait_first(Duration::from_secs(5)).unwrap();
         // 200 calls in a row: each returns at once, though a reading takes 50 ms.
         let t = Instant::now();
@@ -322,19 +334,7 @@ mod tests {
     fn a_stalled_estimator_goes_stale_and_says_so() {
         let (clock, _) = clock();
         let gate = Arc::new(AtomicBool::new(true));
-        let mut e = AsyncEstimator::start(
-            Box::new(CountingCamera {
-                next: 0,
-                fail_after: None,
-            }),
-            Box::new(SlowEstimator {
-                delay: Duration::ZERO,
-                gate: Arc::clone(&gate),
-            }),
-            Isometry3::identity(),
-            Arc::clone(&clock),
-            0.2,
-        );
+        let mut e = started(Duration::ZERO, false, &gate, &clock, 0.2);
         e.wait_first(Duration::from_secs(5)).unwrap();
         gate.store(false, Ordering::SeqCst);
         // Let the reading in progress finish; then nothing is published.
@@ -354,19 +354,7 @@ mod tests {
     fn a_failing_camera_names_its_failure_and_the_worker_stops_on_drop() {
         let (clock, _) = clock();
         let gate = Arc::new(AtomicBool::new(true));
-        let mut e = AsyncEstimator::start(
-            Box::new(CountingCamera {
-                next: 0,
-                fail_after: Some(0),
-            }),
-            Box::new(SlowEstimator {
-                delay: Duration::ZERO,
-                gate,
-            }),
-            Isometry3::identity(),
-            Arc::clone(&clock),
-            0.5,
-        );
+        let mut e = started(Duration::ZERO, true, &gate, &clock, 0.5);
         let first = e.wait_first(Duration::from_millis(200)).unwrap_err();
         assert!(first.to_string().contains("camera: "), "{first}");
         assert!(first.to_string().contains("unplugged"), "{first}");

@@ -77,6 +77,19 @@ pub enum RdtError {
     Command(u16),
 }
 
+/// `bytes` are `expected` long, or the error naming `what`.
+fn expect_len(bytes: &[u8], what: &'static str, expected: usize) -> Result<(), RdtError> {
+    if bytes.len() == expected {
+        Ok(())
+    } else {
+        Err(RdtError::Length {
+            what,
+            expected,
+            got: bytes.len(),
+        })
+    }
+}
+
 impl Request {
     /// The request's bytes.
     pub fn encode(&self) -> [u8; REQUEST_LEN] {
@@ -89,13 +102,7 @@ impl Request {
 
     /// A request from its bytes (what the fake sensor reads).
     pub fn decode(bytes: &[u8]) -> Result<Request, RdtError> {
-        if bytes.len() != REQUEST_LEN {
-            return Err(RdtError::Length {
-                what: "request",
-                expected: REQUEST_LEN,
-                got: bytes.len(),
-            });
-        }
+        expect_len(bytes, "request", REQUEST_LEN)?;
         let header = u16::from_be_bytes([bytes[0], bytes[1]]);
         if header != REQUEST_HEADER {
             return Err(RdtError::Header(header));
@@ -137,13 +144,7 @@ impl Record {
 
     /// A record from its bytes.
     pub fn decode(bytes: &[u8]) -> Result<Record, RdtError> {
-        if bytes.len() != RECORD_LEN {
-            return Err(RdtError::Length {
-                what: "record",
-                expected: RECORD_LEN,
-                got: bytes.len(),
-            });
-        }
+        expect_len(bytes, "record", RECORD_LEN)?;
         let word = |at: usize| [bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]];
         let mut counts = [0; 6];
         for (k, c) in counts.iter_mut().enumerate() {
