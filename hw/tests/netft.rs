@@ -166,8 +166,21 @@ fn a_fault_status_and_silence_end_the_stream() {
         other => panic!("expected a stale stream, got {other:?}"),
     }
     assert!(t.elapsed() < Duration::from_millis(300));
-    // A sensor that goes away entirely reads the same.
     drop(quiet);
+
+    // A sensor that goes away mid-stream (its socket closed) reads the same.
+    let gone = fake(FakeNetFtFaults::default());
+    let mut client = NetFtClient::connect(&config(gone.addr(), 0), clock()).unwrap();
+    assert!(
+        !collect(&mut client, Duration::from_millis(50))
+            .unwrap()
+            .is_empty()
+    );
+    drop(gone);
+    match collect(&mut client, Duration::from_millis(300)) {
+        Err(NetFtError::Stale { .. } | NetFtError::Disconnected(_)) => {}
+        other => panic!("expected a dead stream, got {other:?}"),
+    }
 }
 
 #[test]

@@ -1,4 +1,5 @@
-//! The whole real loop in real time against the fake controller, with perception on its own
+//! The whole real loop in real time against the fake controller (its servo lagging 24 ms) and
+//! the fake force/torque sensor, with perception on its own
 //! thread ([`AsyncEstimator`]) and an estimator made slow on purpose: the loop keeps its
 //! period, the arm's watchdog never holds, and an estimator that stalls past the staleness
 //! limit halts the run with the arm held and the full shutdown.
@@ -82,8 +83,12 @@ static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 /// Runs the loop with a reading every `delay`, stalling it `stall_after` into the run, with a
 /// fake force/torque sensor streaming at 1 kHz (with `sensor_faults`).
 fn run(delay: Duration, stall_after: Option<Duration>, sensor_faults: FakeNetFtFaults) -> Run {
-    run_with(delay, stall_after, sensor_faults, &[])
+    run_with(delay, stall_after, sensor_faults, &[], SERVO_LAG_MS)
 }
+
+/// The fake controller's servo lag in these runs, ms (three slave cycles; the COBOTTA's own
+/// is not published).
+const SERVO_LAG_MS: f64 = 24.0;
 
 /// [`run`] with faults injected into the fake controller.
 fn run_with(
@@ -91,6 +96,7 @@ fn run_with(
     stall_after: Option<Duration>,
     sensor_faults: FakeNetFtFaults,
     controller_faults: &[FaultRule],
+    servo_lag_ms: f64,
 ) -> Run {
     let _alone = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let placeholder = scenario(5007);
@@ -98,6 +104,7 @@ fn run_with(
     let fake = FakeController::start(FakeConfig {
         port: 0,
         q0_deg: setup.start_pose().unwrap().map(f64::to_degrees),
+        servo_time_constant_ms: servo_lag_ms,
         ..FakeConfig::default()
     })
     .unwrap();
@@ -360,7 +367,8 @@ fn soak_with_random_faults_on_both_links() {
             silent_after: (draw.below(10) == 0).then_some(record),
         };
         let stall = (draw.below(10) == 0).then(|| Duration::from_millis(1000 + draw.below(8000)));
-        let r = run_with(Duration::from_millis(100), stall, sensor, &rules);
+        let lag = [0.0, SERVO_LAG_MS, 40.0][draw.below(3) as usize];
+        let r = run_with(Duration::from_millis(100), stall, sensor, &rules, lag);
         sessions += 1;
         loop_s += r.loop_time_s;
         let kind = match &r.end {
