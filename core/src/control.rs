@@ -20,7 +20,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
 };
-use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Unit, Vector3};
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::kinematics::{KinematicsError, SerialChain};
@@ -181,6 +181,9 @@ pub struct ControlOutput {
     pub u: Vec<f64>,
     /// Burr position before the command, base frame.
     pub tip_m: Vector3<f64>,
+    /// The tool's orientation before the command, base frame (none when the kinematics
+    /// failed).
+    pub tool_rotation: Option<UnitQuaternion<f64>>,
     /// |p_d − p| before the command, metres.
     pub position_error_m: f64,
     /// Angle between the drill axis and its target before the command, radians.
@@ -260,6 +263,7 @@ impl Controller {
                 ControlOutput {
                     u: vec![0.0; self.chain.dof()],
                     tip_m,
+                    tool_rotation: None,
                     position_error_m,
                     axis_error_rad,
                     path: SolvePath::Failed,
@@ -388,6 +392,7 @@ impl Controller {
         Ok(ControlOutput {
             u,
             tip_m: p,
+            tool_rotation: Some(tip.rotation),
             position_error_m: diagnostics.1,
             axis_error_rad: diagnostics.2,
             path,

@@ -385,26 +385,20 @@ impl<'a> DrillingSession<'a> {
         let planner = &self.parts.planner;
         let target = planner.target();
         let q = platform.arm().joint_positions();
-        if self.thrust.is_some() {
-            let tool = self
-                .parts
-                .chain()
-                .forward(&q)
-                .map(|pose| pose.rotation)
-                .map_err(|e| SessionError::Control(ControlError::Kinematics(e)));
-            match tool {
-                Ok(tool) => self.path.push_back(PathRecord {
-                    time_s: platform.time_s(),
-                    angle_rad: target.angle_rad,
-                    z_m: target.position_m.z,
-                    lap: target.lap,
-                    tool,
-                }),
-                Err(e) => return Some(SessionEnd::Error(e)),
-            }
-        }
         let goal = ToolGoal::from_target(&self.parts.drilling_frame, &target);
         let control = self.parts.controller.step(&q, &goal, None);
+        // The tool's orientation the controller found (a fault ends the tick below).
+        if self.thrust.is_some()
+            && let Some(tool) = control.tool_rotation
+        {
+            self.path.push_back(PathRecord {
+                time_s: platform.time_s(),
+                angle_rad: target.angle_rad,
+                z_m: target.position_m.z,
+                lap: target.lap,
+                tool,
+            });
+        }
         if target.lap >= 1 {
             self.max_tracking_m = self.max_tracking_m.max(control.position_error_m);
         }
