@@ -320,11 +320,15 @@ pub struct CalibrateArgs {
 /// `trepan train-force`.
 #[derive(Debug, Args)]
 pub struct TrainForceArgs {
-    /// The scenario (its eggs and a method that reads force; the oracle drives).
+    /// The scenario (its eggs and a method that reads force).
     pub scenario: PathBuf,
     /// Where to write force.json, force.bpk and metrics.json.
     #[arg(long)]
     pub out: PathBuf,
+    /// What drives the trials: the oracle, or the scenario's network (with its calibration
+    /// and, if the scenario names one, its force model fused) as a batch runs them.
+    #[arg(long, value_enum, default_value_t = PerceptionChoice::Oracle)]
+    pub drive: PerceptionChoice,
     /// Training trials.
     #[arg(long, default_value_t = 24, value_parser = clap::value_parser!(u64).range(1..))]
     pub trials: u64,

@@ -1,8 +1,13 @@
 //! `trepan train-force`: the force model (`trepan_net::force_net`) trained on the windows of
-//! oracle trials and measured on held-out ones (docs/network.md, "Force model").
+//! simulated trials and measured on held-out ones (docs/network.md, "Force model").
 //!
-//! The trials run the scenario's method with the oracle, so each pass's window is labelled
-//! with the simulator's exact completion of its point when the pass ended. Training and test
+//! The trials run the scenario's method, driven by the oracle or (`--drive network`) by the
+//! scenario's network as a batch would run it, fused with the scenario's force model if it
+//! names one; either way each pass's window is labelled with the simulator's exact
+//! completion of its point when the pass ended. Windows of network-driven trials are the ones
+//! the method meets at run time: a network that lags the cut drives the path deeper under the
+//! surface than the oracle does, and a model trained on the oracle's windows reads that depth
+//! as completion. Training and test
 //! trials are disjoint ranges of trial indices (neither overlaps the image network's training,
 //! test or calibration trials). The model directory gets `force.json`, `force.bpk` and
 //! `metrics.json` (the configuration, the trial ranges and the held-out metrics).
@@ -18,14 +23,19 @@ use trepan_net::force_net::ForceNetConfig;
 use trepan_net::force_train::{ForceMetrics, ForceTrainConfig, evaluate, train};
 use trepan_sim::trial::{Trial, trial_seed};
 
-use crate::cli::TrainForceArgs;
-use crate::trial::require_sim;
+use crate::cli::{PerceptionChoice, TrainForceArgs};
+use crate::trial::{require_sim, run_trial};
 
 /// What `metrics.json` holds.
 #[derive(Debug, Serialize)]
 struct MetricsFile<'a> {
     scenario_seed: u64,
     method: &'static str,
+    /// What drove the trials: "oracle" or "network".
+    driven_by: &'static str,
+    /// The force model fused while they drove (network-driven trials of a scenario naming one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    fused_force_model: Option<String>,
     train_trials: [u64; 2],
     test_trials: [u64; 2],
     train_windows: usize,
@@ -37,9 +47,11 @@ struct MetricsFile<'a> {
 /// One thread's trials: each trial's index and windows.
 type TrialWindows = anyhow::Result<Vec<(u64, Vec<PassWindow>)>>;
 
-/// The labelled windows of trials `first..first + count`, `jobs` at a time.
+/// The labelled windows of trials `first..first + count`, `jobs` at a time, driven by
+/// `drive`.
 fn windows(
     scenario: &Scenario,
+    drive: PerceptionKind,
     first: u64,
     count: u64,
     jobs: usize,
@@ -57,9 +69,18 @@ fn windows(
                         .iter()
                         .map(|&k| {
                             let seed = trial_seed(scenario.trials.seed, k);
-                            let trial = Trial::new(scenario, seed)
-                                .with_context(|| format!("cannot set up trial {k}"))?;
-                            let (report, _) = trial.run("oracle", &mut OracleEstimator, Vec::new());
+                            let report = match drive {
+                                PerceptionKind::Oracle => {
+                                    let trial = Trial::new(scenario, seed)
+                                        .with_context(|| format!("cannot set up trial {k}"))?;
+                                    trial.run("oracle", &mut OracleEstimator, Vec::new()).0
+                                }
+                                PerceptionKind::Network => {
+                                    run_trial(scenario, seed, drive, None, None)
+                                        .with_context(|| format!("trial {k}"))?
+                                        .0
+                                }
+                            };
                             eprintln!(
                                 "trial {k}: {} windows, {:?} after {:.0} s",
                                 report.pass_windows.len(),
@@ -97,7 +118,8 @@ pub fn run(args: &TrainForceArgs) -> anyhow::Result<()> {
         args.scenario.display(),
         method.name()
     );
-    scenario.perception.kind = PerceptionKind::Oracle;
+    let drive = PerceptionChoice::resolve(Some(args.drive), &scenario);
+    scenario.perception.kind = drive;
     if args
         .out
         .join(trepan_net::force_net::FORCE_WEIGHTS_FILE)
@@ -113,7 +135,7 @@ pub fn run(args: &TrainForceArgs) -> anyhow::Result<()> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
-    let train_windows = windows(&scenario, args.first_trial, args.trials, jobs)?;
+    let train_windows = windows(&scenario, drive, args.first_trial, args.trials, jobs)?;
     let test_first = args.first_test_trial;
     ensure!(
         test_first >= args.first_trial + args.trials
@@ -122,7 +144,7 @@ pub fn run(args: &TrainForceArgs) -> anyhow::Result<()> {
         args.first_trial,
         args.first_trial + args.trials
     );
-    let test_windows = windows(&scenario, test_first, args.test_trials, jobs)?;
+    let test_windows = windows(&scenario, drive, test_first, args.test_trials, jobs)?;
     let config = ForceTrainConfig::new(ForceNetConfig::new())
         .with_epochs(args.epochs as usize)
         .with_seed(args.seed);
@@ -141,6 +163,15 @@ pub fn run(args: &TrainForceArgs) -> anyhow::Result<()> {
     let file = MetricsFile {
         scenario_seed: scenario.trials.seed,
         method: method.name(),
+        driven_by: drive.name(),
+        fused_force_model: match drive {
+            PerceptionKind::Network => scenario
+                .perception
+                .force_model
+                .as_ref()
+                .map(|p| p.display().to_string()),
+            PerceptionKind::Oracle => None,
+        },
         train_trials: [args.first_trial, args.first_trial + args.trials],
         test_trials: [test_first, test_first + args.test_trials],
         train_windows: train_windows.len(),

@@ -360,6 +360,18 @@ fn a_trepan_trial_gives_each_pass_to_the_force_estimator_and_the_oracle_outweigh
     for p in 0..30 {
         assert!(seen.contains(&p), "point {p} never read");
     }
+    // The oracle holds a point once its truth reaches the hold completion (a believed
+    // breakthrough aside), and a trial ends when every point is held.
+    let held = with_force.held.expect("the trepan method holds points");
+    assert_eq!(held.points, 30, "{held:?}: {}", with_force.detail);
+    let force = with_force.force.expect("the force summary");
+    if force.breakthroughs_detected == 0 {
+        assert!(
+            held.min_true_completion >= scenario.planner.hold_completion,
+            "{held:?}"
+        );
+    }
+    assert!(held.mean_true_completion <= 1.0, "{held:?}");
     for w in &with_force.pass_windows {
         let truth = w.truth.expect("the simulator labels its windows");
         assert!((0.0..=1.0).contains(&truth));

@@ -439,6 +439,7 @@ mod tests {
                 height_spread_mm: Some(1.2),
             }),
             force: None,
+            held: None,
             pass_windows: Vec::new(),
         }
     }

@@ -219,10 +219,42 @@ pub struct TrialReport {
     /// before the force was modelled).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub force: Option<crate::force::ForceSummary>,
+    /// The true completion of the points the method held when it held them (trepan; `None`
+    /// for other methods and in results written before it was kept).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub held: Option<HeldTruth>,
     /// The force windows of the burr's passes (a method that reads force), labelled with the
     /// true completion: the force model's training data. Not written to results.
     #[serde(skip)]
     pub pass_windows: Vec<crate::force_window::PassWindow>,
+}
+
+/// How far through the points were when the trepan method held them: a point held short of
+/// through keeps its shell once lifted, one held late has been pressed on.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HeldTruth {
+    /// Points held.
+    pub points: usize,
+    /// Their mean true completion at the hold.
+    pub mean_true_completion: f64,
+    /// The least of them.
+    pub min_true_completion: f64,
+}
+
+impl HeldTruth {
+    /// The summary of each point's true completion at its hold (`None`: not held); `None`
+    /// when no point was held.
+    pub fn of(held: &[Option<f64>]) -> Option<Self> {
+        let truths: Vec<f64> = held.iter().flatten().copied().collect();
+        if truths.is_empty() {
+            return None;
+        }
+        Some(Self {
+            points: truths.len(),
+            mean_true_completion: truths.iter().sum::<f64>() / truths.len() as f64,
+            min_true_completion: truths.iter().copied().fold(f64::INFINITY, f64::min),
+        })
+    }
 }
 
 impl TrialReport {
@@ -331,5 +363,14 @@ mod tests {
         let old = r#"{"kind":"rubbing","time_s":1.0,"x_m":0.008,"y_m":0.0,"angle_deg":0.0,"penetration_m":0.0,"rub_s":0.5}"#;
         let back: Rupture = serde_json::from_str(old).unwrap();
         assert_eq!((back.cause, back.deepest_press_m), (None, None));
+    }
+
+    #[test]
+    fn the_held_points_truth_is_summarised_over_the_held_ones_only() {
+        assert_eq!(HeldTruth::of(&[None, None]), None);
+        let held = HeldTruth::of(&[Some(0.9), None, Some(0.6), Some(0.96)]).unwrap();
+        assert_eq!(held.points, 3);
+        assert!((held.mean_true_completion - 0.82).abs() < 1e-12, "{held:?}");
+        assert_eq!(held.min_true_completion, 0.6);
     }
 }

@@ -11,7 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use trepan_core::force::ForceSummary;
 use trepan_core::kinematics::CVR038_URDF;
-use trepan_core::outcome::{EggReport, TrialReport};
+use trepan_core::outcome::{EggReport, HeldTruth, TrialReport};
 use trepan_core::scenario::{CameraConfig, Scenario};
 use trepan_core::session::{
     CompletionEstimator, DrillingSession, ForceEstimator, LoopParts, LoopSetupError, Observer,
@@ -501,6 +501,7 @@ impl Trial {
                 breakthroughs_detected: report.breakthroughs_s.len() as u32,
                 ..stats.force
             }),
+            held: HeldTruth::of(&report.held_truth),
             pass_windows: report.pass_windows,
         };
         (trial, platform)

@@ -115,6 +115,10 @@ pub struct SessionReport {
     /// The force window of every pass over a point (a method that reads force), labelled
     /// with the true completion where the platform knows it.
     pub pass_windows: Vec<PassWindow>,
+    /// Each point's true completion when the method held it (trepan, on a platform that
+    /// knows the truth; `None` for a point never held): how far through a point was when the
+    /// method believed it was.
+    pub held_truth: Vec<Option<f64>>,
 }
 
 /// Timing of the loop.
@@ -154,6 +158,8 @@ pub struct DrillingSession<'a> {
     path: VecDeque<PathRecord>,
     /// Estimates read but not yet due at the planner (a latency), oldest first.
     pending: VecDeque<PendingEstimate>,
+    /// Each point's true completion when it was first seen held.
+    held_truth: Vec<Option<f64>>,
 }
 
 /// An estimate on its way to the planner.
@@ -204,6 +210,7 @@ impl<'a> DrillingSession<'a> {
             force_estimator: None,
             path: VecDeque::new(),
             pending: VecDeque::new(),
+            held_truth: vec![None; circle.len()],
         }
     }
 
@@ -260,6 +267,7 @@ impl<'a> DrillingSession<'a> {
             completion: planner.completion().to_vec(),
             breakthroughs_s: self.breakthroughs_s.clone(),
             pass_windows: self.pass_windows.clone(),
+            held_truth: self.held_truth.clone(),
         }
     }
 
@@ -273,18 +281,33 @@ impl<'a> DrillingSession<'a> {
             .map_err(SessionError::Estimate)?;
         let latency = self.parts.timing.latency_s;
         if latency <= 0.0 {
-            return self
-                .parts
+            self.parts
                 .planner
                 .observe_with(&c, self.estimator.uncertainty())
-                .map_err(SessionError::Plan);
+                .map_err(SessionError::Plan)?;
+        } else {
+            self.pending.push_back(PendingEstimate {
+                due_s: observation.time_s + latency,
+                completion: c,
+                std: self.estimator.uncertainty().map(<[f64]>::to_vec),
+            });
         }
-        self.pending.push_back(PendingEstimate {
-            due_s: observation.time_s + latency,
-            completion: c,
-            std: self.estimator.uncertainty().map(<[f64]>::to_vec),
-        });
+        self.note_holds(observation.true_completion.as_deref());
         Ok(())
+    }
+
+    /// Keeps the truth of the points held since the last observation (a point held by a
+    /// delayed estimate or a breakthrough is noted at the next observation, ≤ one perception
+    /// period later).
+    fn note_holds(&mut self, truth: Option<&[f64]>) {
+        let (Some(truth), Some(state)) = (truth, self.parts.planner.method_state()) else {
+            return;
+        };
+        for (i, kept) in self.held_truth.iter_mut().enumerate() {
+            if kept.is_none() && state.is_held(i) {
+                *kept = truth.get(i).copied();
+            }
+        }
     }
 
     /// Gives the planner the estimates whose latency has passed by `now_s`.
