@@ -159,11 +159,15 @@ impl PerceptionChoice {
         choice: Option<Self>,
         scenario: &trepan_core::scenario::Scenario,
     ) -> trepan_core::scenario::PerceptionKind {
+        choice.map_or(scenario.perception.kind, Self::kind)
+    }
+
+    /// The estimator this choice names.
+    pub fn kind(self) -> trepan_core::scenario::PerceptionKind {
         use trepan_core::scenario::PerceptionKind;
-        match choice {
-            Some(PerceptionChoice::Oracle) => PerceptionKind::Oracle,
-            Some(PerceptionChoice::Network) => PerceptionKind::Network,
-            None => scenario.perception.kind,
+        match self {
+            PerceptionChoice::Oracle => PerceptionKind::Oracle,
+            PerceptionChoice::Network => PerceptionKind::Network,
         }
     }
 }

@@ -18,12 +18,11 @@ use anyhow::{Context, bail, ensure};
 use serde::Serialize;
 use trepan_core::force_window::PassWindow;
 use trepan_core::scenario::{PerceptionKind, Scenario};
-use trepan_core::session::OracleEstimator;
 use trepan_net::force_net::ForceNetConfig;
 use trepan_net::force_train::{ForceMetrics, ForceTrainConfig, evaluate, train};
-use trepan_sim::trial::{Trial, trial_seed};
+use trepan_sim::trial::trial_seed;
 
-use crate::cli::{PerceptionChoice, TrainForceArgs};
+use crate::cli::TrainForceArgs;
 use crate::trial::{require_sim, run_trial};
 
 /// What `metrics.json` holds.
@@ -69,18 +68,8 @@ fn windows(
                         .iter()
                         .map(|&k| {
                             let seed = trial_seed(scenario.trials.seed, k);
-                            let report = match drive {
-                                PerceptionKind::Oracle => {
-                                    let trial = Trial::new(scenario, seed)
-                                        .with_context(|| format!("cannot set up trial {k}"))?;
-                                    trial.run("oracle", &mut OracleEstimator, Vec::new()).0
-                                }
-                                PerceptionKind::Network => {
-                                    run_trial(scenario, seed, drive, None, None)
-                                        .with_context(|| format!("trial {k}"))?
-                                        .0
-                                }
-                            };
+                            let (report, _) = run_trial(scenario, seed, drive, None, None)
+                                .with_context(|| format!("trial {k}"))?;
                             eprintln!(
                                 "trial {k}: {} windows, {:?} after {:.0} s",
                                 report.pass_windows.len(),
@@ -118,7 +107,7 @@ pub fn run(args: &TrainForceArgs) -> anyhow::Result<()> {
         args.scenario.display(),
         method.name()
     );
-    let drive = PerceptionChoice::resolve(Some(args.drive), &scenario);
+    let drive = args.drive.kind();
     scenario.perception.kind = drive;
     if args
         .out
