@@ -15,12 +15,14 @@
 //! Journal and trepan need a force sensor: the session errors when the platform sends no
 //! samples.
 
+use std::collections::VecDeque;
+
 use serde::{Deserialize, Serialize};
 
 use crate::planner::Circle;
 use crate::session::ForceEstimate;
 use crate::surface::SurfaceModel;
-use crate::tracking::{SurfaceTracker, Thickness};
+use crate::tracking::{SurfaceTracker, Thickness, median};
 
 /// Which method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -61,11 +63,20 @@ pub struct MethodParams {
     pub surface_clearance_m: f64,
     /// Trepan: a point stops lowering at this completion, and drilling ends when all have.
     pub hold_completion: f64,
-    /// Trepan: a held point is lifted this far off its floor.
+    /// Trepan: a held point is lifted this far off its floor ...
     pub lift_m: f64,
+    /// ... plus this compliance of the arm and handpiece at the burr times the highest
+    /// contact force of the point's latest pass, m/N: while it cuts, the burr rides that far
+    /// above its command, and it springs down by as much once the last shell under it goes.
+    /// 0 lifts by `lift_m` alone.
+    pub compliance_m_per_n: f64,
     /// Trepan: a point whose last pass read a thrust above this is not lowered until a pass
     /// reads less (a force-limited feed), newtons.
     pub thrust_limit_n: f64,
+    /// Trepan: what a point's completion rises to is the median of its last this many fused
+    /// readings (1: each reading as it comes). One frame that over-reads a point would
+    /// otherwise hold it for good: the running maximum keeps every spike.
+    pub median_of_readings: usize,
 }
 
 impl MethodParams {
@@ -76,7 +87,9 @@ impl MethodParams {
             surface_clearance_m: 30e-6,
             hold_completion: 0.9,
             lift_m: 20e-6,
+            compliance_m_per_n: 0.0,
             thrust_limit_n: 0.15,
+            median_of_readings: 1,
         }
     }
 }
@@ -115,6 +128,8 @@ pub struct MethodState {
     reading_zone: Option<usize>,
     /// The force model's latest reading of each point.
     force: Vec<Option<ForceEstimate>>,
+    /// Each point's latest fused readings, oldest first, at most `median_of_readings`.
+    recent: Vec<VecDeque<f64>>,
 }
 
 impl MethodState {
@@ -133,6 +148,7 @@ impl MethodState {
             zone_thrust: vec![0.0; circle.len()],
             reading_zone: None,
             force: vec![None; circle.len()],
+            recent: vec![VecDeque::new(); circle.len()],
         })
     }
 
@@ -187,6 +203,12 @@ impl MethodState {
         self.params.method != Method::Trepan || self.zone_thrust[i] <= self.params.thrust_limit_n
     }
 
+    /// Trepan: how far to lift point `i` as it is held: [`MethodParams::lift_m`] plus the
+    /// deflection its latest pass's contact force implies.
+    pub fn lift_of(&self, i: usize) -> f64 {
+        self.params.lift_m + self.params.compliance_m_per_n * self.zone_thrust[i]
+    }
+
     /// The latest thickness estimate.
     pub fn thickness(&self) -> Option<Thickness> {
         self.thickness
@@ -225,9 +247,10 @@ impl MethodState {
     }
 
     /// Trepan: the image's estimate weighed against the force model's reading where both
-    /// state their uncertainty (inverse-variance weights: the mean of two Gaussians' product).
-    /// Other methods: the image's as it is. `levels` are the kept completions (for the
-    /// thickness estimate that caps each point's depth, [`floor_z`](Self::floor_z)).
+    /// state their uncertainty (inverse-variance weights: the mean of two Gaussians' product),
+    /// then, per point, the median of its last [`MethodParams::median_of_readings`] such
+    /// readings. Other methods: the image's as it is. `levels` are the kept completions (for
+    /// the thickness estimate that caps each point's depth, [`floor_z`](Self::floor_z)).
     ///
     /// The geometry's completion, (s − z_pass)/t̂, is not fused: once the surface samples
     /// were right it over-read (the path runs ahead of the cut by the arm's lag, and t̂ rests
@@ -244,15 +267,22 @@ impl MethodState {
         {
             self.thickness = Some(t);
         }
+        let window = self.params.median_of_readings.max(1);
         image
             .iter()
             .enumerate()
-            .map(
-                |(i, &c_image)| match (image_std.map(|s| s[i]), self.force[i]) {
+            .map(|(i, &c_image)| {
+                let fused = match (image_std.map(|s| s[i]), self.force[i]) {
                     (Some(s_image), Some(force)) => weighed(c_image, s_image, force),
                     _ => c_image,
-                },
-            )
+                };
+                let recent = &mut self.recent[i];
+                if recent.len() == window {
+                    recent.pop_front();
+                }
+                recent.push_back(fused);
+                median(&mut recent.iter().copied().collect::<Vec<f64>>())
+            })
             .collect()
     }
 
@@ -386,5 +416,64 @@ mod tests {
         assert_eq!(state.hold(&[0.95, 0.5, 0.9, 0.1]), vec![0, 2]);
         assert_eq!(state.hold(&[0.95, 0.91, 0.9, 0.1]), vec![1]);
         assert!(state.is_held(0) && state.is_held(1) && state.is_held(2) && !state.is_held(3));
+    }
+
+    #[test]
+    fn a_held_point_is_lifted_by_the_deflection_its_last_pass_pressed() {
+        let circle = Circle::new(30, 8e-3).unwrap();
+        let params = MethodParams {
+            compliance_m_per_n: 1e-3, // 1 N/mm
+            ..trepan()
+        };
+        let mut state = MethodState::new(params, &circle).unwrap();
+        let zone = state.tracker().zone(circle.angle(3));
+        state.on_thrust(circle.angle(3), 0.07);
+        state.on_thrust(circle.angle(3), 0.05);
+        // The pass's highest force, 70 mN, is 70 µm of deflection on top of the 20 µm.
+        assert!(
+            (state.lift_of(zone) - 90e-6).abs() < 1e-12,
+            "{}",
+            state.lift_of(zone)
+        );
+        // An untouched zone is lifted by lift_m alone.
+        assert!((state.lift_of((zone + 15) % 30) - 20e-6).abs() < 1e-12);
+    }
+
+    #[test]
+    fn one_over_read_frame_does_not_raise_a_point_through_the_median() {
+        let circle = Circle::new(3, 8e-3).unwrap();
+        let params = MethodParams {
+            median_of_readings: 5,
+            ..trepan()
+        };
+        let mut state = MethodState::new(params, &circle).unwrap();
+        let levels = [0.0; 3];
+        // Point 0 reads 0.6 but for one frame at 0.95; point 1 climbs steadily.
+        let frames = [
+            [0.6, 0.1, 0.0],
+            [0.6, 0.2, 0.0],
+            [0.95, 0.3, 0.0],
+            [0.6, 0.4, 0.0],
+            [0.6, 0.5, 0.0],
+            [0.6, 0.6, 0.0],
+        ];
+        let mut out = Vec::new();
+        for frame in frames {
+            out.push(state.fuse(&frame, None, &levels));
+        }
+        // The spike never reaches the output ...
+        assert!(out.iter().all(|o| (o[0] - 0.6).abs() < 1e-12), "{out:?}");
+        // ... and a steady climb is followed with a lag of half the window.
+        let climb: Vec<f64> = out.iter().map(|o| o[1]).collect();
+        let expected = [0.1, 0.15, 0.2, 0.25, 0.3, 0.4];
+        for (got, want) in climb.iter().zip(expected) {
+            assert!((got - want).abs() < 1e-12, "{climb:?}");
+        }
+        // A window of one passes every reading through.
+        let mut single = MethodState::new(trepan(), &circle).unwrap();
+        assert_eq!(
+            single.fuse(&[0.95, 0.3, 0.0], None, &levels),
+            vec![0.95, 0.3, 0.0]
+        );
     }
 }

@@ -519,9 +519,8 @@ impl Planner {
         }
         let fused = state.fuse(estimate, std, self.completion.levels());
         self.completion.observe(&fused)?;
-        let lift = state.params().lift_m;
         for i in state.hold(self.completion.levels()) {
-            self.depth.lift(i, lift);
+            self.depth.lift(i, state.lift_of(i));
         }
         Ok(())
     }
@@ -603,7 +602,7 @@ impl Planner {
         };
         let i = self.circle.nearest(angle_rad);
         if self.completion.levels()[i] >= BREAKTHROUGH_PLAUSIBLE_FROM && state.hold_point(i) {
-            self.depth.lift(i, state.params().lift_m);
+            self.depth.lift(i, state.lift_of(i));
             self.spline
                 .rebuild(self.depth.depths())
                 .expect("depths stay finite");
@@ -1028,6 +1027,32 @@ mod tests {
         planner.tick();
         assert_eq!(planner.depths()[4], held);
         assert!(planner.depths()[3] < 0.0);
+    }
+
+    #[test]
+    fn a_held_point_is_lifted_clear_of_the_deflection_its_last_pass_pressed() {
+        let mut p = trepan_params();
+        p.method.compliance_m_per_n = 1e-3; // 1 N/mm at the burr
+        let mut planner = Planner::new(p, 0.0).unwrap();
+        let angle = planner.circle().angle(4);
+        // The burr cuts at point 4 pressing 60 mN: it rides 60 µm above its command.
+        let reading = ThrustReading {
+            time_s: 1.0,
+            thrust_n: 0.05,
+            force_n: 0.06,
+            in_contact: true,
+        };
+        planner.sense(angle, -100e-6, 0, &reading);
+        let before = planner.depths()[4];
+        let mut image = vec![0.5; 30];
+        image[4] = 0.95;
+        planner.observe(&image).unwrap();
+        assert!(planner.method_state().unwrap().is_held(4));
+        let lifted = planner.depths()[4] - before;
+        assert!(
+            (lifted - (p.method.lift_m + 60e-6)).abs() < 1e-12,
+            "lifted {lifted} m"
+        );
     }
 
     /// A shell 300 µm thick on a plane tilted 2° about x through z = 0, an image that never reads more than 0.8 (the

@@ -260,7 +260,8 @@ impl SurfaceTracker {
     }
 }
 
-fn median(values: &mut [f64]) -> f64 {
+/// The median of `values` (the mean of the middle two for an even count); sorts them.
+pub(crate) fn median(values: &mut [f64]) -> f64 {
     values.sort_by(f64::total_cmp);
     let n = values.len();
     if n % 2 == 1 {

@@ -48,13 +48,22 @@ pub struct PlannerConfig {
     /// Trepan: each point stops at this completion; drilling ends when all have.
     #[serde(default = "default_hold_completion")]
     pub hold_completion: f64,
-    /// Trepan: a held point is lifted this far off its floor.
+    /// Trepan: a held point is lifted this far off its floor ...
     #[serde(default = "default_lift_um")]
     pub lift_um: f64,
+    /// ... plus the arm's and handpiece's compliance at the burr times the contact force of
+    /// the point's latest pass (the burr's deflection, which it springs back by when the
+    /// shell under it goes); 0 for none.
+    #[serde(default)]
+    pub compliance_um_per_mn: f64,
     /// Trepan: a point whose last pass read more thrust than this is not lowered until a pass
     /// reads less.
     #[serde(default = "default_thrust_limit_mn")]
     pub thrust_limit_mn: f64,
+    /// Trepan: a point's completion rises to the median of its last this many readings (1:
+    /// each reading as it comes).
+    #[serde(default = "default_median_of_readings")]
+    pub median_of_readings: usize,
 }
 
 fn default_interpolation() -> SplineKind {
@@ -71,6 +80,10 @@ fn default_hold_completion() -> f64 {
 
 fn default_thrust_limit_mn() -> f64 {
     MethodParams::paper().thrust_limit_n * 1e3
+}
+
+fn default_median_of_readings() -> usize {
+    MethodParams::paper().median_of_readings
 }
 
 fn default_lift_um() -> f64 {
@@ -94,7 +107,10 @@ impl PlannerConfig {
                 surface_clearance_m: self.surface_clearance_um * 1e-6,
                 hold_completion: self.hold_completion,
                 lift_m: self.lift_um * 1e-6,
+                // µm/mN is mm/N: 1e-3 m/N.
+                compliance_m_per_n: self.compliance_um_per_mn * 1e-3,
                 thrust_limit_n: self.thrust_limit_mn * 1e-3,
+                median_of_readings: self.median_of_readings,
             },
         })
     }

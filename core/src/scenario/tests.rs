@@ -324,6 +324,19 @@ fn a_method_is_read_and_one_that_reads_force_needs_a_sensor() {
     ));
     assert_eq!(p.field, "planner.thrust_limit_mn", "{p:?}");
     let p = problem(&edited(
+        "tool_tilt_deg = 55.0",
+        "tool_tilt_deg = 55.0\ncompliance_um_per_mn = -1.0",
+    ));
+    assert_eq!(p.field, "planner.compliance_um_per_mn", "{p:?}");
+    for bad in ["0", "101"] {
+        let p = problem(&edited(
+            "tool_tilt_deg = 55.0",
+            &format!("tool_tilt_deg = 55.0\nmedian_of_readings = {bad}"),
+        ));
+        assert_eq!(p.field, "planner.median_of_readings", "{p:?}");
+        assert!(p.message.contains(bad), "{p:?}");
+    }
+    let p = problem(&edited(
         "perception_hz = 5.0",
         "perception_hz = 5.0\nforce_model = \"force-net\"",
     ));

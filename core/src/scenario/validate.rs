@@ -286,7 +286,17 @@ impl Scenario {
         v.at_least("planner.surface_clearance_um", p.surface_clearance_um, 0.0);
         v.fraction("planner.hold_completion", p.hold_completion);
         v.at_least("planner.lift_um", p.lift_um, 0.0);
+        v.at_least("planner.compliance_um_per_mn", p.compliance_um_per_mn, 0.0);
         v.positive("planner.thrust_limit_mn", p.thrust_limit_mn);
+        if !(1..=MAX_MEDIAN_OF_READINGS).contains(&p.median_of_readings) {
+            v.fail(
+                "planner.median_of_readings",
+                format!(
+                    "must lie in 1..={MAX_MEDIAN_OF_READINGS} readings, got {}",
+                    p.median_of_readings
+                ),
+            );
+        }
         if self.perception.force_model.is_some() && p.method != Method::Trepan {
             v.fail(
                 "perception.force_model",
@@ -655,6 +665,10 @@ impl Range {
         format!("{lo}{}, {}{hi}", fmt(self.min), fmt(self.max))
     }
 }
+
+/// The longest median window, in readings: at the shipped scenarios' 5 Hz, 20 s, under a lap
+/// (25 s); a longer one would have a point's completion trail its last pass by a lap.
+const MAX_MEDIAN_OF_READINGS: usize = 100;
 
 #[derive(Default)]
 struct Validator {
