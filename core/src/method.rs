@@ -128,7 +128,8 @@ pub struct MethodState {
     reading_zone: Option<usize>,
     /// The force model's latest reading of each point.
     force: Vec<Option<ForceEstimate>>,
-    /// Each point's latest fused readings, oldest first, at most `median_of_readings`.
+    /// Each point's latest fused readings, oldest first, at most `median_of_readings` (kept
+    /// only when that is more than one).
     recent: Vec<VecDeque<f64>>,
 }
 
@@ -276,6 +277,10 @@ impl MethodState {
                     (Some(s_image), Some(force)) => weighed(c_image, s_image, force),
                     _ => c_image,
                 };
+                if window == 1 {
+                    // Each reading as it comes: nothing to keep.
+                    return fused;
+                }
                 let recent = &mut self.recent[i];
                 if recent.len() == window {
                     recent.pop_front();

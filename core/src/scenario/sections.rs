@@ -54,7 +54,7 @@ pub struct PlannerConfig {
     /// ... plus the arm's and handpiece's compliance at the burr times the contact force of
     /// the point's latest pass (the burr's deflection, which it springs back by when the
     /// shell under it goes); 0 for none.
-    #[serde(default)]
+    #[serde(default = "default_compliance_um_per_mn")]
     pub compliance_um_per_mn: f64,
     /// Trepan: a point whose last pass read more thrust than this is not lowered until a pass
     /// reads less.
@@ -84,6 +84,11 @@ fn default_thrust_limit_mn() -> f64 {
 
 fn default_median_of_readings() -> usize {
     MethodParams::paper().median_of_readings
+}
+
+fn default_compliance_um_per_mn() -> f64 {
+    // m/N is 1e3 µm/mN.
+    MethodParams::paper().compliance_m_per_n * 1e3
 }
 
 fn default_lift_um() -> f64 {
