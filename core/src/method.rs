@@ -77,6 +77,16 @@ pub struct MethodParams {
     /// readings (1: each reading as it comes). One frame that over-reads a point would
     /// otherwise hold it for good: the running maximum keeps every spike.
     pub median_of_readings: usize,
+    /// Trepan: a point at the hold completion is kept where it is, neither lowered nor
+    /// lifted, until the force over it (the burr within a quarter of the points' spacing)
+    /// settles: a pass without contact, or a pass whose peak force fell by less than
+    /// [`SETTLED_FALL`] from the previous one, both passes made with the point kept. Only then
+    /// is it held and lifted. The burr rides above its command by the cutting force ÷ the
+    /// arm's stiffness, so a point held while it still cuts keeps that much shell; under a
+    /// still command the shell gives way pass by pass and the force falls, while a membrane
+    /// pressed through a finished point pushes back the same every pass (measured: 20–30 mN,
+    /// which is contact).
+    pub hold_on_settled_force: bool,
 }
 
 impl MethodParams {
@@ -90,6 +100,7 @@ impl MethodParams {
             compliance_m_per_n: 0.0,
             thrust_limit_n: 0.15,
             median_of_readings: 1,
+            hold_on_settled_force: false,
         }
     }
 }
@@ -131,7 +142,37 @@ pub struct MethodState {
     /// Each point's latest fused readings, oldest first, at most `median_of_readings` (kept
     /// only when that is more than one).
     recent: Vec<VecDeque<f64>>,
+    /// The point whose near window the latest reading fell in, and the pass through it so far.
+    near: Option<(usize, NearPass)>,
+    /// Per point: its latest two whole passes through its near window, the latest first.
+    near_passes: Vec<[Option<NearPass>; 2]>,
+    /// Per point: kept at the hold completion until its force settles
+    /// ([`MethodParams::hold_on_settled_force`]).
+    kept: Vec<bool>,
 }
+
+/// One pass of the burr through a point's near window.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct NearPass {
+    /// Whether it was in contact at any reading.
+    contact: bool,
+    /// The highest contact force read, N.
+    peak_n: f64,
+    /// Whether the point was kept for the whole pass.
+    kept: bool,
+}
+
+/// A kept point's force has settled when a pass's peak fell by less than this share of the
+/// one before: at a still command a pass cuts away a good part of the lead (the lead is what
+/// the last lap's lowering left, 15–60 µm, and a pass cuts about as much), so shell under the
+/// burr makes the peak fall by about half or more. Chosen between that and the membrane's
+/// steady reading, not fitted.
+pub const SETTLED_FALL: f64 = 0.25;
+
+/// A pass "over" a point is the burr within this share of the points' spacing of it: the
+/// zone (half the spacing) reaches the shell toward the neighbours, which may still be there
+/// when the point is through.
+const NEAR_SHARE: f64 = 0.25;
 
 impl MethodState {
     /// For a method that reads force; `None` for the paper's.
@@ -150,6 +191,9 @@ impl MethodState {
             reading_zone: None,
             force: vec![None; circle.len()],
             recent: vec![VecDeque::new(); circle.len()],
+            near: None,
+            near_passes: vec![[None; 2]; circle.len()],
+            kept: vec![false; circle.len()],
         })
     }
 
@@ -193,6 +237,61 @@ impl MethodState {
         let circle = self.tracker.circle();
         let ahead = circle.ahead(angle_rad);
         Some([zone, ahead, (ahead + 1) % circle.len()])
+    }
+
+    /// Records the contact force with the burr at `angle_rad`, and whether it is contact
+    /// ([`crate::contact`]), for [`MethodParams::hold_on_settled_force`]: a pass through a
+    /// point's near window ends when a reading falls outside it.
+    pub fn on_near_force(&mut self, angle_rad: f64, force_n: f64, in_contact: bool) {
+        use std::f64::consts::{PI, TAU};
+        let circle = self.tracker.circle();
+        let i = circle.nearest(angle_rad);
+        let spacing = TAU / circle.len() as f64;
+        let off = (angle_rad - circle.angle(i) + PI).rem_euclid(TAU) - PI;
+        let inside = off.abs() <= NEAR_SHARE * spacing;
+        let force_n = if in_contact { force_n } else { 0.0 };
+        match self.near {
+            Some((j, ref mut pass)) if inside && j == i => {
+                pass.contact |= in_contact;
+                pass.peak_n = pass.peak_n.max(force_n);
+                pass.kept &= self.kept[i];
+            }
+            previous => {
+                if let Some((j, pass)) = previous {
+                    let passes = &mut self.near_passes[j];
+                    *passes = [Some(pass), passes[0]];
+                }
+                self.near = inside.then_some((
+                    i,
+                    NearPass {
+                        contact: in_contact,
+                        peak_n: force_n,
+                        kept: self.kept[i],
+                    },
+                ));
+            }
+        }
+    }
+
+    /// Whether point `i`'s force has settled while it was kept
+    /// ([`MethodParams::hold_on_settled_force`]).
+    fn force_settled(&self, i: usize) -> bool {
+        match self.near_passes[i] {
+            [Some(last), _] if last.kept && !last.contact => true,
+            [Some(last), Some(before)] if last.kept && before.kept => {
+                last.peak_n >= (1.0 - SETTLED_FALL) * before.peak_n
+            }
+            _ => false,
+        }
+    }
+
+    /// Whether point `i`, with `completion`, is kept at the hold completion until its force
+    /// settles ([`MethodParams::hold_on_settled_force`]): it is then not lowered.
+    pub fn awaits_settled_force(&self, i: usize, completion: f64) -> bool {
+        self.params.hold_on_settled_force
+            && !self.held[i]
+            && completion >= self.params.hold_completion
+            && !self.force_settled(i)
     }
 
     /// Trepan: whether point `i` may be lowered, its latest pass having read at most the
@@ -300,8 +399,9 @@ impl MethodState {
         true
     }
 
-    /// Trepan: marks the points at or above the hold completion as held (for good); returns
-    /// the points newly held.
+    /// Trepan: marks the points at or above the hold completion as held (for good), with
+    /// [`MethodParams::hold_on_settled_force`] once their force has settled; returns the
+    /// points newly held.
     pub fn hold(&mut self, levels: &[f64]) -> Vec<usize> {
         if self.params.method != Method::Trepan {
             return Vec::new();
@@ -309,7 +409,12 @@ impl MethodState {
         let hold = self.params.hold_completion;
         let mut newly = Vec::new();
         for (i, &c) in levels.iter().enumerate() {
-            if !self.held[i] && c >= hold {
+            if self.held[i] || c < hold {
+                continue;
+            }
+            if self.awaits_settled_force(i, c) {
+                self.kept[i] = true;
+            } else {
                 self.held[i] = true;
                 newly.push(i);
             }
@@ -442,6 +547,61 @@ mod tests {
         );
         // An untouched zone is lifted by lift_m alone.
         assert!((state.lift_of((zone + 15) % 30) - 20e-6).abs() < 1e-12);
+    }
+
+    /// The burr sweeping over point `i` from its zone's start to its end, reading `force`
+    /// (newtons; contact above 10 mN) at each share of the spacing from the point.
+    fn sweep(state: &mut MethodState, i: usize, force: impl Fn(f64) -> f64) {
+        let circle = *state.tracker().circle();
+        let spacing = std::f64::consts::TAU / circle.len() as f64;
+        for k in 0..=100 {
+            let share = k as f64 / 100.0 - 0.5;
+            let f = force(share);
+            state.on_near_force(circle.angle(i) + share * spacing, f, f > 0.01);
+        }
+    }
+
+    #[test]
+    fn a_kept_point_is_held_once_the_force_over_it_settles() {
+        let circle = Circle::new(30, 8e-3).unwrap();
+        let params = MethodParams {
+            hold_on_settled_force: true,
+            ..trepan()
+        };
+        let mut state = MethodState::new(params, &circle).unwrap();
+        let mut levels = [0.5; 30];
+        levels[3] = 0.92;
+        // A steady force before the point was kept says nothing: the point is kept.
+        sweep(&mut state, 3, |_| 0.03);
+        sweep(&mut state, 3, |_| 0.03);
+        assert!(state.hold(&levels).is_empty() && state.awaits_settled_force(3, 0.92));
+        // Kept: the shell gives way (40, then 20 mN: it fell by half) ...
+        sweep(&mut state, 3, |_| 0.04);
+        sweep(&mut state, 3, |_| 0.02);
+        assert!(state.hold(&levels).is_empty());
+        // ... then a force that no longer falls (18 mN, a tenth less): held.
+        sweep(&mut state, 3, |_| 0.018);
+        assert_eq!(state.hold(&levels), vec![3]);
+        assert!(!state.awaits_settled_force(3, 0.92), "held");
+
+        // Another kept point: a pass without contact over it is enough, and the force outside
+        // its window (the neighbours' shell) does not count.
+        levels[7] = 0.95;
+        assert!(state.hold(&levels).is_empty());
+        sweep(&mut state, 7, |_| 0.05);
+        sweep(
+            &mut state,
+            7,
+            |share| if share.abs() > 0.3 { 0.08 } else { 0.0 },
+        );
+        assert_eq!(state.hold(&levels), vec![7]);
+        // A point below the hold completion is never kept.
+        assert!(!state.awaits_settled_force(4, 0.5));
+        // Without the option the point is held at once.
+        let mut at_once = MethodState::new(trepan(), &circle).unwrap();
+        levels[7] = 0.5;
+        assert!(!at_once.awaits_settled_force(3, 0.92));
+        assert_eq!(at_once.hold(&levels), vec![3]);
     }
 
     #[test]

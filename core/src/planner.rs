@@ -533,6 +533,7 @@ impl Planner {
             return;
         };
         let in_contact = reading.in_contact;
+        state.on_near_force(angle_rad, reading.force_n, in_contact);
         let mut moved = false;
         for i in state
             .on_thrust(angle_rad, reading.force_n)
@@ -617,10 +618,14 @@ impl Planner {
             Some(state) if state.params().method == Method::Trepan => {
                 let rates: Vec<f64> = (0..self.circle.len())
                     .map(|i| {
-                        if state.is_held(i) || !state.may_lower(i) {
+                        let c = self.completion.levels()[i];
+                        if state.is_held(i)
+                            || !state.may_lower(i)
+                            || state.awaits_settled_force(i, c)
+                        {
                             0.0
                         } else {
-                            1.0 - self.completion.levels()[i]
+                            1.0 - c
                         }
                     })
                     .collect();
@@ -1051,6 +1056,49 @@ mod tests {
         let lifted = planner.depths()[4] - before;
         assert!(
             (lifted - (p.method.lift_m + 60e-6)).abs() < 1e-12,
+            "lifted {lifted} m"
+        );
+    }
+
+    #[test]
+    fn a_kept_point_is_held_once_its_force_stops_falling_and_not_lowered_before() {
+        let mut p = trepan_params();
+        p.method.hold_on_settled_force = true;
+        let mut planner = Planner::new(p, 0.0).unwrap();
+        let mut image = vec![0.5; 30];
+        image[4] = 0.95;
+        planner.observe(&image).unwrap();
+        let kept = planner.depths()[4];
+        // The peak force over point 4, lap by lap: shell cut away under a still command
+        // (60, 30 mN), then what does not give way (28 mN).
+        let peak = [0.06, 0.03, 0.028, 0.028];
+        let lap_ticks = (TAU * p.radius_m / p.tangential_speed_m_per_s / p.period_s) as usize;
+        let mut held_in_lap = None;
+        for _ in 0..4 * lap_ticks {
+            let target = planner.tick();
+            let lap = (target.lap as usize).min(peak.len() - 1);
+            let reading = ThrustReading {
+                time_s: 1.0,
+                thrust_n: peak[lap],
+                force_n: peak[lap],
+                in_contact: true,
+            };
+            planner.sense(target.angle_rad, target.position_m.z, target.lap, &reading);
+            planner.observe(&image).unwrap();
+            let state = planner.method_state().unwrap();
+            if held_in_lap.is_none() && state.is_held(4) {
+                held_in_lap = Some(target.lap);
+            } else if !state.is_held(4) {
+                assert_eq!(planner.depths()[4], kept, "a kept point is not lowered");
+            }
+        }
+        // Kept before its first pass: lap 1's peak fell by half of lap 0's, lap 2's by a
+        // fifteenth of lap 1's, so it is held after lap 2's pass and lifted by lift_m.
+        assert_eq!(held_in_lap, Some(2));
+        assert!(planner.depths()[3] < kept, "its neighbours sink");
+        let lifted = planner.depths()[4] - kept;
+        assert!(
+            (lifted - p.method.lift_m).abs() < 1e-12,
             "lifted {lifted} m"
         );
     }

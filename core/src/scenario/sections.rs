@@ -64,6 +64,10 @@ pub struct PlannerConfig {
     /// each reading as it comes).
     #[serde(default = "default_median_of_readings")]
     pub median_of_readings: usize,
+    /// Trepan: a point at the hold completion is kept where it is and held only once the
+    /// force over it settles ([`MethodParams::hold_on_settled_force`]).
+    #[serde(default = "default_hold_on_settled_force")]
+    pub hold_on_settled_force: bool,
 }
 
 fn default_interpolation() -> SplineKind {
@@ -91,6 +95,10 @@ fn default_compliance_um_per_mn() -> f64 {
     MethodParams::paper().compliance_m_per_n * 1e3
 }
 
+fn default_hold_on_settled_force() -> bool {
+    MethodParams::paper().hold_on_settled_force
+}
+
 fn default_lift_um() -> f64 {
     MethodParams::paper().lift_m * 1e6
 }
@@ -116,6 +124,7 @@ impl PlannerConfig {
                 compliance_m_per_n: self.compliance_um_per_mn * 1e-3,
                 thrust_limit_n: self.thrust_limit_mn * 1e-3,
                 median_of_readings: self.median_of_readings,
+                hold_on_settled_force: self.hold_on_settled_force,
             },
         })
     }
