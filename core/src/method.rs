@@ -244,6 +244,10 @@ impl MethodState {
     /// point's near window ends when a reading falls outside it.
     pub fn on_near_force(&mut self, angle_rad: f64, force_n: f64, in_contact: bool) {
         use std::f64::consts::{PI, TAU};
+        if !self.params.hold_on_settled_force {
+            // Nothing reads the passes: keep the force sample's path as it was.
+            return;
+        }
         let circle = self.tracker.circle();
         let i = circle.nearest(angle_rad);
         let spacing = TAU / circle.len() as f64;
