@@ -147,7 +147,7 @@ pub struct MethodState {
     /// Per point: its latest two whole passes through its near window, the latest first.
     near_passes: Vec<[Option<NearPass>; 2]>,
     /// Per point: kept at the hold completion until its force settles
-    /// ([`MethodParams::hold_on_settled_force`]).
+    /// ([`MethodParams::hold_on_settled_force`]); never unset.
     kept: Vec<bool>,
 }
 
@@ -158,7 +158,8 @@ struct NearPass {
     contact: bool,
     /// The highest contact force read, N.
     peak_n: f64,
-    /// Whether the point was kept for the whole pass.
+    /// Whether the point was kept when the pass began (a point once kept stays kept, so for
+    /// the whole pass).
     kept: bool,
 }
 
@@ -258,7 +259,6 @@ impl MethodState {
             Some((j, ref mut pass)) if inside && j == i => {
                 pass.contact |= in_contact;
                 pass.peak_n = pass.peak_n.max(force_n);
-                pass.kept &= self.kept[i];
             }
             previous => {
                 if let Some((j, pass)) = previous {
