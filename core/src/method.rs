@@ -85,7 +85,11 @@ pub struct MethodParams {
     /// arm's stiffness, so a point held while it still cuts keeps that much shell; under a
     /// still command the shell gives way pass by pass and the force falls, while a membrane
     /// pressed through a finished point pushes back the same every pass (measured: 20–30 mN,
-    /// which is contact).
+    /// which is contact). A point that reaches its depth floor ([`MethodState::floor_z`]) is
+    /// kept the same way whatever its reading: it cannot go deeper, and a reading that stays
+    /// under the hold completion there would otherwise keep it for good (measured: points
+    /// that sat at their floors reading 0.84–0.89 for 55 min, with at most 60 µm of shell
+    /// left, until the trials timed out).
     pub hold_on_settled_force: bool,
 }
 
@@ -146,7 +150,7 @@ pub struct MethodState {
     near: Option<(usize, NearPass)>,
     /// Per point: its latest two whole passes through its near window, the latest first.
     near_passes: Vec<[Option<NearPass>; 2]>,
-    /// Per point: kept at the hold completion until its force settles
+    /// Per point: kept at the hold completion or at its depth floor until its force settles
     /// ([`MethodParams::hold_on_settled_force`]); never unset.
     kept: Vec<bool>,
 }
@@ -289,13 +293,23 @@ impl MethodState {
         }
     }
 
-    /// Whether point `i`, with `completion`, is kept at the hold completion until its force
-    /// settles ([`MethodParams::hold_on_settled_force`]): it is then not lowered.
+    /// Whether point `i`, with `completion`, is kept at the hold completion or its depth floor
+    /// until its force settles ([`MethodParams::hold_on_settled_force`]): it is then not
+    /// lowered.
     pub fn awaits_settled_force(&self, i: usize, completion: f64) -> bool {
         self.params.hold_on_settled_force
             && !self.held[i]
-            && completion >= self.params.hold_completion
+            && (completion >= self.params.hold_completion || self.kept[i])
             && !self.force_settled(i)
+    }
+
+    /// Point `i`'s command has reached its depth floor ([`floor_z`](Self::floor_z)): with
+    /// [`MethodParams::hold_on_settled_force`] it is kept there until its force settles, and
+    /// then held by [`hold`](Self::hold) whatever its reading.
+    pub fn reached_floor(&mut self, i: usize) {
+        if self.params.hold_on_settled_force && !self.held[i] {
+            self.kept[i] = true;
+        }
     }
 
     /// Trepan: whether point `i` may be lowered, its latest pass having read at most the
@@ -404,8 +418,8 @@ impl MethodState {
     }
 
     /// Trepan: marks the points at or above the hold completion as held (for good), with
-    /// [`MethodParams::hold_on_settled_force`] once their force has settled; returns the
-    /// points newly held.
+    /// [`MethodParams::hold_on_settled_force`] once their force has settled (and then also the
+    /// points kept at their depth floors); returns the points newly held.
     pub fn hold(&mut self, levels: &[f64]) -> Vec<usize> {
         if self.params.method != Method::Trepan {
             return Vec::new();
@@ -413,7 +427,7 @@ impl MethodState {
         let hold = self.params.hold_completion;
         let mut newly = Vec::new();
         for (i, &c) in levels.iter().enumerate() {
-            if self.held[i] || c < hold {
+            if self.held[i] || (c < hold && !self.kept[i]) {
                 continue;
             }
             if self.awaits_settled_force(i, c) {
@@ -606,6 +620,38 @@ mod tests {
         levels[7] = 0.5;
         assert!(!at_once.awaits_settled_force(3, 0.92));
         assert_eq!(at_once.hold(&levels), vec![3]);
+    }
+
+    #[test]
+    fn a_point_at_its_floor_is_held_once_its_force_settles_whatever_its_reading() {
+        let circle = Circle::new(30, 8e-3).unwrap();
+        let params = MethodParams {
+            hold_on_settled_force: true,
+            ..trepan()
+        };
+        let mut state = MethodState::new(params, &circle).unwrap();
+        let mut levels = [0.5; 30];
+        levels[10] = 0.84;
+        assert!(
+            !state.awaits_settled_force(10, 0.84),
+            "not at its floor yet"
+        );
+        state.reached_floor(10);
+        assert!(state.awaits_settled_force(10, 0.84));
+        // Kept at the floor: the force falls by half, then steadies; the reading never
+        // reaches the hold completion.
+        sweep(&mut state, 10, |_| 0.04);
+        sweep(&mut state, 10, |_| 0.02);
+        assert!(state.hold(&levels).is_empty());
+        sweep(&mut state, 10, |_| 0.019);
+        assert_eq!(state.hold(&levels), vec![10]);
+        assert!(state.is_held(10) && !state.awaits_settled_force(10, 0.84));
+        // A held point is not kept again, and without the option the floor keeps nothing.
+        state.reached_floor(10);
+        assert!(!state.awaits_settled_force(10, 0.84));
+        let mut off = MethodState::new(trepan(), &circle).unwrap();
+        off.reached_floor(10);
+        assert!(!off.awaits_settled_force(10, 0.84) && off.hold(&levels).is_empty());
     }
 
     #[test]

@@ -614,7 +614,7 @@ impl Planner {
     /// returns the new target.
     pub fn tick(&mut self) -> ToolTarget {
         let period = self.params.period_s;
-        match &self.state {
+        match &mut self.state {
             Some(state) if state.params().method == Method::Trepan => {
                 let rates: Vec<f64> = (0..self.circle.len())
                     .map(|i| {
@@ -636,6 +636,7 @@ impl Planner {
                         && !state.is_held(i)
                     {
                         self.depth.move_to(i, floor);
+                        state.reached_floor(i);
                     }
                 }
             }
@@ -1103,14 +1104,11 @@ mod tests {
         );
     }
 
-    /// A shell 300 µm thick on a plane tilted 2° about x through z = 0, an image that never reads more than 0.8 (the
-    /// network's under-read of a finished groove, docs/network.md): the
-    /// trepan method's geometry finishes every point, and no point is ever commanded below
-    /// the surface by more than the thickness estimate (the depth cap).
-    #[test]
-    fn trepan_never_commands_a_point_below_its_depth_cap() {
-        const SHELL: f64 = 300e-6;
-        let p = trepan_params();
+    /// A shell 300 µm thick on a plane tilted 2° about x through z = 0, and an image that
+    /// never reads more than 0.8 (the network's under-read of a finished groove,
+    /// docs/network.md): drills with `p` for at most 900 s, or until the planner is done.
+    /// Returns the planner and how far below the surface any point was ever commanded.
+    fn drill_under_reading_image(p: PlannerParams) -> (Planner, f64) {
         let slope = 2f64.to_radians().tan();
         let surface = |angle: f64| slope * 8e-3 * angle.sin();
         let mut planner = Planner::new(p, surface(TAU / 4.0) + 100e-6).unwrap();
@@ -1135,7 +1133,7 @@ mod tests {
                 // cap stops the points.
                 let image: Vec<f64> = deepest_cut
                     .iter()
-                    .map(|d| (d / SHELL).clamp(0.0, 0.8))
+                    .map(|d| (d / UNDER_READ_SHELL_M).clamp(0.0, 0.8))
                     .collect();
                 planner.observe(&image).unwrap();
             }
@@ -1148,6 +1146,18 @@ mod tests {
                 lowest_below_surface = lowest_below_surface.max(below);
             }
         }
+        (planner, lowest_below_surface)
+    }
+
+    const UNDER_READ_SHELL_M: f64 = 300e-6;
+
+    /// With [`drill_under_reading_image`], the trepan method's geometry finishes every point,
+    /// and no point is ever commanded below the surface by more than the thickness estimate
+    /// (the depth cap).
+    #[test]
+    fn trepan_never_commands_a_point_below_its_depth_cap() {
+        const SHELL: f64 = UNDER_READ_SHELL_M;
+        let (planner, lowest_below_surface) = drill_under_reading_image(trepan_params());
         let state = planner.method_state().unwrap();
         let t = state.thickness().expect("a trusted thickness");
         // Within 10 %: the test reads a zone's deepest cut, a little deeper than at its point.
@@ -1167,5 +1177,23 @@ mod tests {
             !planner.is_done(),
             "the under-reading image never holds a point"
         );
+    }
+
+    /// With [`MethodParams::hold_on_settled_force`], a point at its depth cap is kept there
+    /// and held once its force settles (here no force at all), whatever the image reads: the
+    /// under-reading image no longer keeps the trial going for good.
+    #[test]
+    fn with_the_settled_hold_points_at_their_cap_are_held_and_drilling_ends() {
+        let mut p = trepan_params();
+        p.method.hold_on_settled_force = true;
+        let (planner, lowest_below_surface) = drill_under_reading_image(p);
+        assert!(planner.is_done(), "every point held at its cap");
+        let t = planner.method_state().unwrap().thickness().unwrap();
+        assert!(
+            (lowest_below_surface - t.median_m).abs() <= 15e-6,
+            "held at the cap: {lowest_below_surface} below the surface, thickness {}",
+            t.median_m
+        );
+        assert!(planner.completion().iter().all(|&c| c <= 0.8));
     }
 }
