@@ -579,14 +579,19 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_kept_point_is_held_once_the_force_over_it_settles() {
-        let circle = Circle::new(30, 8e-3).unwrap();
+    /// The trepan method's state with [`MethodParams::hold_on_settled_force`] on.
+    fn settled_hold(circle: &Circle) -> MethodState {
         let params = MethodParams {
             hold_on_settled_force: true,
             ..trepan()
         };
-        let mut state = MethodState::new(params, &circle).unwrap();
+        MethodState::new(params, circle).unwrap()
+    }
+
+    #[test]
+    fn a_kept_point_is_held_once_the_force_over_it_settles() {
+        let circle = Circle::new(30, 8e-3).unwrap();
+        let mut state = settled_hold(&circle);
         let mut levels = [0.5; 30];
         levels[3] = 0.92;
         // A steady force before the point was kept says nothing: the point is kept.
@@ -625,11 +630,7 @@ mod tests {
     #[test]
     fn a_point_at_its_floor_is_held_once_its_force_settles_whatever_its_reading() {
         let circle = Circle::new(30, 8e-3).unwrap();
-        let params = MethodParams {
-            hold_on_settled_force: true,
-            ..trepan()
-        };
-        let mut state = MethodState::new(params, &circle).unwrap();
+        let mut state = settled_hold(&circle);
         let mut levels = [0.5; 30];
         levels[10] = 0.84;
         assert!(
