@@ -153,7 +153,17 @@ pub struct MethodState {
     /// Per point: kept at the hold completion or at its depth floor until its force settles
     /// ([`MethodParams::hold_on_settled_force`]); never unset.
     kept: Vec<bool>,
+    /// Per point: kept because its command reached its depth floor ([`reached_floor`](Self::reached_floor)),
+    /// until the floor drops away from it ([`left_floor`](Self::left_floor)).
+    floor_kept: Vec<bool>,
 }
+
+/// A floor-kept point is released once its floor has dropped this far below its command: the
+/// thickness estimate grows as more points reach mid-range (measured: floors moving down
+/// 83–166 µm over a trial), and a point kept at an early floor keeps the shell under it.
+/// About one surface sample's noise ([`SAMPLE_NOISE_M`]), so that the floor's small changes
+/// do not release and keep a point over and over. Chosen, not fitted.
+pub const FLOOR_RELEASE_M: f64 = 10e-6;
 
 /// One pass of the burr through a point's near window.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -199,6 +209,7 @@ impl MethodState {
             near: None,
             near_passes: vec![[None; 2]; circle.len()],
             kept: vec![false; circle.len()],
+            floor_kept: vec![false; circle.len()],
         })
     }
 
@@ -309,6 +320,18 @@ impl MethodState {
     pub fn reached_floor(&mut self, i: usize) {
         if self.params.hold_on_settled_force && !self.held[i] {
             self.kept[i] = true;
+            self.floor_kept[i] = true;
+        }
+    }
+
+    /// Point `i`'s depth floor is now at `floor_m`, with its command at `z_m`: a point kept at
+    /// its floor is released, to be lowered on, once the floor has dropped more than
+    /// [`FLOOR_RELEASE_M`] below the command; its passes while kept no longer count.
+    pub fn left_floor(&mut self, i: usize, z_m: f64, floor_m: f64) {
+        if self.floor_kept[i] && !self.held[i] && z_m - floor_m > FLOOR_RELEASE_M {
+            self.floor_kept[i] = false;
+            self.kept[i] = false;
+            self.near_passes[i] = [None; 2];
         }
     }
 
@@ -646,6 +669,27 @@ mod tests {
         sweep(&mut state, 10, |_| 0.019);
         assert_eq!(state.hold(&levels), vec![10]);
         assert!(state.is_held(10) && !state.awaits_settled_force(10, 0.84));
+        // Point 12 is kept at a floor that then drops (a larger thickness estimate): released,
+        // its passes while kept forgotten, and kept again at the new floor.
+        levels[12] = 0.6;
+        state.reached_floor(12);
+        sweep(&mut state, 12, |_| 0.03);
+        state.left_floor(12, -200e-6, -205e-6);
+        assert!(
+            state.awaits_settled_force(12, 0.6),
+            "5 µm: within the release margin"
+        );
+        state.left_floor(12, -200e-6, -300e-6);
+        assert!(!state.awaits_settled_force(12, 0.6), "released: lowered on");
+        assert!(state.hold(&levels).is_empty());
+        state.reached_floor(12);
+        sweep(&mut state, 12, |_| 0.03);
+        assert!(
+            state.hold(&levels).is_empty(),
+            "one kept pass at the new floor"
+        );
+        sweep(&mut state, 12, |_| 0.03);
+        assert_eq!(state.hold(&levels), vec![12]);
         // A held point is not kept again, and without the option the floor keeps nothing.
         state.reached_floor(10);
         assert!(!state.awaits_settled_force(10, 0.84));

@@ -631,12 +631,18 @@ impl Planner {
                     .collect();
                 self.depth.step_rates(&rates, period);
                 for i in 0..self.circle.len() {
-                    if let Some(floor) = state.floor_z(i)
-                        && self.depth.depths()[i] < floor
-                        && !state.is_held(i)
-                    {
+                    let Some(floor) = state.floor_z(i) else {
+                        continue;
+                    };
+                    if state.is_held(i) {
+                        continue;
+                    }
+                    let z = self.depth.depths()[i];
+                    if z < floor {
                         self.depth.move_to(i, floor);
                         state.reached_floor(i);
+                    } else {
+                        state.left_floor(i, z, floor);
                     }
                 }
             }
