@@ -3,6 +3,8 @@
 //! window every 0.84 s per pass, 240 contact readings a second):
 //! - `method/trepan_fuse_30_points`: one observation of 30 points fused (image weighed against
 //!   the force model's reading, the geometry, the holds) and taken by the planner;
+//! - `method/trepan_fuse_30_points_median_9`: the same with `median_of_readings` 9 (each
+//!   point's median of its last 9 readings);
 //! - `method/contact_reading`: one force sample through the tare, the window, the contact and
 //!   the breakthrough detector;
 //! - `force_model/window`: the shipped force model reading one pass's window (burn `flex`).
@@ -24,7 +26,7 @@ use trepan_net::force_net::ForceNetEstimator;
 
 const N: usize = 30;
 
-fn planner() -> Planner {
+fn planner(median_of_readings: usize) -> Planner {
     let params = PlannerParams {
         n_points: N,
         radius_m: 8e-3,
@@ -36,6 +38,7 @@ fn planner() -> Planner {
         tool_axis: -Vector3::z_axis(),
         method: MethodParams {
             method: Method::Trepan,
+            median_of_readings,
             ..MethodParams::paper()
         },
     };
@@ -69,14 +72,24 @@ fn planner() -> Planner {
 fn bench(c: &mut Criterion) {
     let image: Vec<f64> = (0..N).map(|i| 0.3 + 0.01 * i as f64).collect();
     let std = vec![0.08; N];
-    let base = planner();
-    c.bench_function("method/trepan_fuse_30_points", |b| {
-        b.iter_batched_ref(
-            || base.clone(),
-            |p| p.observe_with(black_box(&image), Some(&std)).unwrap(),
-            criterion::BatchSize::SmallInput,
-        )
-    });
+    for (name, median_of_readings) in [
+        ("method/trepan_fuse_30_points", 1),
+        ("method/trepan_fuse_30_points_median_9", 9),
+    ] {
+        let mut base = planner(median_of_readings);
+        // Fill every point's window but one, so that the benched observation takes a full
+        // median (none for a window of one: the bench as it was).
+        for _ in 1..median_of_readings {
+            base.observe_with(&image, Some(&std)).unwrap();
+        }
+        c.bench_function(name, |b| {
+            b.iter_batched_ref(
+                || base.clone(),
+                |p| p.observe_with(black_box(&image), Some(&std)).unwrap(),
+                criterion::BatchSize::SmallInput,
+            )
+        });
+    }
 
     let mut monitor = ThrustMonitor::new(ContactParams::default());
     let mut detector = BreakthroughDetector::new(BreakthroughParams::default());

@@ -146,6 +146,8 @@ pub struct MethodState {
     /// Each point's latest fused readings, oldest first, at most `median_of_readings` (kept
     /// only when that is more than one).
     recent: Vec<VecDeque<f64>>,
+    /// Reused by [`fuse`](Self::fuse) to take each point's median of its recent readings.
+    median_scratch: Vec<f64>,
     /// The point whose near window the latest reading fell in, and the pass through it so far.
     near: Option<(usize, NearPass)>,
     /// Per point: its latest two whole passes through its near window, the latest first.
@@ -206,6 +208,7 @@ impl MethodState {
             reading_zone: None,
             force: vec![None; circle.len()],
             recent: vec![VecDeque::new(); circle.len()],
+            median_scratch: Vec::with_capacity(params.median_of_readings),
             near: None,
             near_passes: vec![[None; 2]; circle.len()],
             kept: vec![false; circle.len()],
@@ -409,26 +412,28 @@ impl MethodState {
             self.thickness = Some(t);
         }
         let window = self.params.median_of_readings.max(1);
-        image
-            .iter()
-            .enumerate()
-            .map(|(i, &c_image)| {
-                let fused = match (image_std.map(|s| s[i]), self.force[i]) {
-                    (Some(s_image), Some(force)) => weighed(c_image, s_image, force),
-                    _ => c_image,
-                };
-                if window == 1 {
-                    // Each reading as it comes: nothing to keep.
-                    return fused;
-                }
-                let recent = &mut self.recent[i];
-                if recent.len() == window {
-                    recent.pop_front();
-                }
-                recent.push_back(fused);
-                median(&mut recent.iter().copied().collect::<Vec<f64>>())
-            })
-            .collect()
+        let mut out = Vec::with_capacity(image.len());
+        for (i, &c_image) in image.iter().enumerate() {
+            let fused = match (image_std.map(|s| s[i]), self.force[i]) {
+                (Some(s_image), Some(force)) => weighed(c_image, s_image, force),
+                _ => c_image,
+            };
+            if window == 1 {
+                // Each reading as it comes: nothing to keep.
+                out.push(fused);
+                continue;
+            }
+            let recent = &mut self.recent[i];
+            if recent.len() == window {
+                recent.pop_front();
+            }
+            recent.push_back(fused);
+            // One buffer for every point's median: no allocation per point per observation.
+            self.median_scratch.clear();
+            self.median_scratch.extend(recent.iter().copied());
+            out.push(median(&mut self.median_scratch));
+        }
+        out
     }
 
     /// Trepan: holds point `i` (a breakthrough there); whether it was not held yet.
