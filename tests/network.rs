@@ -545,3 +545,49 @@ fn network_drives_a_whole_trial_close_to_the_oracle() {
     let error = network["network"]["mean_abs_error"].as_f64().unwrap();
     assert!(error <= 0.1, "{network}");
 }
+
+#[test]
+fn the_hard_egg_network_under_reads_a_finished_groove_less_than_the_egg_network() {
+    // Frames of hard eggs neither model saw (trials 800000.., off the hard sets' ranges).
+    let dir = tempfile::tempdir().unwrap();
+    let Some(data) = dataset_of(
+        "hard-egg-trepan.toml",
+        dir.path(),
+        &["--frames", "16", "--every", "20", "--first-trial", "800000"],
+    ) else {
+        return;
+    };
+    // The share-weighted mean signed error over the groove's pixels whose truth is ≥ 0.8.
+    let finished_error = |model: &Path| -> f64 {
+        let out = trepan(&[
+            "eval",
+            "--model",
+            model.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let m: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
+        let (mut sum, mut share) = (0.0, 0.0);
+        for band in m["by_level"].as_array().unwrap() {
+            if band["from"].as_f64().unwrap() >= 0.8 - 1e-9 {
+                let s = band["share"].as_f64().unwrap();
+                sum += s * band["mean_signed_error"].as_f64().unwrap();
+                share += s;
+            }
+        }
+        assert!(share > 0.05, "{m}");
+        sum / share
+    };
+    let egg = finished_error(&shipped());
+    let hard = finished_error(&root().join("assets/models/completion-net-hard"));
+    println!("truth ≥ 0.8: egg network {egg:+.3}, hard-egg network {hard:+.3}");
+    // On the held-out hard test set: 0.8–0.9 −0.044 → −0.016, 0.9–1.0 −0.079 → −0.056
+    // (assets/models/completion-net-hard/README.md): a third or more of the under-read gone.
+    assert!(
+        egg < 0.0,
+        "the egg network under-reads a finished groove: {egg}"
+    );
+    assert!(hard > egg + 0.01, "hard {hard} against egg {egg}");
+}
