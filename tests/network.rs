@@ -39,6 +39,20 @@ fn dataset_of(name: &str, dir: &Path, args: &[&str]) -> Option<std::path::PathBu
     Some(data)
 }
 
+/// `trepan eval --json` of `model` on `data`: its figures, or the test fails naming why.
+fn eval_json(model: &Path, data: &Path) -> serde_json::Value {
+    let out = trepan(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    serde_json::from_str(stdout(&out).trim()).unwrap()
+}
+
 #[test]
 fn train_checkpoints_resumes_and_evaluates() {
     let dir = tempfile::tempdir().unwrap();
@@ -213,16 +227,7 @@ fn the_shipped_model_keeps_its_figures_on_a_fixed_set() {
     let Some(data) = dataset(dir.path(), &["--frames", "24", "--first-trial", "100000"]) else {
         return;
     };
-    let out = trepan(&[
-        "eval",
-        "--model",
-        shipped().to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let m: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
+    let m = eval_json(&shipped(), &data);
     let (map50, mape) = (
         m["map50"].as_f64().unwrap(),
         m["mape_percent"].as_f64().unwrap(),
@@ -261,16 +266,7 @@ fn the_skull_network_reads_skulls_the_egg_network_cannot() {
         return;
     };
     let figures = |model: &Path| -> (f64, f64) {
-        let out = trepan(&[
-            "eval",
-            "--model",
-            model.to_str().unwrap(),
-            "--data",
-            data.to_str().unwrap(),
-            "--json",
-        ]);
-        assert!(out.status.success(), "{}", stderr(&out));
-        let m: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
+        let m = eval_json(model, &data);
         (
             m["map50"].as_f64().unwrap(),
             m["mape_percent"].as_f64().unwrap(),
@@ -559,16 +555,7 @@ fn the_hard_egg_network_under_reads_a_finished_groove_less_than_the_egg_network(
     };
     // The share-weighted mean signed error over the groove's pixels whose truth is ≥ 0.8.
     let finished_error = |model: &Path| -> f64 {
-        let out = trepan(&[
-            "eval",
-            "--model",
-            model.to_str().unwrap(),
-            "--data",
-            data.to_str().unwrap(),
-            "--json",
-        ]);
-        assert!(out.status.success(), "{}", stderr(&out));
-        let m: serde_json::Value = serde_json::from_str(stdout(&out).trim()).unwrap();
+        let m = eval_json(model, &data);
         let (mut sum, mut share) = (0.0, 0.0);
         for band in m["by_level"].as_array().unwrap() {
             if band["from"].as_f64().unwrap() >= 0.8 - 1e-9 {
