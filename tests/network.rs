@@ -161,19 +161,7 @@ fn train_checkpoints_resumes_and_evaluates() {
     let config: serde_json::Value =
         serde_json::from_slice(&std::fs::read(refined.join("model.json")).unwrap()).unwrap();
     assert_eq!(config["refine_channels"], 2);
-    let eval_json = |m: &Path| {
-        let out = trepan(&[
-            "eval",
-            "--model",
-            m.to_str().unwrap(),
-            "--data",
-            data.to_str().unwrap(),
-            "--json",
-        ]);
-        assert!(out.status.success(), "{}", stderr(&out));
-        out
-    };
-    eval_json(&refined);
+    eval_json(&refined, &data);
     // The refined run's refinement can go on reading the frame itself under the box.
     let framed = dir.path().join("framed");
     let moved = train_into(
@@ -196,7 +184,7 @@ fn train_checkpoints_resumes_and_evaluates() {
         serde_json::from_slice(&std::fs::read(framed.join("model.json")).unwrap()).unwrap();
     assert_eq!(config["refine_detail"], 2);
     let figures = |m: &Path| -> (f64, f64) {
-        let v: serde_json::Value = serde_json::from_str(stdout(&eval_json(m)).trim()).unwrap();
+        let v = eval_json(m, &data);
         assert!(v["fps"].as_f64().unwrap() > 0.0, "{v}");
         (
             v["map50"].as_f64().unwrap(),

@@ -153,7 +153,8 @@ pub struct MethodState {
     /// Per point: its latest two whole passes through its near window, the latest first.
     near_passes: Vec<[Option<NearPass>; 2]>,
     /// Per point: kept at the hold completion or at its depth floor until its force settles
-    /// ([`MethodParams::hold_on_settled_force`]); never unset.
+    /// ([`MethodParams::hold_on_settled_force`]); unset only when a point kept at its floor is
+    /// released ([`left_floor`](Self::left_floor)).
     kept: Vec<bool>,
     /// Per point: kept because its command reached its depth floor ([`reached_floor`](Self::reached_floor)),
     /// until the floor drops away from it ([`left_floor`](Self::left_floor)).
@@ -174,8 +175,8 @@ struct NearPass {
     contact: bool,
     /// The highest contact force read, N.
     peak_n: f64,
-    /// Whether the point was kept when the pass began (a point once kept stays kept, so for
-    /// the whole pass).
+    /// Whether the point was kept when the pass began (a point stays kept unless released
+    /// from its floor, which forgets its finished passes but not one under way).
     kept: bool,
 }
 
