@@ -175,8 +175,8 @@ struct NearPass {
     contact: bool,
     /// The highest contact force read, N.
     peak_n: f64,
-    /// Whether the point was kept when the pass began (a point stays kept unless released
-    /// from its floor, which forgets its finished passes but not one under way).
+    /// Whether the point was kept when the pass began and has not been released from its
+    /// floor since (a release forgets the point's passes, the one under way too).
     kept: bool,
 }
 
@@ -336,6 +336,12 @@ impl MethodState {
             self.floor_kept[i] = false;
             self.kept[i] = false;
             self.near_passes[i] = [None; 2];
+            // A pass under way began at the old floor: it must not count as a kept one.
+            if let Some((j, pass)) = self.near.as_mut()
+                && *j == i
+            {
+                pass.kept = false;
+            }
         }
     }
 
@@ -697,6 +703,25 @@ mod tests {
         );
         sweep(&mut state, 12, |_| 0.03);
         assert_eq!(state.hold(&levels), vec![12]);
+        // Point 14 is released while the burr is over it: the pass under way began at the
+        // old floor and does not count once it is kept again.
+        levels[14] = 0.6;
+        state.reached_floor(14);
+        sweep(&mut state, 14, |_| 0.03);
+        let a14 = circle.angle(14);
+        let spacing = std::f64::consts::TAU / 30.0;
+        state.on_near_force(a14 - 0.1 * spacing, 0.03, true);
+        state.left_floor(14, -200e-6, -300e-6);
+        state.reached_floor(14);
+        state.on_near_force(a14 + 0.1 * spacing, 0.03, true);
+        state.on_near_force(a14 + 0.5 * spacing, 0.0, false);
+        sweep(&mut state, 14, |_| 0.03);
+        assert!(
+            state.hold(&levels).is_empty(),
+            "one kept pass at the new floor, and the one the release cut short"
+        );
+        sweep(&mut state, 14, |_| 0.03);
+        assert_eq!(state.hold(&levels), vec![14]);
         // A held point is not kept again, and without the option the floor keeps nothing.
         state.reached_floor(10);
         assert!(!state.awaits_settled_force(10, 0.84));
