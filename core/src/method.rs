@@ -19,7 +19,7 @@ use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
 
-use crate::planner::Circle;
+use crate::planner::{BREAKTHROUGH_PLAUSIBLE_FROM, Circle};
 use crate::session::ForceEstimate;
 use crate::surface::SurfaceModel;
 use crate::tracking::{SurfaceTracker, Thickness, median};
@@ -91,6 +91,15 @@ pub struct MethodParams {
     /// that sat at their floors reading 0.84–0.89 for 55 min, with at most 60 µm of shell
     /// left, until the trials timed out).
     pub hold_on_settled_force: bool,
+    /// Trepan: from this completion on, a point is lowered only after a pass that read at
+    /// most [`finish_thrust_limit_n`](Self::finish_thrust_limit_n) ...
+    pub finish_from_completion: f64,
+    /// ... newtons: the lead the command runs ahead of the cut by (force ÷ the arm's
+    /// stiffness) is what springs into the membrane when the last shell under the burr gives
+    /// way, so near the end it is kept under what the membrane bears (measured: points
+    /// through at 60–90 mN, the burr 38–46 µm into the membrane a pass later). Equal to
+    /// `thrust_limit_n`, it changes nothing.
+    pub finish_thrust_limit_n: f64,
 }
 
 impl MethodParams {
@@ -105,6 +114,8 @@ impl MethodParams {
             thrust_limit_n: 0.15,
             median_of_readings: 1,
             hold_on_settled_force: false,
+            finish_from_completion: 1.0,
+            finish_thrust_limit_n: 0.15,
         }
     }
 }
@@ -159,6 +170,9 @@ pub struct MethodState {
     /// Per point: kept because its command reached its depth floor ([`reached_floor`](Self::reached_floor)),
     /// until the floor drops away from it ([`left_floor`](Self::left_floor)).
     floor_kept: Vec<bool>,
+    /// Per point: its floor was found above the shell ([`hold`](Self::hold)), and it has
+    /// none from then on.
+    floor_above_shell: Vec<bool>,
 }
 
 /// A floor-kept point is released once its floor has dropped this far below its command: the
@@ -178,6 +192,8 @@ struct NearPass {
     /// Whether the point was kept when the pass began and has not been released from its
     /// floor since (a release forgets the point's passes, the one under way too).
     kept: bool,
+    /// The point's command when the pass began, m.
+    command_z_m: f64,
 }
 
 /// A kept point's force has settled when a pass's peak fell by less than this share of the
@@ -186,6 +202,11 @@ struct NearPass {
 /// burr makes the peak fall by about half or more. Chosen between that and the membrane's
 /// steady reading, not fitted.
 pub const SETTLED_FALL: f64 = 0.25;
+
+/// Two passes are at one command when it moved by at most this between them: a stalled
+/// point is lowered only while the force of a new pass is still under the limit, a fraction
+/// of a second at about a micron a second.
+const STILL_M: f64 = 2e-6;
 
 /// A pass "over" a point is the burr within this share of the points' spacing of it: the
 /// zone (half the spacing) reaches the shell toward the neighbours, which may still be there
@@ -214,6 +235,7 @@ impl MethodState {
             near_passes: vec![[None; 2]; circle.len()],
             kept: vec![false; circle.len()],
             floor_kept: vec![false; circle.len()],
+            floor_above_shell: vec![false; circle.len()],
         })
     }
 
@@ -260,9 +282,16 @@ impl MethodState {
     }
 
     /// Records the contact force with the burr at `angle_rad`, and whether it is contact
-    /// ([`crate::contact`]), for [`MethodParams::hold_on_settled_force`]: a pass through a
-    /// point's near window ends when a reading falls outside it.
-    pub fn on_near_force(&mut self, angle_rad: f64, force_n: f64, in_contact: bool) {
+    /// ([`crate::contact`]), with the nearest point commanded at `command_z_m`, for
+    /// [`MethodParams::hold_on_settled_force`]: a pass through a point's near window ends
+    /// when a reading falls outside it.
+    pub fn on_near_force(
+        &mut self,
+        angle_rad: f64,
+        force_n: f64,
+        in_contact: bool,
+        command_z_m: f64,
+    ) {
         use std::f64::consts::{PI, TAU};
         if !self.params.hold_on_settled_force {
             // Nothing reads the passes: keep the force sample's path as it was.
@@ -290,6 +319,7 @@ impl MethodState {
                         contact: in_contact,
                         peak_n: force_n,
                         kept: self.kept[i],
+                        command_z_m,
                     },
                 ));
             }
@@ -303,6 +333,31 @@ impl MethodState {
             [Some(last), _] if last.kept && !last.contact => true,
             [Some(last), Some(before)] if last.kept && before.kept => {
                 last.peak_n >= (1.0 - SETTLED_FALL) * before.peak_n
+            }
+            _ => false,
+        }
+    }
+
+    /// Whether point `i`, at `completion`, shows the membrane's signature while the finishing
+    /// limit stalls it ([`MethodParams::finish_thrust_limit_n`]): its last two passes both in
+    /// contact above that limit, at one command (so nothing lowered it between them), the
+    /// later peak fallen by less than [`SETTLED_FALL`]. Under a still command shell gives way
+    /// pass by pass (at 60 mN the burr cuts tens of microns a pass, and the lead with it), the
+    /// membrane does not (measured: a through point stalled at 50–78 mN for five passes, its
+    /// peaks falling at most 14 % a pass, until it wore through).
+    fn through_while_stalled(&self, i: usize, completion: f64) -> bool {
+        if completion < self.params.finish_from_completion {
+            return false;
+        }
+        let limit = self.params.finish_thrust_limit_n;
+        match self.near_passes[i] {
+            [Some(last), Some(before)] => {
+                last.contact
+                    && before.contact
+                    && before.peak_n > limit
+                    && last.peak_n > limit
+                    && (last.command_z_m - before.command_z_m).abs() <= STILL_M
+                    && last.peak_n >= (1.0 - SETTLED_FALL) * before.peak_n
             }
             _ => false,
         }
@@ -333,25 +388,39 @@ impl MethodState {
     /// [`FLOOR_RELEASE_M`] below the command; its passes while kept no longer count.
     pub fn left_floor(&mut self, i: usize, z_m: f64, floor_m: f64) {
         if self.floor_kept[i] && !self.held[i] && z_m - floor_m > FLOOR_RELEASE_M {
-            self.floor_kept[i] = false;
-            self.kept[i] = false;
-            self.near_passes[i] = [None; 2];
-            // A pass under way began at the old floor: it must not count as a kept one.
-            if let Some((j, pass)) = self.near.as_mut()
-                && *j == i
-            {
-                pass.kept = false;
-            }
+            self.release(i);
         }
     }
 
-    /// Trepan: whether point `i` may be lowered, its latest pass having read at most the
-    /// thrust limit. The arm is position-controlled: a point lowered faster than the burr cuts
-    /// there only raises the force, and the command runs ahead of the cut by force ÷ stiffness;
-    /// when the shell under the burr gives way that lead is released into the membrane at once.
-    /// Capping the force caps the lead, whatever the stiffness.
-    pub fn may_lower(&self, i: usize) -> bool {
-        self.params.method != Method::Trepan || self.zone_thrust[i] <= self.params.thrust_limit_n
+    /// Point `i`, kept at its floor, is lowered on; its passes while kept no longer count.
+    fn release(&mut self, i: usize) {
+        self.floor_kept[i] = false;
+        self.kept[i] = false;
+        self.near_passes[i] = [None; 2];
+        // A pass under way began at the old floor: it must not count as a kept one.
+        if let Some((j, pass)) = self.near.as_mut()
+            && *j == i
+        {
+            pass.kept = false;
+        }
+    }
+
+    /// Trepan: whether point `i`, at `completion`, may be lowered, its latest pass having read
+    /// at most the thrust limit (from [`MethodParams::finish_from_completion`] on, the
+    /// finishing limit). The arm is position-controlled: a point lowered faster than the burr
+    /// cuts there only raises the force, and the command runs ahead of the cut by force ÷
+    /// stiffness; when the shell under the burr gives way that lead is released into the
+    /// membrane at once. Capping the force caps the lead, whatever the stiffness.
+    pub fn may_lower(&self, i: usize, completion: f64) -> bool {
+        if self.params.method != Method::Trepan {
+            return true;
+        }
+        let limit = if completion >= self.params.finish_from_completion {
+            self.params.finish_thrust_limit_n
+        } else {
+            self.params.thrust_limit_n
+        };
+        self.zone_thrust[i] <= limit
     }
 
     /// Trepan: how far to lift point `i` as it is held: [`MethodParams::lift_m`] plus the
@@ -384,6 +453,9 @@ impl MethodState {
     /// its own zone less the thickness estimate (none for a zone without a sample).
     pub fn floor_z(&self, i: usize) -> Option<f64> {
         if self.params.method != Method::Trepan {
+            return None;
+        }
+        if self.floor_above_shell[i] {
             return None;
         }
         let t = self.thickness?;
@@ -462,11 +534,25 @@ impl MethodState {
         let hold = self.params.hold_completion;
         let mut newly = Vec::new();
         for (i, &c) in levels.iter().enumerate() {
+            if !self.held[i]
+                && self.params.hold_on_settled_force
+                && self.through_while_stalled(i, c)
+            {
+                self.held[i] = true;
+                newly.push(i);
+                continue;
+            }
             if self.held[i] || (c < hold && !self.kept[i]) {
                 continue;
             }
             if self.awaits_settled_force(i, c) {
                 self.kept[i] = true;
+            } else if self.floor_kept[i] && c < BREAKTHROUGH_PLAUSIBLE_FROM {
+                // Settled at its floor while it reads under half done: the floor is where
+                // the shell is not (its surface sample wrong, measured: 370 µm high on a
+                // steep zone, which held a point with 320 µm of shell under it). Lower on.
+                self.floor_above_shell[i] = true;
+                self.release(i);
             } else {
                 self.held[i] = true;
                 newly.push(i);
@@ -530,13 +616,36 @@ mod tests {
             Some([1, 2, 3])
         );
         // The pass's highest reading gates the zone's lowering until the next pass.
-        assert!(!state.may_lower(1));
+        assert!(!state.may_lower(1, 0.0));
         state.on_thrust(14f64.to_radians(), 0.0);
-        assert!(!state.may_lower(1), "still the same pass");
+        assert!(!state.may_lower(1, 0.0), "still the same pass");
         // Past the middle of the zone: its point is behind the burr; across 0°, wrapping.
         assert_eq!(state.on_thrust(355f64.to_radians(), 1.0), Some([0, 0, 1]));
         state.on_thrust(13f64.to_radians(), 0.01);
-        assert!(state.may_lower(1), "a new pass read less");
+        assert!(state.may_lower(1, 0.0), "a new pass read less");
+    }
+
+    #[test]
+    fn near_the_end_a_point_is_lowered_only_under_the_finishing_limit() {
+        let circle = Circle::new(30, 8e-3).unwrap();
+        let params = MethodParams {
+            finish_from_completion: 0.7,
+            finish_thrust_limit_n: 0.04,
+            ..trepan()
+        };
+        let mut state = MethodState::new(params, &circle).unwrap();
+        // A pass over point 1 at 60 mN: under the thrust limit, over the finishing one.
+        state.on_thrust(12f64.to_radians(), 0.06);
+        assert!(state.may_lower(1, 0.69), "below the finishing completion");
+        assert!(!state.may_lower(1, 0.7), "from it on, 60 mN is too much");
+        // The next pass over it reads 35 mN: the lead is cut down, lower on.
+        state.on_thrust(36f64.to_radians(), 0.0);
+        state.on_thrust(12f64.to_radians(), 0.035);
+        assert!(state.may_lower(1, 0.8));
+        // Off by default: the paper's parameters keep one limit.
+        let mut plain = MethodState::new(trepan(), &circle).unwrap();
+        plain.on_thrust(12f64.to_radians(), 0.06);
+        assert!(plain.may_lower(1, 0.99));
     }
 
     #[test]
@@ -610,7 +719,7 @@ mod tests {
         for k in 0..=100 {
             let share = k as f64 / 100.0 - 0.5;
             let f = force(share);
-            state.on_near_force(circle.angle(i) + share * spacing, f, f > 0.01);
+            state.on_near_force(circle.angle(i) + share * spacing, f, f > 0.01, 0.0);
         }
     }
 
@@ -710,11 +819,11 @@ mod tests {
         sweep(&mut state, 14, |_| 0.03);
         let a14 = circle.angle(14);
         let spacing = std::f64::consts::TAU / 30.0;
-        state.on_near_force(a14 - 0.1 * spacing, 0.03, true);
+        state.on_near_force(a14 - 0.1 * spacing, 0.03, true, 0.0);
         state.left_floor(14, -200e-6, -300e-6);
         state.reached_floor(14);
-        state.on_near_force(a14 + 0.1 * spacing, 0.03, true);
-        state.on_near_force(a14 + 0.5 * spacing, 0.0, false);
+        state.on_near_force(a14 + 0.1 * spacing, 0.03, true, 0.0);
+        state.on_near_force(a14 + 0.5 * spacing, 0.0, false, 0.0);
         sweep(&mut state, 14, |_| 0.03);
         assert!(
             state.hold(&levels).is_empty(),
@@ -766,5 +875,80 @@ mod tests {
             single.fuse(&[0.95, 0.3, 0.0], None, &levels),
             vec![0.95, 0.3, 0.0]
         );
+    }
+
+    /// A pass over point `i` with the force `force_n` in contact all through its near
+    /// window and the point commanded at `command_z_m`.
+    fn pass_at(state: &mut MethodState, i: usize, force_n: f64, command_z_m: f64) {
+        let circle = *state.tracker().circle();
+        let spacing = std::f64::consts::TAU / circle.len() as f64;
+        for k in 0..=100 {
+            let share = k as f64 / 100.0 - 0.5;
+            let inside = share.abs() <= NEAR_SHARE;
+            let f = if inside { force_n } else { 0.0 };
+            state.on_near_force(circle.angle(i) + share * spacing, f, inside, command_z_m);
+        }
+    }
+
+    #[test]
+    fn a_point_stalled_by_the_finishing_limit_is_held_on_the_membrane_s_steady_force() {
+        let circle = Circle::new(30, 8e-3).unwrap();
+        let stalled = || {
+            let params = MethodParams {
+                hold_on_settled_force: true,
+                finish_from_completion: 0.7,
+                finish_thrust_limit_n: 0.04,
+                ..trepan()
+            };
+            MethodState::new(params, &circle).unwrap()
+        };
+        let mut levels = vec![0.0; 30];
+        levels[3] = 0.8;
+        // Two passes at one command, 60 then 55 mN: the membrane, held.
+        let mut state = stalled();
+        pass_at(&mut state, 3, 0.060, -300e-6);
+        pass_at(&mut state, 3, 0.055, -300e-6);
+        assert_eq!(state.hold(&levels), vec![3]);
+        // The force halved: shell gave way under the still command, not held.
+        let mut state = stalled();
+        pass_at(&mut state, 3, 0.060, -300e-6);
+        pass_at(&mut state, 3, 0.030, -300e-6);
+        assert!(state.hold(&levels).is_empty());
+        // Steady, but lowered 10 µm between the passes: that is cutting, not held.
+        let mut state = stalled();
+        pass_at(&mut state, 3, 0.060, -300e-6);
+        pass_at(&mut state, 3, 0.060, -310e-6);
+        assert!(state.hold(&levels).is_empty());
+        // Steady and still, but under the finishing completion: not stalled, not held.
+        let mut state = stalled();
+        pass_at(&mut state, 3, 0.060, -300e-6);
+        pass_at(&mut state, 3, 0.060, -300e-6);
+        levels[3] = 0.65;
+        assert!(state.hold(&levels).is_empty());
+    }
+
+    #[test]
+    fn a_point_settled_at_its_floor_under_half_done_loses_its_floor_and_is_lowered_on() {
+        let circle = Circle::new(30, 8e-3).unwrap();
+        let settle_at_floor = |c: f64| {
+            let mut state = settled_hold(&circle);
+            let mut levels = vec![0.0; 30];
+            levels[5] = c;
+            state.reached_floor(5);
+            // Two kept passes without contact: settled.
+            sweep(&mut state, 5, |_| 0.0);
+            sweep(&mut state, 5, |_| 0.0);
+            let newly = state.hold(&levels);
+            (state, newly)
+        };
+        // Reading 0.6: through at its floor as far as anything says, held.
+        let (state, newly) = settle_at_floor(0.6);
+        assert_eq!(newly, vec![5]);
+        assert!(state.is_held(5));
+        // Reading 0.3: a floor the burr never cut down to is above the shell; released.
+        let (state, newly) = settle_at_floor(0.3);
+        assert!(newly.is_empty() && !state.is_held(5));
+        assert!(!state.awaits_settled_force(5, 0.3), "no longer kept");
+        assert!(state.floor_above_shell[5] && state.floor_z(5).is_none());
     }
 }

@@ -533,7 +533,8 @@ impl Planner {
             return;
         };
         let in_contact = reading.in_contact;
-        state.on_near_force(angle_rad, reading.force_n, in_contact);
+        let command_z = self.depth.depths()[self.circle.nearest(angle_rad)];
+        state.on_near_force(angle_rad, reading.force_n, in_contact, command_z);
         let mut moved = false;
         for i in state
             .on_thrust(angle_rad, reading.force_n)
@@ -620,7 +621,7 @@ impl Planner {
                     .map(|i| {
                         let c = self.completion.levels()[i];
                         if state.is_held(i)
-                            || !state.may_lower(i)
+                            || !state.may_lower(i, c)
                             || state.awaits_settled_force(i, c)
                         {
                             0.0

@@ -68,6 +68,12 @@ pub struct PlannerConfig {
     /// force over it settles ([`MethodParams::hold_on_settled_force`]).
     #[serde(default = "default_hold_on_settled_force")]
     pub hold_on_settled_force: bool,
+    /// Trepan: from this completion on, a point is lowered only after a pass that read at
+    /// most `finish_thrust_limit_mn` (default 1: never) ...
+    #[serde(default = "default_finish_from_completion")]
+    pub finish_from_completion: f64,
+    /// ... this (default: `thrust_limit_mn`).
+    pub finish_thrust_limit_mn: Option<f64>,
 }
 
 fn default_interpolation() -> SplineKind {
@@ -99,6 +105,10 @@ fn default_hold_on_settled_force() -> bool {
     MethodParams::paper().hold_on_settled_force
 }
 
+fn default_finish_from_completion() -> f64 {
+    MethodParams::paper().finish_from_completion
+}
+
 fn default_lift_um() -> f64 {
     MethodParams::paper().lift_m * 1e6
 }
@@ -125,6 +135,9 @@ impl PlannerConfig {
                 thrust_limit_n: self.thrust_limit_mn * 1e-3,
                 median_of_readings: self.median_of_readings,
                 hold_on_settled_force: self.hold_on_settled_force,
+                finish_from_completion: self.finish_from_completion,
+                finish_thrust_limit_n: self.finish_thrust_limit_mn.unwrap_or(self.thrust_limit_mn)
+                    * 1e-3,
             },
         })
     }

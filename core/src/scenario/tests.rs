@@ -328,6 +328,16 @@ fn a_method_is_read_and_one_that_reads_force_needs_a_sensor() {
         "tool_tilt_deg = 55.0\ncompliance_um_per_mn = -1.0",
     ));
     assert_eq!(p.field, "planner.compliance_um_per_mn", "{p:?}");
+    let p = problem(&edited(
+        "tool_tilt_deg = 55.0",
+        "tool_tilt_deg = 55.0\nfinish_from_completion = 1.5",
+    ));
+    assert_eq!(p.field, "planner.finish_from_completion", "{p:?}");
+    let p = problem(&edited(
+        "tool_tilt_deg = 55.0",
+        "tool_tilt_deg = 55.0\nfinish_thrust_limit_mn = -40.0",
+    ));
+    assert_eq!(p.field, "planner.finish_thrust_limit_mn", "{p:?}");
     for bad in ["0", "101"] {
         let p = problem(&edited(
             "tool_tilt_deg = 55.0",

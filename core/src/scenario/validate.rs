@@ -288,6 +288,10 @@ impl Scenario {
         v.at_least("planner.lift_um", p.lift_um, 0.0);
         v.at_least("planner.compliance_um_per_mn", p.compliance_um_per_mn, 0.0);
         v.positive("planner.thrust_limit_mn", p.thrust_limit_mn);
+        v.fraction("planner.finish_from_completion", p.finish_from_completion);
+        if let Some(limit) = p.finish_thrust_limit_mn {
+            v.positive("planner.finish_thrust_limit_mn", limit);
+        }
         if !(1..=MAX_MEDIAN_OF_READINGS).contains(&p.median_of_readings) {
             v.fail(
                 "planner.median_of_readings",
