@@ -196,6 +196,14 @@ struct NearPass {
     command_z_m: f64,
 }
 
+impl NearPass {
+    /// Whether this pass's peak fell by less than [`SETTLED_FALL`] from `before`'s: the
+    /// force did not give way as shell under a still command does.
+    fn steady_after(&self, before: &NearPass) -> bool {
+        self.peak_n >= (1.0 - SETTLED_FALL) * before.peak_n
+    }
+}
+
 /// A kept point's force has settled when a pass's peak fell by less than this share of the
 /// one before: at a still command a pass cuts away a good part of the lead (the lead is what
 /// the last lap's lowering left, 15–60 µm, and a pass cuts about as much), so shell under the
@@ -331,9 +339,7 @@ impl MethodState {
     fn force_settled(&self, i: usize) -> bool {
         match self.near_passes[i] {
             [Some(last), _] if last.kept && !last.contact => true,
-            [Some(last), Some(before)] if last.kept && before.kept => {
-                last.peak_n >= (1.0 - SETTLED_FALL) * before.peak_n
-            }
+            [Some(last), Some(before)] if last.kept && before.kept => last.steady_after(&before),
             _ => false,
         }
     }
@@ -344,7 +350,8 @@ impl MethodState {
     /// later peak fallen by less than [`SETTLED_FALL`]. Under a still command shell gives way
     /// pass by pass (at 60 mN the burr cuts tens of microns a pass, and the lead with it), the
     /// membrane does not (measured: a through point stalled at 50–78 mN for five passes, its
-    /// peaks falling at most 14 % a pass, until it wore through).
+    /// peaks falling at most 14 % a pass, until it wore through). The passes are recorded
+    /// only with [`MethodParams::hold_on_settled_force`]; without it this is never so.
     fn through_while_stalled(&self, i: usize, completion: f64) -> bool {
         if completion < self.params.finish_from_completion {
             return false;
@@ -357,7 +364,7 @@ impl MethodState {
                     && before.peak_n > limit
                     && last.peak_n > limit
                     && (last.command_z_m - before.command_z_m).abs() <= STILL_M
-                    && last.peak_n >= (1.0 - SETTLED_FALL) * before.peak_n
+                    && last.steady_after(&before)
             }
             _ => false,
         }
@@ -534,10 +541,7 @@ impl MethodState {
         let hold = self.params.hold_completion;
         let mut newly = Vec::new();
         for (i, &c) in levels.iter().enumerate() {
-            if !self.held[i]
-                && self.params.hold_on_settled_force
-                && self.through_while_stalled(i, c)
-            {
+            if !self.held[i] && self.through_while_stalled(i, c) {
                 self.held[i] = true;
                 newly.push(i);
                 continue;

@@ -296,6 +296,14 @@ fn locations_count_characters_from_one() {
     assert_eq!(location_of("é = 1", 3), Location { line: 1, column: 3 });
 }
 
+/// The problem with the reference scenario given one more `[planner]` line.
+fn planner_problem(line: &str) -> FieldProblem {
+    problem(&edited(
+        "tool_tilt_deg = 55.0",
+        &format!("tool_tilt_deg = 55.0\n{line}"),
+    ))
+}
+
 #[test]
 fn a_method_is_read_and_one_that_reads_force_needs_a_sensor() {
     let s = Scenario::from_toml_str(
@@ -308,41 +316,20 @@ fn a_method_is_read_and_one_that_reads_force_needs_a_sensor() {
     )
     .unwrap();
     assert_eq!(s.planner.method, crate::method::Method::Trepan);
-    let p = problem(&edited(
-        "tool_tilt_deg = 55.0",
-        "tool_tilt_deg = 55.0\nmethod = \"stereo\"",
-    ));
+    let p = planner_problem("method = \"stereo\"");
     assert!(p.field.starts_with("planner.method"), "{p:?}");
-    let p = problem(&edited(
-        "tool_tilt_deg = 55.0",
-        "tool_tilt_deg = 55.0\nhold_completion = 1.5",
-    ));
+    let p = planner_problem("hold_completion = 1.5");
     assert_eq!(p.field, "planner.hold_completion", "{p:?}");
-    let p = problem(&edited(
-        "tool_tilt_deg = 55.0",
-        "tool_tilt_deg = 55.0\nthrust_limit_mn = 0.0",
-    ));
+    let p = planner_problem("thrust_limit_mn = 0.0");
     assert_eq!(p.field, "planner.thrust_limit_mn", "{p:?}");
-    let p = problem(&edited(
-        "tool_tilt_deg = 55.0",
-        "tool_tilt_deg = 55.0\ncompliance_um_per_mn = -1.0",
-    ));
+    let p = planner_problem("compliance_um_per_mn = -1.0");
     assert_eq!(p.field, "planner.compliance_um_per_mn", "{p:?}");
-    let p = problem(&edited(
-        "tool_tilt_deg = 55.0",
-        "tool_tilt_deg = 55.0\nfinish_from_completion = 1.5",
-    ));
+    let p = planner_problem("finish_from_completion = 1.5");
     assert_eq!(p.field, "planner.finish_from_completion", "{p:?}");
-    let p = problem(&edited(
-        "tool_tilt_deg = 55.0",
-        "tool_tilt_deg = 55.0\nfinish_thrust_limit_mn = -40.0",
-    ));
+    let p = planner_problem("finish_thrust_limit_mn = -40.0");
     assert_eq!(p.field, "planner.finish_thrust_limit_mn", "{p:?}");
     for bad in ["0", "101"] {
-        let p = problem(&edited(
-            "tool_tilt_deg = 55.0",
-            &format!("tool_tilt_deg = 55.0\nmedian_of_readings = {bad}"),
-        ));
+        let p = planner_problem(&format!("median_of_readings = {bad}"));
         assert_eq!(p.field, "planner.median_of_readings", "{p:?}");
         assert!(p.message.contains(bad), "{p:?}");
     }
