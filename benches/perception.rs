@@ -41,7 +41,8 @@ fn bench(c: &mut Criterion) {
         ),
         |b| b.iter(|| black_box(predictor.read(&rgb, w, h))),
     );
-    // The same backbone without the refinement (test MAPE 23.9 % against 13.9 %).
+    // The same backbone without the refinement, which reads the completion less well (see
+    // docs/experiments/2026-12-17-completion-net-frame.md).
     let plain = Predictor::open(&root.join("assets/models/completion-net"))
         .unwrap_or_else(|e| panic!("the plain model: {e}"));
     group.bench_function("plain_read", |b| {

@@ -5,7 +5,7 @@
 //! The ticks timed are ticks of a session that is drilling the nominal egg, upright and
 //! centred, so that the whole circle is cut from the first lap (a drawn egg's tilt leaves part
 //! of its circle untouched for minutes): each run of them starts from a fresh trial drilled for
-//! 60 s, and stops 40 s later, before the stop rule (≈ 122 s); the bench asserts that no timed
+//! 60 s, and stops 40 s later, before the stop rule holds; the bench asserts that no timed
 //! tick ended the session and that the burr was in the shell at most of them.
 
 use std::hint::black_box;

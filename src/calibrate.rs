@@ -29,8 +29,9 @@ pub const CALIBRATION_FILE: &str = "calibration.json";
 const BINS: usize = 10;
 
 /// A pair counts where the reading is at least this. A reading near zero is mostly the burr
-/// hiding its point (measured: readings under 0.1 stood for a mean truth of 0.47), which the
-/// planner's running maximum already ignores; fitted, they would lift every zero reading.
+/// hiding its point, not an untouched one, and the planner's running maximum already ignores
+/// it; fitted, such readings would lift every zero reading (see
+/// docs/experiments/2026-12-17-network-calibration.md).
 const COUNT_FROM: f64 = 0.05;
 
 /// What `calibration.json` holds.
@@ -255,7 +256,7 @@ mod tests {
         // Finished points read with a small spread, mid-range ones with a wide one.
         assert!(spread.std_at(0.97) < spread.std_at(0.5), "{spread:?}");
         assert_eq!(c.apply(0.0), 0.0);
-        // Its fit: readings of 0.8-0.9 stood for a mean truth of 0.934, 0.9-1.0 for 0.997.
+        // Its fit: a high reading stands for a truth nearer finished than it says.
         assert!(c.apply(0.87) > 0.9, "{}", c.apply(0.87));
         assert!(c.apply(0.95) > 0.97, "{}", c.apply(0.95));
         let mut last = 0.0;

@@ -30,8 +30,8 @@ use clap::Parser;
 use cli::{Cli, Command};
 
 /// mimalloc keeps freed memory for reuse, where glibc's allocator hands the network's large
-/// per-op buffers back to the system and faults them in again on the next reading (a third of
-/// a reading's time on this machine: docs/network.md#speed).
+/// per-op buffers back to the system and faults them in again on the next reading
+/// (docs/network.md#speed; see docs/experiments/2026-12-17-perception-speed.md).
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 

@@ -31,7 +31,7 @@ impl Default for BreakthroughParams {
     /// 0.15 s: the settling (≈ 50 ms on the nominal arm), the sensor's 35 Hz filter and the
     /// contact monitor's 1/30 s window, with margin. A fall to 30 % of the peak: the membrane
     /// pushes back far less than the shell did. A peak of 30 mN: three times the contact
-    /// threshold's floor, and half the force drilling an eggshell takes.
+    /// threshold's floor, and well under the force drilling an eggshell takes.
     fn default() -> Self {
         Self {
             drop_window_s: 0.15,

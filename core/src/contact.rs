@@ -12,23 +12,23 @@
 //! when it falls below half of it (hysteresis, so noise at the threshold does not chatter).
 //!
 //! **The weight turns with the tool.** The controller holds the drill's axis, not its turn
-//! about the axis, and the wrist turns a few degrees about it over a lap (up to 10–15° on a
-//! steep egg): the weight's share across the axis (about 1 N at a 55° lean) swings through the
-//! sensor's x and y, 0–65 mN in a lap of an oracle trial, as much as drilling pushes. So the
-//! weight is kept in the arm's base frame, where it does not move (straight down: the base
-//! stands level), and turned into the sensor's frame at each sample with the tool's
-//! orientation there (from the joint positions), and the sensor's bias is kept in the sensor's
-//! frame. With the handpiece's weight known ([`ContactParams::tool_weight_n`], a scale's
-//! figure) the tare separates the two; without it the whole tare is taken as weight and the
-//! bias turns with the tool, an error of bias × angle (50 mN × 0.25 rad: 10–15 mN in the air
-//! on hard eggs, enough to read as contact).
+//! about the axis, and the wrist turns a few degrees about it over a lap: the weight's share
+//! across the axis (about 1 N at a 55° lean) swings through the sensor's x and y by as much as
+//! drilling pushes (see docs/experiments/2026-12-21-contact-fix.md). So the weight is kept in
+//! the arm's base frame, where it does not move (straight down: the base stands level), and
+//! turned into the sensor's frame at each sample with the tool's orientation there (from the
+//! joint positions), and the sensor's bias is kept in the sensor's frame. With the handpiece's
+//! weight known ([`ContactParams::tool_weight_n`], a scale's figure) the tare separates the
+//! two; without it the whole tare is taken as weight and the bias turns with the tool, an error
+//! of bias × angle, enough on a steep egg to read as contact in the air.
 //!
 //! Contact is read on the whole force, not the thrust: with the drill leaning, a groove wall
 //! pushes the burr across its axis, and the axial share can fall below the threshold while the
-//! burr cuts. Read on the thrust, contact came and went mid-cut, and each false "first
-//! contact" put a surface sample 140 µm below the shell (an oracle trial of seed 2023). The
-//! magnitude of a mean-zero vector whose axes each have at most σ exceeds kσ no more often than
-//! a χ with three degrees of freedom does (k = 6: about 10⁻⁷ per window).
+//! burr cuts. Read on the thrust, contact comes and goes mid-cut, and each false "first
+//! contact" puts a surface sample below the shell (see
+//! docs/experiments/2026-12-21-contact-fix.md). The magnitude of a mean-zero vector whose axes
+//! each have at most σ exceeds kσ no more often than a χ with three degrees of freedom does
+//! (k = 6: about 10⁻⁷ per window).
 
 use std::collections::VecDeque;
 
@@ -53,9 +53,9 @@ pub struct ContactParams {
 
 impl Default for ContactParams {
     /// A 1 s tare, a 1/30 s window (the burr moves 67 µm at 2 mm/s), six standard
-    /// deviations (five gave one false contact in 1000 s of noise, the tare's estimate of the
-    /// noise being itself uncertain), at least 10 mN (drilling an eggshell takes about 60 mN),
-    /// the tool's weight unknown.
+    /// deviations (fewer give false contacts in long noise, the tare's estimate of the noise
+    /// being itself uncertain), at least 10 mN (well under what drilling an eggshell takes),
+    /// the tool's weight unknown (see docs/experiments/2026-12-21-contact-fix.md).
     fn default() -> Self {
         Self {
             tare_s: 1.0,

@@ -8,10 +8,8 @@
 //! The chain is written here rather than taken from the `k` crate (openrr/k), which does the
 //! same from a URDF: k's newest release, 0.32.0, is built on nalgebra 0.30, so it would compile
 //! a second nalgebra beside the workspace's 0.35 whose types do not mix with ours (every pose
-//! and Jacobian would be copied across), and it is slower here: at the CVR038's home pose, FK
-//! of the burr 389 ns against k's 503–556 ns, the geometric Jacobian 401–520 ns against
-//! 1962–2701 ns (release build, 10⁶ calls, best of 5, two runs on the 2-core development
-//! machine; both agree to the last digit).
+//! and Jacobian would be copied across), and it is slower here at both FK and the Jacobian,
+//! which agree with ours to the last digit (see docs/experiments/README.md).
 
 use std::path::Path;
 

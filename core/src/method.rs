@@ -77,28 +77,20 @@ pub struct MethodParams {
     /// readings (1: each reading as it comes). One frame that over-reads a point would
     /// otherwise hold it for good: the running maximum keeps every spike.
     pub median_of_readings: usize,
-    /// Trepan: a point at the hold completion is kept where it is, neither lowered nor
-    /// lifted, until the force over it (the burr within a quarter of the points' spacing)
-    /// settles: a pass without contact, or a pass whose peak force fell by less than
-    /// [`SETTLED_FALL`] from the previous one, both passes made with the point kept. Only then
-    /// is it held and lifted. The burr rides above its command by the cutting force ÷ the
-    /// arm's stiffness, so a point held while it still cuts keeps that much shell; under a
-    /// still command the shell gives way pass by pass and the force falls, while a membrane
-    /// pressed through a finished point pushes back the same every pass (measured: 20–30 mN,
-    /// which is contact). A point that reaches its depth floor ([`MethodState::floor_z`]) is
-    /// kept the same way whatever its reading: it cannot go deeper, and a reading that stays
-    /// under the hold completion there would otherwise keep it for good (measured: points
-    /// that sat at their floors reading 0.84–0.89 for 55 min, with at most 60 µm of shell
-    /// left, until the trials timed out).
+    /// Trepan: a point at the hold completion, or at its depth floor ([`MethodState::floor_z`])
+    /// whatever its reading, is kept still until the force over it (the burr within a quarter
+    /// of the points' spacing) settles: a kept pass without contact, or one whose peak fell by
+    /// less than [`SETTLED_FALL`]. Only then is it held and lifted: a falling force is shell
+    /// still giving way under the burr, a steady one the membrane
+    /// (see docs/experiments/2026-12-21-hold-on-settled-force.md).
     pub hold_on_settled_force: bool,
     /// Trepan: from this completion on, a point is lowered only after a pass that read at
     /// most [`finish_thrust_limit_n`](Self::finish_thrust_limit_n) ...
     pub finish_from_completion: f64,
-    /// ... newtons: the lead the command runs ahead of the cut by (force ÷ the arm's
-    /// stiffness) is what springs into the membrane when the last shell under the burr gives
-    /// way, so near the end it is kept under what the membrane bears (measured: points
-    /// through at 60–90 mN, the burr 38–46 µm into the membrane a pass later). Equal to
-    /// `thrust_limit_n`, it changes nothing.
+    /// ... newtons: the command's lead over the cut (force ÷ the arm's stiffness) springs into
+    /// the membrane when the last shell under the burr gives way, so near the end it is kept
+    /// under what the membrane bears (see docs/experiments/2026-12-24-finishing-the-cut.md).
+    /// Equal to `thrust_limit_n`, it changes nothing.
     pub finish_thrust_limit_n: f64,
 }
 
@@ -127,8 +119,8 @@ const SAMPLE_NOISE_M: f64 = 10e-6;
 /// A thickness estimate is used only from this many points ...
 const TRUSTED_POINTS: usize = 10;
 /// ... with a spread of at most this share of it: an estimate from the first few points is
-/// far off (measured: 238 ± 100 µm from 6 points on a 334 µm shell, which held a point with
-/// 240 µm left).
+/// far off, and the floor it sets can hold a point with shell left
+/// (see docs/experiments/2026-12-17-surface-fit-and-thickness.md).
 const TRUSTED_SPREAD: f64 = 0.1;
 
 /// The inverse-variance mean of a reading and the force model's (an exact reading, σ = 0,
@@ -167,8 +159,9 @@ pub struct MethodState {
     /// ([`MethodParams::hold_on_settled_force`]); unset only when a point kept at its floor is
     /// released ([`left_floor`](Self::left_floor)).
     kept: Vec<bool>,
-    /// Per point: kept because its command reached its depth floor ([`reached_floor`](Self::reached_floor)),
-    /// until the floor drops away from it ([`left_floor`](Self::left_floor)).
+    /// Per point: kept because its command reached its depth floor
+    /// ([`reached_floor`](Self::reached_floor)), until the floor drops away from it
+    /// ([`left_floor`](Self::left_floor)).
     floor_kept: Vec<bool>,
     /// Per point: its floor was found above the shell ([`hold`](Self::hold)), and it has
     /// none from then on.
@@ -176,10 +169,10 @@ pub struct MethodState {
 }
 
 /// A floor-kept point is released once its floor has dropped this far below its command: the
-/// thickness estimate grows as more points reach mid-range (measured: floors moving down
-/// 83–166 µm over a trial), and a point kept at an early floor keeps the shell under it.
-/// About one surface sample's noise ([`SAMPLE_NOISE_M`]), so that the floor's small changes
-/// do not release and keep a point over and over. Chosen, not fitted.
+/// thickness estimate grows as more points reach mid-range, and a point kept at an early
+/// floor keeps the shell under it (see docs/experiments/2026-12-21-settled-hold-test-seed.md).
+/// About one surface sample's noise ([`SAMPLE_NOISE_M`]), so that the floor's small changes do
+/// not release and keep a point over and over. Chosen, not fitted.
 pub const FLOOR_RELEASE_M: f64 = 10e-6;
 
 /// One pass of the burr through a point's near window.
@@ -205,10 +198,9 @@ impl NearPass {
 }
 
 /// A kept point's force has settled when a pass's peak fell by less than this share of the
-/// one before: at a still command a pass cuts away a good part of the lead (the lead is what
-/// the last lap's lowering left, 15–60 µm, and a pass cuts about as much), so shell under the
-/// burr makes the peak fall by about half or more. Chosen between that and the membrane's
-/// steady reading, not fitted.
+/// one before: under a still command shell gives way pass by pass and the peak falls steeply,
+/// while the membrane's stays steady. Chosen between the two, not fitted
+/// (see docs/experiments/2026-12-21-hold-on-settled-force.md).
 pub const SETTLED_FALL: f64 = 0.25;
 
 /// Two passes are at one command when it moved by at most this between them: a stalled
@@ -267,12 +259,12 @@ impl MethodState {
     /// and keeps the highest reading while it stays. Trepan, with the force over the limit:
     /// returns the burr's own point and the next two ahead, which the path must not go below
     /// `z_m` at: the path sinks toward points lowered since their last pass, and pressing on
-    /// would only raise the force. Held level, not along the fitted surface: level never
-    /// lowers a point, and the fit's slope can be wrong where the first lap's samples were
-    /// taken late (measured: a fit 70 µm per point steeper than the shell, which the path then
-    /// followed into it). Two ahead: the spline toward the second would still sink the path
-    /// before the next readings arrive (the burr moves 0.4 mm between estimates at 5 Hz, a
-    /// quarter of the points' spacing), and each clamp would start from the sunken height.
+    /// would only raise the force. Held level, not along the fitted surface: level never lowers
+    /// a point, while the fit's slope can be wrong where the first lap's samples were taken
+    /// late and lead the path into the shell (see docs/experiments/2026-12-18-force-limit.md).
+    /// Two ahead: the spline toward the second would still sink the path before the next
+    /// readings arrive (the burr moves 0.4 mm between estimates at 5 Hz, a quarter of the
+    /// points' spacing), and each clamp would start from the sunken height.
     pub fn on_thrust(&mut self, angle_rad: f64, force_n: f64) -> Option<[usize; 3]> {
         let zone = self.tracker.zone(angle_rad);
         if self.reading_zone == Some(zone) {
@@ -348,10 +340,9 @@ impl MethodState {
     /// limit stalls it ([`MethodParams::finish_thrust_limit_n`]): its last two passes both in
     /// contact above that limit, at one command (so nothing lowered it between them), the
     /// later peak fallen by less than [`SETTLED_FALL`]. Under a still command shell gives way
-    /// pass by pass (at 60 mN the burr cuts tens of microns a pass, and the lead with it), the
-    /// membrane does not (measured: a through point stalled at 50–78 mN for five passes, its
-    /// peaks falling at most 14 % a pass, until it wore through). The passes are recorded
-    /// only with [`MethodParams::hold_on_settled_force`]; without it this is never so.
+    /// pass by pass, and the lead with it; the membrane does not, and a point stalled on it
+    /// wears it through (see docs/experiments/2026-12-24-finishing-the-cut.md). The passes are
+    /// recorded only with [`MethodParams::hold_on_settled_force`]; without it this is never so.
     fn through_while_stalled(&self, i: usize, completion: f64) -> bool {
         if completion < self.params.finish_from_completion {
             return false;
@@ -485,8 +476,7 @@ impl MethodState {
     /// The geometry's completion, (s − z_pass)/t̂, is not fused: once the surface samples
     /// were right it over-read (the path runs ahead of the cut by the arm's lag, and t̂ rests
     /// on the network's own mid-range readings), and taken as the larger of it and the
-    /// image's it held points with 120–140 µm of shell left: 3 of the first 6 network trials
-    /// of seed 2023, against none without it (docs/design.md, "Methods").
+    /// image's it held points with shell left (see docs/experiments/2026-12-21-contact-fix.md).
     pub fn fuse(&mut self, image: &[f64], image_std: Option<&[f64]>, levels: &[f64]) -> Vec<f64> {
         if self.params.method != Method::Trepan {
             return image.to_vec();
@@ -553,8 +543,8 @@ impl MethodState {
                 self.kept[i] = true;
             } else if self.floor_kept[i] && c < BREAKTHROUGH_PLAUSIBLE_FROM {
                 // Settled at its floor while it reads under half done: the floor is where
-                // the shell is not (its surface sample wrong, measured: 370 µm high on a
-                // steep zone, which held a point with 320 µm of shell under it). Lower on.
+                // the shell is not (its surface sample was wrong; see
+                // docs/experiments/2026-12-24-finishing-the-cut.md). Lower on.
                 self.floor_above_shell[i] = true;
                 self.release(i);
             } else {

@@ -456,9 +456,9 @@ pub struct PlannerParams {
     pub method: MethodParams,
 }
 
-/// The least completion at which a breakthrough the force shows is believed. The force alone
-/// is not enough: over 100 oracle trials on the paper's eggs the detector fired twice, neither
-/// a breakthrough, and the point it held had 300 µm of shell left, so that egg failed.
+/// The least completion at which a breakthrough the force shows is believed. The force alone is
+/// not enough: on the paper's eggs the detector also fires where the shell is not through, and
+/// a point held there fails the egg (see docs/experiments/2026-12-18-breakthrough-detector.md).
 pub const BREAKTHROUGH_PLAUSIBLE_FROM: f64 = 0.5;
 
 /// The whole planner: completion in, tool target out, once per control period.

@@ -135,10 +135,10 @@ impl SurfaceTracker {
     }
 
     /// A zone's sample carried to its point along the fitted surface: the sample can lie
-    /// anywhere in the zone (12° of a 30-point circle, 1.7 mm of an 8 mm one), and on a
-    /// steep egg the shell falls hundreds of microns across it (measured: 200–400 µm on hard
-    /// eggs, where the uncarried sample made the geometry call points done with 140–160 µm
-    /// of shell left). The fit's slope is good where its offset may not be.
+    /// anywhere in the zone (12° of a 30-point circle, 1.7 mm of an 8 mm one), and on a steep
+    /// egg the shell falls a long way across it, and an uncarried sample makes the geometry
+    /// call points done with shell left (see docs/experiments/2026-12-21-contact-fix.md). The
+    /// fit's slope is good where its offset may not be.
     fn at_point_from(&self, sample: ZoneSample, i: usize) -> f64 {
         match self.current_fit() {
             Some(surface) => {
@@ -183,9 +183,9 @@ impl SurfaceTracker {
     /// point's last pass in the air and its first in contact, and else halfway between them.
     /// The burr met the shell there between those two passes, a lap's descent apart, whatever
     /// the fit says: samples come only where
-    /// contact starts or ends, and a zone inside a long arc of contact has none, so the fit
-    /// can be far off there (measured: 180 µm above the shell on a near-level egg, which made
-    /// the geometry call the point done with 240 µm of shell left).
+    /// contact starts or ends, and a zone inside a long arc of contact has none, so the fit can
+    /// be far off there, even on a near-level egg, and make the geometry call the point done
+    /// with shell left (see docs/experiments/2026-12-21-contact-fix.md).
     pub fn sampled_height(&self, i: usize) -> Option<f64> {
         if let Some(sample) = self.zone_surface[i] {
             return Some(self.at_point_from(sample, i));
@@ -212,8 +212,9 @@ impl SurfaceTracker {
 
     /// The fitted plane's height at point `i` and its standard error, metres: where a
     /// never-touched point may start. The plane, not the model: a quadric fitted to the arc
-    /// touched so far extrapolates far worse to the untouched side (docs/design.md,
-    /// "Methods": placed by it, 2 of 3 oracle seeds ruptured by penetration).
+    /// touched so far extrapolates far worse to the untouched side, and points placed by it
+    /// ruptured the membrane by penetration (docs/design.md, "Methods"; see
+    /// docs/experiments/2026-12-17-surface-fit-and-thickness.md).
     pub fn plane_height_at(&self, i: usize) -> Option<(f64, f64)> {
         Some(self.at_point(self.plane_fitted.as_ref()?, i))
     }

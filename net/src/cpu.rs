@@ -1,11 +1,12 @@
 //! A direct 3×3 convolution for inference on the CPU, with the batch norm folded in.
 //!
 //! burn `flex` runs a 3×3 convolution as im2col and a matrix product: at the completion
-//! branch's sizes (a few to 20 channels at 128² or so) that writes and reads a nine-times-larger
-//! copy of the input and runs on one core, 10–15 GFLOP/s here. This kernel reads the padded
-//! input in place, keeps a 4-channel × 16-pixel tile of outputs in registers, uses AVX2 and FMA
-//! where the CPU has them (detected at run time, through `pulp`'s safe target-feature
-//! dispatch), and splits the rows over the cores. It computes the same sums in another order.
+//! branch's sizes (a few to 20 channels at 128² or so) that writes and reads a
+//! nine-times-larger copy of the input and runs on one core (see
+//! docs/experiments/2026-12-17-perception-speed.md). This kernel reads the padded input in
+//! place, keeps a 4-channel × 16-pixel tile of outputs in registers, uses AVX2 and FMA where
+//! the CPU has them (detected at run time, through `pulp`'s safe target-feature dispatch), and
+//! splits the rows over the cores. It computes the same sums in another order.
 
 #[cfg(target_arch = "x86_64")]
 use pulp::{bytemuck::cast, f32x8, x86::V3};

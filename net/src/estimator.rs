@@ -603,8 +603,8 @@ mod tests {
     }
 
     /// Mean |c_i − truth| of the shipped model, frame by frame (not the planner's running
-    /// maximum), over the replayed frames with a cut: it under-reads, by 0.1–0.4 on some frames
-    /// (the drill over the groove, JPEG frames), the paper's failure mode. (0.1629 while the
-    /// bar read a circle of the mean radius, off the groove on the early frames' narrow boxes.)
+    /// maximum), over the replayed frames with a cut. It under-reads on some frames (the drill
+    /// over the groove, JPEG frames), the paper's failure mode (see
+    /// docs/experiments/2026-12-17-network-on-fidelity-frames.md).
     const PINNED_REPLAY_ERROR: f64 = 0.1285;
 }

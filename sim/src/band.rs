@@ -26,8 +26,9 @@
 //! sphere per substep, their layer (shell or membrane) and a partial integrity per voxel;
 //! parry's voxel queries return voxels (no materials, no integrity), its `contact`/`distance`
 //! are unsupported for voxels, and rapier contacts against sub-millimetre voxels in a metre
-//! world are unreliable (tried on the pinned rapier 0.36: at 0.25 mm voxels in metres, shapes
-//! dropped on a voxel plate rest 69 µm too deep or fall through, depending on where they land). `benches/voxel_removal.rs` measures both.
+//! world are unreliable (tried on the pinned rapier 0.36 with 0.25 mm voxels in metres: shapes
+//! dropped on a voxel plate rest too deep or fall through, depending on where they land; see
+//! docs/experiments/README.md). `benches/voxel_removal.rs` measures both.
 
 use nalgebra::Vector3;
 
@@ -670,7 +671,8 @@ impl Band {
 }
 
 /// ⌈t⌉ as an integer, exactly as `t.ceil() as i64` for |t| < 2⁶³: x86-64's baseline has no
-/// rounding instruction, and the libm call was a twentieth of a trial's time.
+/// rounding instruction, and the libm call is a hot spot of a trial (see
+/// docs/experiments/2026-12-17-simulator-checks.md).
 #[inline]
 fn ceil_i64(t: f64) -> i64 {
     let i = t as i64;

@@ -110,8 +110,9 @@ impl EggParams {
         }
     }
 
-    /// The nominal egg (docs/simulator.md, "Sources"): L 57 mm, B 43 mm, asymmetry 0.1, centred, untilted,
-    /// held 15 mm above its lower pole, a uniform 0.33 mm shell and a 0.085 mm membrane.
+    /// The nominal egg (docs/simulator.md, "Sources"): L 57 mm, B 43 mm, asymmetry 0.1, centred,
+    /// untilted, held 15 mm above its lower pole, a uniform 0.33 mm shell and a 0.085 mm
+    /// membrane.
     pub fn nominal() -> Self {
         Self {
             length_m: 57e-3,
@@ -243,7 +244,7 @@ impl Egg {
     }
 
     /// As [`surface`](Self::surface), starting the search at `guess` (the height found at a
-    /// nearby point), which makes voxelising a band several times faster.
+    /// nearby point), which makes voxelising a band much faster.
     pub fn surface_near(&self, x: f64, y: f64, guess: Option<f64>) -> Option<(f64, Vector3<f64>)> {
         let outside = |z: f64| self.implicit(&Vector3::new(x, y, z)).0 > 0.0;
         // Bracket the first crossing from above: hi outside, lo inside.

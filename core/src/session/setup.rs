@@ -12,7 +12,7 @@ use crate::scenario::Scenario;
 use crate::session::{SessionTiming, reach};
 
 /// Controller ticks allowed for bringing the burr to the start of the path on an ideal arm
-/// (it converges in a few hundred from the home pose).
+/// (ample: from the home pose it converges well within this).
 const REACH_TICKS: usize = 3000;
 
 /// Why the loop could not be set up.

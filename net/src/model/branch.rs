@@ -155,8 +155,8 @@ impl Refine {
 /// Bilinear upsampling by an integer `factor` along the last two axes, pixel-centre
 /// sampling with clamped edges (`interpolate`'s bilinear mode without aligned corners):
 /// output pixel `f·i + k` is the input at `i + (k + ½)/f − ½`. Built from shifts and
-/// weighted sums, which burn `flex` runs about 1.5× as fast as its `interpolate` (the
-/// branch's two maps: 5.0 against 7.6 ms, measured here).
+/// weighted sums, which burn `flex` runs faster than its `interpolate` (see
+/// docs/experiments/2026-12-17-perception-speed.md).
 pub(super) fn upsample_bilinear(t: Tensor<4>, factor: usize) -> Tensor<4> {
     let along = |t: Tensor<4>, axis: usize| -> Tensor<4> {
         let n = t.dims()[axis];
@@ -304,8 +304,9 @@ fn resample_rows(a: f32, b: f32, n: usize, size: usize) -> Vec<f32> {
 
 /// Crops each map of `maps` `[batch, c, h, w]` by its box (normalised) and resizes the crop to
 /// `size`×`size` bilinearly: `[batch, c, size, size]`. Differentiable: per image, two plain
-/// matrix products with the channels stacked into the rows and then the columns (four times
-/// faster on the CPU than a batched product over channel-repeated matrices).
+/// matrix products with the channels stacked into the rows and then the columns (faster on
+/// the CPU than a batched product over channel-repeated matrices; see
+/// docs/experiments/2026-12-17-perception-speed.md).
 pub fn crop_resize(maps: Tensor<4>, boxes: &[NormBox], size: usize) -> Tensor<4> {
     let [batch, c, h, w] = maps.dims();
     assert_eq!(batch, boxes.len(), "one box per map");

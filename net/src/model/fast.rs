@@ -28,10 +28,9 @@ pub(super) fn fold(conv: &Conv2d, bn: Option<&BatchNorm>) -> Folded {
 
 /// `bn(conv(x)) + add`, clamped at 0 if `relu_after`, each part where given. A 3×3 convolution with
 /// stride 1 on burn `flex` without autodiff (inference) runs as [`cpu::Conv3x3`] with the batch
-/// norm folded in and the rest in its epilogue: 3–5 times as fast as flex's own convolution
-/// at this network's sizes (e.g. 8 → 8 channels at 96²: 0.16 against 0.83 ms) and without
-/// the batch norm's, addition's and clamp's passes over memory. Anything else runs in burn's
-/// ops.
+/// norm folded in and the rest in its epilogue: faster than flex's own convolution at this
+/// network's sizes, and without the batch norm's, addition's and clamp's passes over memory
+/// (see docs/experiments/2026-12-17-perception-speed.md). Anything else runs in burn's ops.
 ///
 /// `folded` is the kernel [`fold`] made of `conv` and `bn` when the model was prepared for
 /// inference ([`CompletionNet::for_inference`](super::CompletionNet::for_inference)); without
@@ -148,8 +147,8 @@ pub(super) fn folded_3x3(conv: &Conv2d, bn: Option<&BatchNorm>) -> cpu::Conv3x3 
 /// A bias-free 3×3 convolution, stride 1, padding 1, in burn's ops (training and other
 /// backends; [`conv_bn`] has inference on flex), computed the way burn `flex` runs
 /// fastest at the refinement's 128²: with at most 8 output channels by
-/// [`same_3x3_by_input_groups`] (measured here, ms, im2col / groups: 20 → 4 channels
-/// 4.2 / 1.7, 16 → 8 4.9 / 2.9), otherwise as burn runs it (20 → 16: 6.6 / 7.3).
+/// [`same_3x3_by_input_groups`], otherwise as burn runs it (see
+/// docs/experiments/2026-12-17-perception-speed.md).
 pub(super) fn same_3x3(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     if conv.weight.dims()[0] <= 8 {
         same_3x3_by_input_groups(conv, x)

@@ -34,8 +34,7 @@ pub fn box_blur(rgb: &mut [u8], width: u32, height: u32, r: u32) {
 /// Adds zero-mean noise of standard deviation `std` (fraction of full scale) to an RGB image.
 ///
 /// The noise is the sum of four uniform bytes of one random word per value (Irwin–Hall, close
-/// to Gaussian and several times cheaper than a normal draw, which counts at 60 frames a
-/// second).
+/// to Gaussian and far cheaper than a normal draw, which counts at 60 frames a second).
 pub fn add_noise(rgb: &mut [u8], std: f64, rng: &mut impl Rng) {
     if std <= 0.0 {
         return;
