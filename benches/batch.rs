@@ -60,9 +60,8 @@ fn main() {
         // Test mode: the same path, small.
         let dir = tempfile::tempdir().expect("a temporary directory");
         let short = dir.path().join("short.toml");
-        let text = std::fs::read_to_string(root.join("scenarios/paper-egg-oracle.toml"))
-            .expect("the oracle scenario")
-            .replace("max_time_min = 60.0", "max_time_min = 0.2");
+        let oracle = root.join("scenarios/paper-egg-oracle.toml");
+        let text = format!("extends = {oracle:?}\n[sim]\nmax_time_min = 0.2\n");
         std::fs::write(&short, text).expect("a scenario");
         batch(&short, "oracle", 2, &[]);
         return;

@@ -17,6 +17,10 @@ pub fn run(args: &CheckArgs) -> anyhow::Result<ExitCode> {
     let mut invalid = 0;
     for file in &args.files {
         match Scenario::load(file) {
+            Ok(scenario) if args.print_resolved => {
+                println!("# {} resolved", file.display());
+                print!("{}", scenario.resolved_toml());
+            }
             Ok(scenario) => println!(
                 "ok {}: {} backend, {} perception, {} trials",
                 file.display(),

@@ -65,6 +65,10 @@ pub struct CheckArgs {
     /// Print the commented default scenario (the paper's experiment) and exit.
     #[arg(long, conflicts_with = "files")]
     pub print_default: bool,
+    /// Print each scenario as it resolves: the files it extends merged, every default filled
+    /// in and every path resolved.
+    #[arg(long, conflicts_with = "print_default")]
+    pub print_resolved: bool,
 }
 
 /// `trepan placement`.

@@ -8,36 +8,21 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 use trepan_sim::trial::trial_seed;
 
-use crate::{level_and_centred, root, stderr, stdout, trepan, trepan_with_camera};
+use crate::{LEVEL_AND_CENTRED, extending, root, stderr, stdout, trepan, trepan_with_camera};
 
 /// The paper scenario with the oracle (or, with `network`, the shipped network at a low
-/// perception rate), cut to `max_time_min` of drilling, written into `dir`.
-fn scenario(dir: &Path, name: &str, max_time_min: f64, network: bool) -> PathBuf {
-    let base = if network {
-        "scenarios/paper-egg.toml"
-    } else {
-        "scenarios/paper-egg-oracle.toml"
-    };
-    let mut text = std::fs::read_to_string(root().join(base)).unwrap();
-    if network {
+/// perception rate), cut to `max_time_min` of drilling, and `delta` laid over it, written into
+/// `dir`.
+fn scenario(dir: &Path, name: &str, max_time_min: f64, network: bool, delta: &str) -> PathBuf {
+    let (shipped, placement) = if network {
         // The network tests read the groove from the start: upright and centred, it shows
         // all round at once.
-        text = level_and_centred(&text);
-    }
-    text = text.replace(
-        "max_time_min = 60.0",
-        &format!("max_time_min = {max_time_min}"),
-    );
-    if network {
-        let model = root().join("assets/models/completion-net-frame");
-        text = text.replace(
-            "model = \"../assets/models/completion-net-frame\"",
-            &format!("model = {:?}", model.to_str().unwrap()),
-        );
-    }
-    let path = dir.join(name);
-    std::fs::write(&path, text).unwrap();
-    path
+        ("paper-egg.toml", LEVEL_AND_CENTRED)
+    } else {
+        ("paper-egg-oracle.toml", "")
+    };
+    let text = format!("{delta}\n[sim]\nmax_time_min = {max_time_min:?}\n\n{placement}");
+    extending(dir, name, shipped, &text)
 }
 
 fn batch(scenario: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
@@ -72,7 +57,7 @@ fn summary(dir: &Path) -> Value {
 fn batches_are_identical_across_runs_and_job_counts() {
     let dir = tempfile::tempdir().unwrap();
     // Long enough for whole oracle trials: successes and their drilling times.
-    let s = scenario(dir.path(), "s.toml", 60.0, false);
+    let s = scenario(dir.path(), "s.toml", 60.0, false, "");
     let outs: Vec<PathBuf> = ["a", "b", "c"].iter().map(|n| dir.path().join(n)).collect();
     for (out, jobs) in outs.iter().zip(["1", "2", "2"]) {
         let o = batch(&s, out, &["--trials", "4", "--jobs", jobs]);
@@ -127,13 +112,13 @@ fn network_batches_are_identical_across_job_counts() {
     let dir = tempfile::tempdir().unwrap();
     // 24 s with the burr starting on the shell (at the paper's 0.1 mm above it, it first
     // touches after about 40 s).
-    let s = scenario(dir.path(), "n.toml", 0.4, true);
-    let text = std::fs::read_to_string(&s).unwrap();
-    std::fs::write(
-        &s,
-        text.replace("start_height_mm = 0.1", "start_height_mm = 0.0"),
-    )
-    .unwrap();
+    let s = scenario(
+        dir.path(),
+        "n.toml",
+        0.4,
+        true,
+        "[planner]\nstart_height_mm = 0.0\n",
+    );
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     let Some(o) = trepan_with_camera(&[
         "batch",
@@ -200,7 +185,7 @@ fn start_and_wait(s: &Path, out: &Path, trials: &str, lines: usize) -> std::proc
 #[test]
 fn a_killed_batch_resumes_with_every_trial_once() {
     let dir = tempfile::tempdir().unwrap();
-    let s = scenario(dir.path(), "s.toml", 60.0, false);
+    let s = scenario(dir.path(), "s.toml", 60.0, false, "");
     let out = dir.path().join("killed");
     let mut child = start_and_wait(&s, &out, "5", 1);
     child.kill().unwrap(); // SIGKILL: no handler runs
@@ -229,7 +214,7 @@ fn a_killed_batch_resumes_with_every_trial_once() {
 #[test]
 fn ctrl_c_stops_starting_trials_and_leaves_whole_lines() {
     let dir = tempfile::tempdir().unwrap();
-    let s = scenario(dir.path(), "s.toml", 60.0, false);
+    let s = scenario(dir.path(), "s.toml", 60.0, false, "");
     let out = dir.path().join("interrupted");
     let child = start_and_wait(&s, &out, "8", 1);
     let sent = Command::new("kill")
@@ -263,7 +248,7 @@ fn ctrl_c_stops_starting_trials_and_leaves_whole_lines() {
 fn shards_merge_into_the_whole_batch() {
     let dir = tempfile::tempdir().unwrap();
     // Short trials (timeouts): this is about bookkeeping.
-    let s = scenario(dir.path(), "s.toml", 0.3, false);
+    let s = scenario(dir.path(), "s.toml", 0.3, false, "");
     let whole = dir.path().join("whole");
     let o = batch(&s, &whole, &["--trials", "5"]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -299,7 +284,7 @@ fn shards_merge_into_the_whole_batch() {
         stderr(&o)
     );
     // Another scenario's results do not merge.
-    let other = scenario(dir.path(), "other.toml", 0.4, false);
+    let other = scenario(dir.path(), "other.toml", 0.4, false, "");
     let o = batch(&other, &dir.path().join("other"), &["--trials", "1"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let o = trepan(&[
@@ -325,7 +310,7 @@ fn trials_that_cannot_run_are_recorded_as_errors_and_the_batch_goes_on() {
     let shipped = root().join("assets/models/completion-net-frame");
     std::fs::copy(shipped.join("model.json"), model.join("model.json")).unwrap();
     std::fs::write(model.join("model.bpk"), b"not weights").unwrap();
-    let s = scenario(dir.path(), "n.toml", 0.2, true);
+    let s = scenario(dir.path(), "n.toml", 0.2, true, "");
     let out = dir.path().join("out");
     let o = batch(
         &s,
@@ -428,7 +413,7 @@ fn a_batch_whose_trials_no_longer_reproduce_is_not_resumed() {
     // Same scenario, seed and estimator; its first line as another simulator would have
     // drilled it (more shell removed). Going on would mix the two: refused, nothing written.
     let dir = tempfile::tempdir().unwrap();
-    let s = scenario(dir.path(), "s.toml", 0.5, false);
+    let s = scenario(dir.path(), "s.toml", 0.5, false, "");
     let out = dir.path().join("b");
     let o = batch(&s, &out, &["--trials", "2", "--jobs", "1"]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -512,14 +497,12 @@ fn an_old_batch_resumes_after_a_comment_changes_but_not_after_a_setting_does() {
     );
     // A changed setting (a faster traverse) does not reproduce the old trial: refused.
     let (s, old) = batch_without_fingerprint(&dir.path().join("second"));
-    std::fs::write(
-        &s,
-        text.replace(
-            "tangential_speed_mm_per_s = 2.0",
-            "tangential_speed_mm_per_s = 2.5",
-        ),
-    )
-    .unwrap();
+    let faster = text.replace(
+        "tangential_speed_mm_per_s = 2.0",
+        "tangential_speed_mm_per_s = 2.5",
+    );
+    assert_ne!(faster, text, "the fixture names the traverse speed");
+    std::fs::write(&s, faster).unwrap();
     let o = batch(&s, &old, &["--trials", "4", "--resume"]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("holds another batch"), "{}", stderr(&o));

@@ -12,20 +12,12 @@ use trepan_core::scenario::Scenario;
 use trepan_hw::cobotta::SHUTDOWN_CALLS;
 use trepan_hw::fake::{FakeConfig, FakeController, FakeStats};
 
-use crate::{root, stderr, stdout, trepan};
+use crate::{extending, root, stderr, stdout, trepan};
 
-/// scenarios/real-cobotta.toml pointed at `port`, its paths made absolute, in `dir`.
+/// scenarios/real-cobotta.toml pointed at `port`, in `dir`.
 fn scenario(dir: &Path, port: u16) -> PathBuf {
-    let text = std::fs::read_to_string(root().join("scenarios/real-cobotta.toml"))
-        .unwrap()
-        .replace("port = 5007", &format!("port = {port}"))
-        .replace(
-            "\"../assets/",
-            &format!("\"{}/assets/", root().to_str().unwrap()),
-        );
-    let path = dir.join("real.toml");
-    std::fs::write(&path, text).unwrap();
-    path
+    let delta = format!("[backend.real]\nport = {port}\n");
+    extending(dir, "real.toml", "real-cobotta.toml", &delta)
 }
 
 /// A fake controller on a free port with the arm at the scenario's start (or at HOME).
@@ -139,84 +131,91 @@ fn arming_needs_the_address_and_the_start_pose() {
         "{}",
         stderr(&out)
     );
-    let broken = dir.path().join("broken.toml");
-    let text = std::fs::read_to_string(root().join("scenarios/real-cobotta.toml")).unwrap();
-    let cut = text.split("[backend.real]").next().unwrap().to_owned()
-        + &text[text.find("[camera]").unwrap()..];
-    std::fs::write(&broken, cut).unwrap();
+    let broken = extending(
+        dir.path(),
+        "broken.toml",
+        "paper-egg.toml",
+        "[backend]\nkind = \"real\"\n",
+    );
     let out = trepan(&["check", broken.to_str().unwrap()]);
     assert!(stderr(&out).contains("backend.real"), "{}", stderr(&out));
 }
 
-#[test]
-fn armed_run_drills_to_the_stop_rule_against_the_fake_controller() {
-    let dir = tempfile::tempdir().unwrap();
-    let fake = fake(true);
-    let q0 = fake.stats().q_deg;
-    let path = scenario(dir.path(), fake.addr().port());
-    let out = trepan(&[
-        "trial",
-        path.to_str().unwrap(),
-        "--arm",
-        "--confirm-address",
-        "127.0.0.1",
-        "--json",
-    ]);
-    assert!(out.status.success(), "{}\n{}", stdout(&out), stderr(&out));
-    let report: Value = serde_json::from_str(stdout(&out).trim()).unwrap();
-    assert_eq!(report["end"], "stop rule", "{report}");
-    assert!(report["fault"].is_null());
-    let steps = report["shutdown"].as_array().unwrap();
-    assert_eq!(steps.len(), SHUTDOWN_CALLS.len(), "{report}");
-    assert!(steps.iter().all(|s| s["error"].is_null()), "{report}");
-    assert!(
-        report["completed_points"].as_u64().unwrap() >= 24,
-        "{report}"
-    );
-    let slv_moves = report["slv_moves"].as_u64().unwrap();
-    let stats = fake.stop();
-    assert_eq!(stats.count("slvMove"), slv_moves);
-    // About 15 s at 8 ms a target.
-    assert!(slv_moves > 800, "{report}");
-    assert!(stats.q_deg != q0, "the arm moved");
-    assert_shut_down(&stats);
-}
+/// Tests that measure time: `scripts/test.sh` runs them in a step of their own, so that the
+/// batch tests do not share their two cores.
+mod timing {
+    use super::*;
 
-#[test]
-fn ctrl_c_holds_the_arm_and_shuts_down_in_order() {
-    let dir = tempfile::tempdir().unwrap();
-    let fake = fake(true);
-    let path = scenario(dir.path(), fake.addr().port());
-    let child = Command::new(env!("CARGO_BIN_EXE_trepan"))
-        .args([
+    #[test]
+    fn armed_run_drills_to_the_stop_rule_against_the_fake_controller() {
+        let dir = tempfile::tempdir().unwrap();
+        let fake = fake(true);
+        let q0 = fake.stats().q_deg;
+        let path = scenario(dir.path(), fake.addr().port());
+        let out = trepan(&[
             "trial",
             path.to_str().unwrap(),
             "--arm",
             "--confirm-address",
             "127.0.0.1",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Interrupt once the slave cycle is running, well before the stop rule.
-    let started = Instant::now();
-    while fake.stats().count("slvMove") < 100 {
-        assert!(started.elapsed() < Duration::from_secs(60), "never armed");
-        std::thread::sleep(Duration::from_millis(10));
+            "--json",
+        ]);
+        assert!(out.status.success(), "{}\n{}", stdout(&out), stderr(&out));
+        let report: Value = serde_json::from_str(stdout(&out).trim()).unwrap();
+        assert_eq!(report["end"], "stop rule", "{report}");
+        assert!(report["fault"].is_null());
+        let steps = report["shutdown"].as_array().unwrap();
+        assert_eq!(steps.len(), SHUTDOWN_CALLS.len(), "{report}");
+        assert!(steps.iter().all(|s| s["error"].is_null()), "{report}");
+        assert!(
+            report["completed_points"].as_u64().unwrap() >= 24,
+            "{report}"
+        );
+        let slv_moves = report["slv_moves"].as_u64().unwrap();
+        let stats = fake.stop();
+        assert_eq!(stats.count("slvMove"), slv_moves);
+        // About 15 s at 8 ms a target.
+        assert!(slv_moves > 800, "{report}");
+        assert!(stats.q_deg != q0, "the arm moved");
+        assert_shut_down(&stats);
     }
-    let sent = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(sent.success());
-    let out = child.wait_with_output().unwrap();
-    assert!(!out.status.success(), "an interrupted run is not a success");
-    assert!(
-        stderr(&out).contains("stopped by the operator"),
-        "{}",
-        stderr(&out)
-    );
-    let stats = fake.stop();
-    assert_shut_down(&stats);
+
+    #[test]
+    fn ctrl_c_holds_the_arm_and_shuts_down_in_order() {
+        let dir = tempfile::tempdir().unwrap();
+        let fake = fake(true);
+        let path = scenario(dir.path(), fake.addr().port());
+        let child = Command::new(env!("CARGO_BIN_EXE_trepan"))
+            .args([
+                "trial",
+                path.to_str().unwrap(),
+                "--arm",
+                "--confirm-address",
+                "127.0.0.1",
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Interrupt once the slave cycle is running, well before the stop rule.
+        let started = Instant::now();
+        while fake.stats().count("slvMove") < 100 {
+            assert!(started.elapsed() < Duration::from_secs(60), "never armed");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let sent = Command::new("kill")
+            .args(["-INT", &child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(sent.success());
+        let out = child.wait_with_output().unwrap();
+        assert!(!out.status.success(), "an interrupted run is not a success");
+        assert!(
+            stderr(&out).contains("stopped by the operator"),
+            "{}",
+            stderr(&out)
+        );
+        let stats = fake.stop();
+        assert_shut_down(&stats);
+    }
 }

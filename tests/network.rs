@@ -10,7 +10,7 @@ use trepan_sim::egg::EggParams;
 use trepan_sim::render::or_skip_without_adapter;
 use trepan_sim::trial::Trial;
 
-use crate::{level_and_centred, root, stderr, stdout, trepan, trepan_with_camera};
+use crate::{LEVEL_AND_CENTRED, extending, root, stderr, stdout, trepan, trepan_with_camera};
 
 /// The shipped model.
 fn shipped() -> std::path::PathBuf {
@@ -345,14 +345,10 @@ fn corrupt_truncated_and_mismatched_weights_name_the_file() {
 #[test]
 fn network_trial_reads_frames() {
     let dir = tempfile::tempdir().unwrap();
-    let text = level_and_centred(
-        &std::fs::read_to_string(root().join("scenarios/paper-egg.toml")).unwrap(),
-    )
-    .replace("max_time_min = 60.0", "max_time_min = 0.5")
-    .replace("start_height_mm = 0.1", "start_height_mm = 0.0");
-    assert!(text.contains("max_time_min = 0.5") && text.contains("start_height_mm = 0.0"));
-    let scenario = dir.path().join("short.toml");
-    std::fs::write(&scenario, text).unwrap();
+    let delta = format!(
+        "[sim]\nmax_time_min = 0.5\n\n[planner]\nstart_height_mm = 0.0\n\n{LEVEL_AND_CENTRED}"
+    );
+    let scenario = extending(dir.path(), "short.toml", "paper-egg.toml", &delta);
     let Some(out) = trepan_with_camera(&[
         "trial",
         scenario.to_str().unwrap(),

@@ -7,7 +7,7 @@ use re_log_encoding::DecoderApp;
 use rerun::StoreKind;
 use rerun::log::{Chunk, LogMsg};
 
-use crate::{root, stderr, stdout, trepan, trepan_with_camera};
+use crate::{extending, stderr, stdout, trepan, trepan_with_camera};
 
 /// What an .rrd file holds, read with rerun's decoder.
 #[derive(Default)]
@@ -46,16 +46,12 @@ fn contents(path: &std::path::Path) -> Contents {
 fn a_recorded_network_trial_holds_every_entity() {
     let dir = tempfile::tempdir().unwrap();
     // The paper scenario cut to 12 s of drilling, with the shipped network.
-    let model = root().join("assets/models/completion-net-frame");
-    let text = std::fs::read_to_string(root().join("scenarios/paper-egg.toml"))
-        .unwrap()
-        .replace("max_time_min = 60.0", "max_time_min = 0.2")
-        .replace(
-            "model = \"../assets/models/completion-net-frame\"",
-            &format!("model = {:?}", model.to_str().unwrap()),
-        );
-    let scenario = dir.path().join("short.toml");
-    std::fs::write(&scenario, text).unwrap();
+    let scenario = extending(
+        dir.path(),
+        "short.toml",
+        "paper-egg.toml",
+        "[sim]\nmax_time_min = 0.2\n",
+    );
     let rrd = dir.path().join("trial.rrd");
     let Some(out) = trepan_with_camera(&[
         "trial",
@@ -121,11 +117,12 @@ fn a_recorded_network_trial_holds_every_entity() {
 #[test]
 fn recording_a_trial_changes_nothing_in_it() {
     let dir = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string(root().join("scenarios/paper-egg-oracle.toml"))
-        .unwrap()
-        .replace("max_time_min = 60.0", "max_time_min = 0.25");
-    let scenario = dir.path().join("short.toml");
-    std::fs::write(&scenario, text).unwrap();
+    let scenario = extending(
+        dir.path(),
+        "short.toml",
+        "paper-egg-oracle.toml",
+        "[sim]\nmax_time_min = 0.25\n",
+    );
     let json = |extra: &[&str]| -> Option<serde_json::Value> {
         let mut args = vec!["trial", scenario.to_str().unwrap(), "--seed", "2", "--json"];
         args.extend_from_slice(extra);

@@ -1,6 +1,7 @@
 //! The mouse skull end to end: a trial of `scenarios/mouse-skull.toml` on the skull it draws,
 //! its report, and `trepan skull-map`.
 
+use trepan_core::outcome::Outcome;
 use trepan_core::scenario::Scenario;
 use trepan_core::session::OracleEstimator;
 use trepan_sim::skull::Skull;
@@ -32,9 +33,27 @@ fn a_skull_trial_drills_the_skull_it_draws_and_reports_it() {
     assert!((s.height_spread_mm - (hi - lo) * 1e3).abs() < 1e-9);
     // 2.5 mm lateral the dome leans 15-20° (docs/specimens.md), the roll and pitch aside.
     assert!((12.0..23.0).contains(&s.surface_tilt_deg), "{s:?}");
-    // The burr reached the bone and cut it, and pressed the dura under it.
+    // The oracle drills this skull's window through: the burr cut the bone, reached the dura
+    // and pressed it (a penetration above zero) without breaking it.
+    assert_eq!(report.outcome, Outcome::Success, "{}", report.detail);
+    assert_eq!(
+        (report.cause, report.rupture.is_none()),
+        (None, true),
+        "{}",
+        report.detail
+    );
     assert!(report.removed_volume_mm3 > 0.1, "{}", report.detail);
-    assert!(report.max_membrane_penetration_um > -100.0);
+    assert!(
+        report.max_membrane_penetration_um > 0.0,
+        "the burr reached the dura: {}",
+        report.max_membrane_penetration_um
+    );
+    assert!(
+        report.max_membrane_penetration_um < s.dura_thickness_um,
+        "but did not pass through it: {} µm of {} µm",
+        report.max_membrane_penetration_um,
+        s.dura_thickness_um
+    );
     assert!(platform.band().removed_voxels().0 > 0);
     // The JSON names the specimen: a skull, no egg.
     let json = serde_json::to_value(&report).unwrap();

@@ -3,6 +3,7 @@
 mod batch;
 mod check;
 mod dataset;
+mod golden;
 mod hw;
 mod kinematics;
 mod network;
@@ -30,25 +31,26 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).to_owned()
 }
 
-/// A scenario's text with the egg upright in the clamp and the circle on its axis: no height
-/// spread along the circle, so the groove shows all round at once (for tests of reading it).
-fn level_and_centred(text: &str) -> String {
-    let keys = ["offset_x_mm", "offset_y_mm", "tilt_x_deg", "tilt_y_deg"];
-    let mut replaced = 0;
-    let lines: Vec<String> = text
-        .lines()
-        .map(
-            |line| match keys.iter().find(|k| line.starts_with(&format!("{k} = "))) {
-                Some(key) => {
-                    replaced += 1;
-                    format!("{key} = {{ dist = \"fixed\", value = 0.0 }}")
-                }
-                None => line.to_owned(),
-            },
-        )
-        .collect();
-    assert_eq!(replaced, keys.len(), "the scenario names its placement");
-    lines.join("\n") + "\n"
+/// The settings of an egg upright in the clamp with the circle on its axis: no height spread
+/// along the circle, so the groove shows all round at once (for tests of reading it). A
+/// scenario delta for [`extending`].
+const LEVEL_AND_CENTRED: &str = "[egg]
+offset_x_mm = { dist = \"fixed\", value = 0.0 }
+offset_y_mm = { dist = \"fixed\", value = 0.0 }
+tilt_x_deg = { dist = \"fixed\", value = 0.0 }
+tilt_y_deg = { dist = \"fixed\", value = 0.0 }
+";
+
+/// Writes `dir/name`, a scenario that extends the shipped `scenarios/{shipped}` and sets what
+/// `delta` says (TOML tables). A setting that does not exist is refused when the file is read,
+/// and an override cannot silently miss the line it meant to change, as a text edit can.
+fn extending(dir: &Path, name: &str, shipped: &str, delta: &str) -> PathBuf {
+    let base = root().join("scenarios").join(shipped);
+    assert!(base.is_file(), "{} is a shipped scenario", base.display());
+    let path = dir.join(name);
+    let text = format!("extends = {:?}\n\n{delta}", base.to_str().unwrap());
+    std::fs::write(&path, text).unwrap();
+    path
 }
 
 fn stderr(output: &Output) -> String {

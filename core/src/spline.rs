@@ -129,6 +129,24 @@ impl ClosedSpline {
     }
 
     /// Kruger's constrained spline through `depths`.
+    ///
+    /// Between two knots it never leaves their range, where the periodic cubic overshoots:
+    ///
+    /// ```
+    /// use std::f64::consts::TAU;
+    /// use trepan_core::spline::ClosedSpline;
+    ///
+    /// // One point already deep, its neighbours not: a step in depth.
+    /// let depths = [0.0, 0.0, 0.0, -0.3, -0.3, 0.0, 0.0, 0.0];
+    /// let step = TAU / depths.len() as f64;
+    /// let lowest = |spline: &ClosedSpline| {
+    ///     (0..800).map(|k| spline.eval(k as f64 * step / 100.0)).fold(f64::INFINITY, f64::min)
+    /// };
+    /// let constrained = ClosedSpline::constrained(&depths).unwrap();
+    /// assert!(lowest(&constrained) >= -0.3 - 1e-12);
+    /// let cubic = ClosedSpline::periodic_cubic(&depths).unwrap();
+    /// assert!(lowest(&cubic) < -0.3 - 1e-3, "the cubic dips below the deepest knot");
+    /// ```
     pub fn constrained(depths: &[f64]) -> Result<Self, SplineError> {
         Self::new(SplineKind::Constrained, depths)
     }

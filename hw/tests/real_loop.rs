@@ -52,10 +52,9 @@ impl CompletionEstimator for SlowEstimator {
 
 fn scenario(port: u16) -> Scenario {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let path = root.join("scenarios/real-cobotta.toml");
-    let text = std::fs::read_to_string(&path)
-        .unwrap()
-        .replace("port = 5007", &format!("port = {port}"));
+    // The shipped scenario, pointed at the fake's port.
+    let text = format!("extends = \"real-cobotta.toml\"\n[backend.real]\nport = {port}\n");
+    let path = root.join("scenarios/real-cobotta-test.toml");
     Scenario::from_toml_str(&text, &path, &root.join("scenarios")).unwrap()
 }
 
@@ -258,224 +257,234 @@ fn assert_shut_down(stats: &FakeStats) {
     assert!(!stats.motor_on && stats.mode == 0 && !stats.arm_taken);
 }
 
-#[test]
-fn a_slow_estimator_off_the_loop_leaves_its_period_and_the_arm_alone() {
-    let before = HostCpu::read();
-    let r = run(Duration::from_millis(300), None, FakeNetFtFaults::default());
-    let steal = before
-        .zip(HostCpu::read())
-        .map(|(a, b)| a.steal_fraction_until(&b));
-    assert!(r.fault.is_none(), "{:?}", r.fault);
-    assert!(matches!(r.end, SessionEnd::StopRule), "{:?}", r.end);
-    let p = r.period;
-    println!(
-        "loop period {:.1} ms: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms over {} ticks, {} overruns; largest slvMove step {:.4}°",
-        p.period_s * 1e3,
-        p.p50_s * 1e3,
-        p.p99_s * 1e3,
-        p.max_s * 1e3,
-        p.ticks,
-        p.overruns,
-        r.fake.max_step_deg
-    );
-    assert!(p.ticks > 100, "{p:?}");
-    // The acceptance bound, p99 within 10 % of the period, holds where the loop runs at
-    // real-time priority on a host that gives this machine its CPUs (measured: p99 33.38 ms of
-    // 33.33 beside a 2-job batch). On a shared virtual machine the host's steal of the CPUs
-    // moves it (39–46 ms with 20 % of the CPU time stolen), which no priority inside the
-    // machine can prevent: there the bound is asserted only with TREPAN_STRICT_TIMING=1. Always:
-    // no overrun, the median on the period, no period twice as long.
-    let strict = std::env::var("TREPAN_STRICT_TIMING").as_deref() == Ok("1")
-        || (r.realtime && steal.is_some_and(|s| s < MAX_STEAL_FOR_P99));
-    println!(
-        "p99 bound {}: real-time {}, host steal {}",
-        if strict { "asserted" } else { "not asserted" },
-        r.realtime,
-        steal.map_or("unknown".into(), |s| format!("{:.1} %", 100.0 * s))
-    );
-    if strict {
-        assert!(p.p99_s <= 1.1 * p.period_s, "{p:?}");
-    }
-    assert_eq!(p.overruns, 0, "{p:?}");
-    assert!(p.max_s < 2.0 * p.period_s, "{p:?}");
-    assert!((p.p50_s - p.period_s).abs() <= 0.05 * p.period_s, "{p:?}");
-    assert_eq!(r.watchdog_holds, 0, "the arm's command watchdog held it");
-    // No jump: one cycle's step stays within what the joint speed bounds allow in a cycle.
-    assert!(
-        r.fake.max_step_deg <= r.step_bound_deg,
-        "{} > {}",
-        r.fake.max_step_deg,
-        r.step_bound_deg
-    );
-    assert!(r.shutdown_complete);
-    assert_shut_down(&r.fake);
-    // The sensor streamed through the whole run, and was biased and stopped.
-    assert!(r.sensor.sent > 5_000, "{:?}", r.sensor.sent);
-    assert_eq!(
-        r.sensor.requests,
-        [Command::SetBias, Command::StartStreaming, Command::Stop]
-    );
-}
+/// Tests that measure time: `scripts/test.sh` runs them in a step of their own, so that the
+/// batch tests do not share their two cores.
+mod timing {
+    use super::*;
 
-#[test]
-fn a_force_sensor_that_falls_silent_halts_the_run_and_shuts_down() {
-    let r = run(
-        Duration::from_millis(50),
-        None,
-        FakeNetFtFaults {
-            silent_after: Some(3_000),
-            ..FakeNetFtFaults::default()
-        },
-    );
-    match &r.end {
-        SessionEnd::Error(SessionError::Observe(PlatformError::Force(e))) => {
-            assert!(e.to_string().contains("no record for"), "{e}");
-        }
-        other => panic!("expected the force sensor's failure, got {other:?}"),
-    }
-    assert_eq!(r.watchdog_holds, 0);
-    assert!(r.shutdown_complete);
-    assert_shut_down(&r.fake);
-}
-
-#[test]
-fn a_stalled_estimator_halts_the_run_holds_the_arm_and_shuts_down() {
-    let r = run(
-        Duration::from_millis(50),
-        Some(Duration::from_secs(3)),
-        FakeNetFtFaults::default(),
-    );
-    match &r.end {
-        SessionEnd::Error(SessionError::Estimate(EstimatorError::Stale {
-            age_s, limit_s, ..
-        })) => {
-            assert!(*age_s > *limit_s, "{age_s} {limit_s}");
-        }
-        other => panic!("expected a stale estimate, got {other:?}"),
-    }
-    // Stale once the last frame before the stall is older than 1.5 s, noticed at the next
-    // reading of the mailbox (every 200 ms).
-    let after = r.halted_after_stall_s.unwrap();
-    assert!(
-        (1.4..2.2).contains(&after),
-        "halted {after:.2} s after the stall"
-    );
-    assert_eq!(r.watchdog_holds, 0);
-    assert!(r.shutdown_complete);
-    assert_shut_down(&r.fake);
-}
-
-/// Threads and open file descriptors of this process (Linux).
-fn threads_and_fds() -> (usize, usize) {
-    let count = |dir: &str| std::fs::read_dir(dir).map_or(0, |d| d.count());
-    (count("/proc/self/task"), count("/proc/self/fd"))
-}
-
-/// xorshift64*: the soak's faults reproduce from its seed.
-struct Draw(u64);
-
-impl Draw {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn below(&mut self, n: u64) -> u64 {
-        self.next() % n
-    }
-}
-
-/// The real loop against both fakes, session after session with random faults on both links,
-/// for `TREPAN_SOAK_S` seconds of loop time (default 1800): no panic, every session that a
-/// fault ends runs every shutdown step, and no thread or socket outlives its session.
-/// `scripts/long-tests.sh` runs it (about 35 min).
-#[test]
-#[ignore = "a 30-minute soak: scripts/long-tests.sh"]
-fn soak_with_random_faults_on_both_links() {
-    let total_s: f64 = std::env::var("TREPAN_SOAK_S")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1800.0);
-    let mut draw = Draw(0x7265_7061_6e5f_736f);
-    let before = threads_and_fds();
-    let (mut loop_s, mut sessions, mut completed, mut faulted, mut dead_links) = (0.0, 0, 0, 0, 0);
-    let mut ends: std::collections::BTreeMap<String, u32> = Default::default();
-    while loop_s < total_s {
-        // Controller faults: transient ones the driver rides out, and now and then one that
-        // ends the session.
-        let at = 50 + draw.below(2000);
-        let rule = match draw.below(8) {
-            0 => format!("slvMove@{at}:drop*1"),
-            1 => format!("slvMove@{at}:buf_full*2"),
-            2 => format!("slvMove@{at}:executing=2/5*1"),
-            3 => format!("slvMove@{at}:delay=30*1"),
-            4 => format!("slvMove@{at}:disconnect"),
-            5 => format!("slvMove@{at}:error=0x80004005*1"),
-            6 => format!("slvMove@{at}:garbage*1"),
-            _ => String::new(),
-        };
-        let rules: Vec<FaultRule> = if rule.is_empty() {
-            Vec::new()
-        } else {
-            vec![rule.parse().unwrap()]
-        };
-        // Sensor faults: drops, swaps and repeats within the client's limits, and now and
-        // then a fault status or silence.
-        let record = 2_000 + draw.below(10_000) as u32;
-        let sensor = FakeNetFtFaults {
-            drop_every: [0, 0, 50, 200][draw.below(4) as usize],
-            swap_every: [0, 0, 97, 301][draw.below(4) as usize],
-            duplicate_every: [0, 0, 89][draw.below(3) as usize],
-            bad_status_from: (draw.below(10) == 0).then_some(record),
-            silent_after: (draw.below(10) == 0).then_some(record),
-        };
-        let stall = (draw.below(10) == 0).then(|| Duration::from_millis(1000 + draw.below(8000)));
-        let lag = [0.0, SERVO_LAG_MS, 40.0][draw.below(3) as usize];
-        let r = run_with(Duration::from_millis(100), stall, sensor, &rules, lag);
-        sessions += 1;
-        loop_s += r.loop_time_s;
-        let kind = match &r.end {
-            SessionEnd::StopRule => "stop rule",
-            SessionEnd::Error(SessionError::Estimate(_)) => "estimate stale",
-            SessionEnd::Error(SessionError::Observe(_)) => "force sensor",
-            SessionEnd::Error(SessionError::Arm(_) | SessionError::Platform(_)) => "arm fault",
-            SessionEnd::Error(_) => "other error",
-            SessionEnd::Timeout => "timeout",
-            SessionEnd::Halted(_) => "halted",
-        };
-        *ends.entry(kind.to_owned()).or_default() += 1;
-        if matches!(r.end, SessionEnd::StopRule) {
-            completed += 1;
-        } else {
-            faulted += 1;
-        }
-        // Every session ends with every shutdown step tried; the controller saw them all
-        // unless its link was cut.
-        assert_eq!(
-            r.shutdown_steps,
-            SHUTDOWN_CALLS.len(),
-            "session {sessions} ({rule:?}, {sensor:?}): {:?}",
-            r.end
+    #[test]
+    fn a_slow_estimator_off_the_loop_leaves_its_period_and_the_arm_alone() {
+        let before = HostCpu::read();
+        let r = run(Duration::from_millis(300), None, FakeNetFtFaults::default());
+        let steal = before
+            .zip(HostCpu::read())
+            .map(|(a, b)| a.steal_fraction_until(&b));
+        assert!(r.fault.is_none(), "{:?}", r.fault);
+        assert!(matches!(r.end, SessionEnd::StopRule), "{:?}", r.end);
+        let p = r.period;
+        println!(
+            "loop period {:.1} ms: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms over {} ticks, {} overruns; largest slvMove step {:.4}°",
+            p.period_s * 1e3,
+            p.p50_s * 1e3,
+            p.p99_s * 1e3,
+            p.max_s * 1e3,
+            p.ticks,
+            p.overruns,
+            r.fake.max_step_deg
         );
-        if r.shutdown_complete {
-            assert_shut_down(&r.fake);
-        } else {
-            // Only a dead link keeps the shutdown from the controller (its own watchdog then
-            // stops the arm).
-            let fault = r.fault.as_deref().unwrap_or_default();
-            assert!(
-                fault.contains("no reply"),
-                "session {sessions} ({rule:?}): shutdown incomplete without a dead link: {fault:?} {:?}",
+        assert!(p.ticks > 100, "{p:?}");
+        // The acceptance bound, p99 within 10 % of the period, holds where the loop runs at
+        // real-time priority on a host that gives this machine its CPUs (measured: p99 33.38 ms of
+        // 33.33 beside a 2-job batch). On a shared virtual machine the host's steal of the CPUs
+        // moves it (39–46 ms with 20 % of the CPU time stolen), which no priority inside the
+        // machine can prevent: there the bound is asserted only with TREPAN_STRICT_TIMING=1. Always:
+        // no overrun, the median on the period, no period twice as long.
+        let strict = std::env::var("TREPAN_STRICT_TIMING").as_deref() == Ok("1")
+            || (r.realtime && steal.is_some_and(|s| s < MAX_STEAL_FOR_P99));
+        println!(
+            "p99 bound {}: real-time {}, host steal {}",
+            if strict { "asserted" } else { "not asserted" },
+            r.realtime,
+            steal.map_or("unknown".into(), |s| format!("{:.1} %", 100.0 * s))
+        );
+        if strict {
+            assert!(p.p99_s <= 1.1 * p.period_s, "{p:?}");
+        }
+        assert_eq!(p.overruns, 0, "{p:?}");
+        assert!(p.max_s < 2.0 * p.period_s, "{p:?}");
+        assert!((p.p50_s - p.period_s).abs() <= 0.05 * p.period_s, "{p:?}");
+        assert_eq!(r.watchdog_holds, 0, "the arm's command watchdog held it");
+        // No jump: one cycle's step stays within what the joint speed bounds allow in a cycle.
+        assert!(
+            r.fake.max_step_deg <= r.step_bound_deg,
+            "{} > {}",
+            r.fake.max_step_deg,
+            r.step_bound_deg
+        );
+        assert!(r.shutdown_complete);
+        assert_shut_down(&r.fake);
+        // The sensor streamed through the whole run, and was biased and stopped.
+        assert!(r.sensor.sent > 5_000, "{:?}", r.sensor.sent);
+        assert_eq!(
+            r.sensor.requests,
+            [Command::SetBias, Command::StartStreaming, Command::Stop]
+        );
+    }
+
+    #[test]
+    fn a_force_sensor_that_falls_silent_halts_the_run_and_shuts_down() {
+        let r = run(
+            Duration::from_millis(50),
+            None,
+            FakeNetFtFaults {
+                silent_after: Some(3_000),
+                ..FakeNetFtFaults::default()
+            },
+        );
+        match &r.end {
+            SessionEnd::Error(SessionError::Observe(PlatformError::Force(e))) => {
+                assert!(e.to_string().contains("no record for"), "{e}");
+            }
+            other => panic!("expected the force sensor's failure, got {other:?}"),
+        }
+        assert_eq!(r.watchdog_holds, 0);
+        assert!(r.shutdown_complete);
+        assert_shut_down(&r.fake);
+    }
+
+    #[test]
+    fn a_stalled_estimator_halts_the_run_holds_the_arm_and_shuts_down() {
+        let r = run(
+            Duration::from_millis(50),
+            Some(Duration::from_secs(3)),
+            FakeNetFtFaults::default(),
+        );
+        match &r.end {
+            SessionEnd::Error(SessionError::Estimate(EstimatorError::Stale {
+                age_s,
+                limit_s,
+                ..
+            })) => {
+                assert!(*age_s > *limit_s, "{age_s} {limit_s}");
+            }
+            other => panic!("expected a stale estimate, got {other:?}"),
+        }
+        // Stale once the last frame before the stall is older than 1.5 s, noticed at the next
+        // reading of the mailbox (every 200 ms).
+        let after = r.halted_after_stall_s.unwrap();
+        assert!(
+            (1.4..2.2).contains(&after),
+            "halted {after:.2} s after the stall"
+        );
+        assert_eq!(r.watchdog_holds, 0);
+        assert!(r.shutdown_complete);
+        assert_shut_down(&r.fake);
+    }
+
+    /// Threads and open file descriptors of this process (Linux).
+    fn threads_and_fds() -> (usize, usize) {
+        let count = |dir: &str| std::fs::read_dir(dir).map_or(0, |d| d.count());
+        (count("/proc/self/task"), count("/proc/self/fd"))
+    }
+
+    /// xorshift64*: the soak's faults reproduce from its seed.
+    struct Draw(u64);
+
+    impl Draw {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+        }
+        fn below(&mut self, n: u64) -> u64 {
+            self.next() % n
+        }
+    }
+
+    /// The real loop against both fakes, session after session with random faults on both links,
+    /// for `TREPAN_SOAK_S` seconds of loop time (default 1800): no panic, every session that a
+    /// fault ends runs every shutdown step, and no thread or socket outlives its session.
+    /// `scripts/long-tests.sh` runs it (about 35 min).
+    #[test]
+    #[ignore = "a 30-minute soak: scripts/long-tests.sh"]
+    fn soak_with_random_faults_on_both_links() {
+        let total_s: f64 = std::env::var("TREPAN_SOAK_S")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(1800.0);
+        let mut draw = Draw(0x7265_7061_6e5f_736f);
+        let before = threads_and_fds();
+        let (mut loop_s, mut sessions, mut completed, mut faulted, mut dead_links) =
+            (0.0, 0, 0, 0, 0);
+        let mut ends: std::collections::BTreeMap<String, u32> = Default::default();
+        while loop_s < total_s {
+            // Controller faults: transient ones the driver rides out, and now and then one that
+            // ends the session.
+            let at = 50 + draw.below(2000);
+            let rule = match draw.below(8) {
+                0 => format!("slvMove@{at}:drop*1"),
+                1 => format!("slvMove@{at}:buf_full*2"),
+                2 => format!("slvMove@{at}:executing=2/5*1"),
+                3 => format!("slvMove@{at}:delay=30*1"),
+                4 => format!("slvMove@{at}:disconnect"),
+                5 => format!("slvMove@{at}:error=0x80004005*1"),
+                6 => format!("slvMove@{at}:garbage*1"),
+                _ => String::new(),
+            };
+            let rules: Vec<FaultRule> = if rule.is_empty() {
+                Vec::new()
+            } else {
+                vec![rule.parse().unwrap()]
+            };
+            // Sensor faults: drops, swaps and repeats within the client's limits, and now and
+            // then a fault status or silence.
+            let record = 2_000 + draw.below(10_000) as u32;
+            let sensor = FakeNetFtFaults {
+                drop_every: [0, 0, 50, 200][draw.below(4) as usize],
+                swap_every: [0, 0, 97, 301][draw.below(4) as usize],
+                duplicate_every: [0, 0, 89][draw.below(3) as usize],
+                bad_status_from: (draw.below(10) == 0).then_some(record),
+                silent_after: (draw.below(10) == 0).then_some(record),
+            };
+            let stall =
+                (draw.below(10) == 0).then(|| Duration::from_millis(1000 + draw.below(8000)));
+            let lag = [0.0, SERVO_LAG_MS, 40.0][draw.below(3) as usize];
+            let r = run_with(Duration::from_millis(100), stall, sensor, &rules, lag);
+            sessions += 1;
+            loop_s += r.loop_time_s;
+            let kind = match &r.end {
+                SessionEnd::StopRule => "stop rule",
+                SessionEnd::Error(SessionError::Estimate(_)) => "estimate stale",
+                SessionEnd::Error(SessionError::Observe(_)) => "force sensor",
+                SessionEnd::Error(SessionError::Arm(_) | SessionError::Platform(_)) => "arm fault",
+                SessionEnd::Error(_) => "other error",
+                SessionEnd::Timeout => "timeout",
+                SessionEnd::Halted(_) => "halted",
+            };
+            *ends.entry(kind.to_owned()).or_default() += 1;
+            if matches!(r.end, SessionEnd::StopRule) {
+                completed += 1;
+            } else {
+                faulted += 1;
+            }
+            // Every session ends with every shutdown step tried; the controller saw them all
+            // unless its link was cut.
+            assert_eq!(
+                r.shutdown_steps,
+                SHUTDOWN_CALLS.len(),
+                "session {sessions} ({rule:?}, {sensor:?}): {:?}",
                 r.end
             );
-            dead_links += 1;
+            if r.shutdown_complete {
+                assert_shut_down(&r.fake);
+            } else {
+                // Only a dead link keeps the shutdown from the controller (its own watchdog then
+                // stops the arm).
+                let fault = r.fault.as_deref().unwrap_or_default();
+                assert!(
+                    fault.contains("no reply"),
+                    "session {sessions} ({rule:?}): shutdown incomplete without a dead link: {fault:?} {:?}",
+                    r.end
+                );
+                dead_links += 1;
+            }
         }
+        let after = threads_and_fds();
+        println!(
+            "soak: {sessions} sessions, {loop_s:.0} s of loop time; {completed} to the stop rule, {faulted} ended by a fault ({dead_links} with the link dead): {ends:?}; threads {} -> {}, fds {} -> {}",
+            before.0, after.0, before.1, after.1
+        );
+        assert_eq!(after, before, "threads or sockets outlived their sessions");
     }
-    let after = threads_and_fds();
-    println!(
-        "soak: {sessions} sessions, {loop_s:.0} s of loop time; {completed} to the stop rule, {faulted} ended by a fault ({dead_links} with the link dead): {ends:?}; threads {} -> {}, fds {} -> {}",
-        before.0, after.0, before.1, after.1
-    );
-    assert_eq!(after, before, "threads or sockets outlived their sessions");
 }

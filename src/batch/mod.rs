@@ -13,7 +13,7 @@ use trepan_core::batch::{BatchLine, Shard, Summary};
 use trepan_core::method::Method;
 use trepan_core::outcome::Outcome;
 use trepan_core::scenario::PerceptionKind;
-use trepan_core::scenario::Scenario;
+use trepan_core::scenario::{Scenario, ScenarioFiles};
 
 use crate::cli::{BatchArgs, MergeArgs, PerceptionChoice};
 use crate::report;
@@ -44,7 +44,9 @@ fn model_fingerprint(scenario: &Scenario, dir: &std::path::Path) -> anyhow::Resu
 }
 
 pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
-    let scenario = Scenario::load(&args.scenario)?;
+    // The whole chain of files: a change to a file this one extends is a change of the batch.
+    let files = ScenarioFiles::read(&args.scenario)?;
+    let scenario = Scenario::from_files(&files)?;
     let perception = PerceptionChoice::resolve(args.perception, &scenario);
     let model = match perception {
         PerceptionKind::Oracle => None,
@@ -56,10 +58,8 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         .as_deref()
         .map(|dir| model_fingerprint(&scenario, dir))
         .transpose()?;
-    let scenario_bytes = std::fs::read(&args.scenario)
-        .with_context(|| format!("cannot read {}", args.scenario.display()))?;
-    let settings = Scenario::settings_text(&String::from_utf8_lossy(&scenario_bytes))
-        .context("the scenario changed while it was read")?;
+    let scenario_bytes = files.bytes();
+    let settings = files.settings_text();
     let trials = args.trials.unwrap_or(scenario.trials.count);
     ensure!(trials > 0, "--trials must be at least 1");
     let shard = args.shard.unwrap_or(Shard::WHOLE);

@@ -28,10 +28,10 @@ pub const SUMMARY: &str = "summary.json";
 pub struct Identity {
     /// The scenario file, as given.
     pub scenario: String,
-    /// FNV-1a of the scenario file's bytes.
+    /// FNV-1a of the bytes of the scenario file and of the files it extends.
     pub scenario_fnv1a64: String,
-    /// FNV-1a of the scenario's settings without comments or layout
-    /// ([`Scenario::settings_text`](trepan_core::scenario::Scenario::settings_text)); absent in
+    /// FNV-1a of the scenario's settings, the files it extends merged in, without comments or
+    /// layout ([`ScenarioFiles::settings_text`](trepan_core::scenario::ScenarioFiles::settings_text)); absent in
     /// identities written before it was kept.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scenario_settings_fnv1a64: Option<String>,

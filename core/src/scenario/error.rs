@@ -22,6 +22,9 @@ pub struct FieldProblem {
     pub message: String,
     /// Where in the file, when known.
     pub location: Option<Location>,
+    /// The file that sets the field, where that is not the scenario's own file but one it
+    /// extends.
+    pub file: Option<PathBuf>,
 }
 
 /// Why a scenario could not be loaded.
@@ -46,6 +49,14 @@ pub enum ScenarioError {
         /// The parser's message.
         message: String,
     },
+    /// A file of the chain of files a scenario extends is already in it, or cannot be read.
+    #[error("{}: {problem}", chain_text(chain))]
+    Extends {
+        /// The scenario file, then each file it extends in turn, the offending one last.
+        chain: Vec<PathBuf>,
+        /// What is wrong with the last.
+        problem: super::ExtendsProblem,
+    },
     /// Fields are unknown, missing, of the wrong type, or out of range.
     #[error("{}", Problems { path, problems })]
     Invalid {
@@ -64,6 +75,11 @@ impl ScenarioError {
             _ => &[],
         }
     }
+}
+
+fn chain_text(chain: &[PathBuf]) -> String {
+    let names: Vec<String> = chain.iter().map(|p| p.display().to_string()).collect();
+    names.join(" extends ")
 }
 
 fn at(location: &Option<Location>) -> String {
@@ -91,41 +107,12 @@ impl fmt::Display for Problems<'_> {
             write!(
                 f,
                 "{}{}: {field}: {}",
-                self.path.display(),
+                p.file.as_deref().unwrap_or(self.path).display(),
                 at(&p.location),
                 p.message
             )?;
         }
         Ok(())
-    }
-}
-
-/// Finds where a dotted field path sits in the parsed document.
-pub(super) struct SpanIndex<'a> {
-    pub(super) text: &'a str,
-    pub(super) root: &'a toml::de::DeTable<'a>,
-}
-
-impl SpanIndex<'_> {
-    /// The location of the deepest part of `field` present in the document.
-    pub(super) fn locate(&self, field: &str) -> Option<Location> {
-        let mut table = self.root;
-        let mut found = None;
-        for key in field.split('.').filter(|k| !k.is_empty()) {
-            let Some((k, value)) = table.get_key_value(key) else {
-                break;
-            };
-            found = Some(if value.get_ref().is_table() {
-                k.span().start
-            } else {
-                value.span().start
-            });
-            match value.get_ref().as_table() {
-                Some(t) => table = t,
-                None => break,
-            }
-        }
-        found.map(|offset| location_of(self.text, offset))
     }
 }
 

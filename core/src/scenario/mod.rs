@@ -14,12 +14,16 @@
 //! The commented default scenario is `scenarios/paper-egg.toml`, the paper's experiment; it is
 //! embedded here as [`DEFAULT_SCENARIO_TOML`].
 //!
+//! A file may extend another (`extends = "paper-egg.toml"`) and say only what differs
+//! ([`ScenarioFiles`]).
+//!
 //! The rooms: the sections' types ([`sections`]), the specimen's ([`specimen`]), the real
 //! backend's settings ([`real`]), the
 //! checks of values and relations (`validate`) and the errors with their file locations
 //! ([`error`]).
 
 mod error;
+mod layers;
 pub mod real;
 pub mod sections;
 pub mod specimen;
@@ -27,13 +31,14 @@ pub mod specimen;
 mod tests;
 mod validate;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use crate::control::ControllerConfig;
 
 pub use error::{FieldProblem, Location, ScenarioError};
+pub use layers::{EXTENDS, ExtendsProblem, ScenarioFiles};
 pub use real::{NetFtSensorConfig, RealCameraConfig, RealConfig, TransportKind};
 pub use sections::{
     CameraConfig, Dist, EggConfig, ForceSensorConfig, PerceptionConfig, PerceptionKind,
@@ -42,7 +47,7 @@ pub use sections::{
 
 pub use specimen::{SkullConfig, SpecimenConfig, SpecimenKind};
 
-use error::{SpanIndex, backticked, join, location_of};
+use error::{backticked, join};
 
 /// The commented default scenario (the paper's 20-egg experiment), as TOML text.
 pub const DEFAULT_SCENARIO_TOML: &str = include_str!("../../../scenarios/paper-egg.toml");
@@ -170,15 +175,9 @@ impl Scenario {
         self.skull.unwrap_or_default()
     }
 
-    /// Reads, parses and validates a scenario file.
+    /// Reads, parses and validates a scenario file and the files it extends.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
-        let base = path.parent().unwrap_or(Path::new("."));
-        Self::from_toml_str(&text, path, base)
+        Self::from_files(&ScenarioFiles::read(path.as_ref())?)
     }
 
     /// The default scenario: the paper's experiment, with paths relative to `base_dir`.
@@ -192,85 +191,104 @@ impl Scenario {
     }
 
     /// Parses and validates scenario text. `origin` names the text in errors; relative path
-    /// fields are resolved against `base_dir`.
+    /// fields (and the file it `extends`) are resolved against `base_dir`.
     pub fn from_toml_str(
         text: &str,
         origin: &Path,
         base_dir: &Path,
     ) -> Result<Self, ScenarioError> {
-        let document = toml::de::DeTable::parse(text).map_err(|e| ScenarioError::Syntax {
-            path: origin.to_owned(),
-            location: e.span().map(|s| location_of(text, s.start)),
-            message: e.message().trim().to_owned(),
+        Self::from_files(&ScenarioFiles::from_text(
+            text.to_owned(),
+            origin,
+            base_dir,
+        )?)
+    }
+
+    /// Types and validates the merged settings of a chain of files. Each relative path is
+    /// resolved against the directory of the file that set it.
+    pub fn from_files(files: &ScenarioFiles) -> Result<Self, ScenarioError> {
+        let origin = files.layers[0].path.clone();
+        let invalid = |mut problems: Vec<FieldProblem>| {
+            for p in problems.iter_mut().filter(|p| p.location.is_none()) {
+                let (file, location) = files.locate(&p.field);
+                p.location = location;
+                p.file = (file != origin).then_some(file);
+            }
+            // File order, the scenario's own file first; problems with fields no file sets
+            // (defaults) last.
+            problems.sort_by_key(|p| {
+                p.location.map_or((usize::MAX, 0, 0), |l| {
+                    let file = p.file.as_deref().map_or(0, |f| files.rank(f));
+                    (file, l.line, l.column)
+                })
+            });
+            ScenarioError::Invalid {
+                path: origin.clone(),
+                problems,
+            }
+        };
+
+        let document = toml::Value::Table(files.merged.clone());
+        let mut scenario: Scenario = serde_path_to_error::deserialize(document).map_err(|e| {
+            let mut field = e.path().to_string();
+            if field == "." {
+                field.clear();
+            }
+            let message = e.into_inner().message().trim().to_owned();
+            // serde names a missing field only in its message; put it in the path. An unknown
+            // field is located at its own line, the path still naming its table.
+            let mut place = field.clone();
+            if let Some(name) = backticked(&message, "missing field `") {
+                field = join(&field, name);
+                place = field.clone();
+            } else if let Some(name) = backticked(&message, "unknown field `") {
+                place = join(&field, name);
+            }
+            let (file, location) = files.locate(&place);
+            invalid(vec![FieldProblem {
+                field,
+                message,
+                location,
+                file: (file != origin).then_some(file),
+            }])
         })?;
-        let spans = SpanIndex {
-            text,
-            root: document.get_ref(),
-        };
-        let invalid = |problems| ScenarioError::Invalid {
-            path: origin.to_owned(),
-            problems,
-        };
 
-        let deserializer = toml::de::Deserializer::from(document.clone());
-        let mut scenario: Scenario =
-            serde_path_to_error::deserialize(deserializer).map_err(|e| {
-                let mut field = e.path().to_string();
-                if field == "." {
-                    field.clear();
-                }
-                let inner = e.into_inner();
-                let message = inner.message().trim().to_owned();
-                // serde names a missing field only in its message; put it in the path.
-                if let Some(name) = backticked(&message, "missing field `") {
-                    field = join(&field, name);
-                }
-                let location = inner
-                    .span()
-                    .map(|s| location_of(text, s.start))
-                    .or_else(|| spans.locate(&field));
-                invalid(vec![FieldProblem {
-                    field,
-                    message,
-                    location,
-                }])
-            })?;
-
-        let mut problems = scenario.validate();
-        for p in &mut problems {
-            p.location = spans.locate(&p.field);
-        }
-        // File order; problems with fields the file leaves out (defaults) last.
-        problems.sort_by_key(|p| p.location.map_or((usize::MAX, 0), |l| (l.line, l.column)));
+        let problems = scenario.validate();
         if !problems.is_empty() {
             return Err(invalid(problems));
         }
-        for path in [
-            &mut scenario.perception.model,
-            &mut scenario.perception.force_model,
-        ]
-        .into_iter()
-        .flatten()
-        {
+        let resolve = |path: &mut PathBuf, field: &str| {
             if path.is_relative() {
-                *path = base_dir.join(&*path);
+                *path = files.dir_of(field).join(&*path);
             }
+        };
+        if let Some(model) = &mut scenario.perception.model {
+            resolve(model, "perception.model");
+        }
+        if let Some(model) = &mut scenario.perception.force_model {
+            resolve(model, "perception.force_model");
         }
         if let Backend::Real(real) = &mut scenario.backend
             && let RealCameraConfig::Folder { path, .. } = &mut real.camera
-            && path.is_relative()
         {
-            *path = base_dir.join(&*path);
+            resolve(path, "backend.real.camera.path");
         }
         Ok(scenario)
     }
 
     /// The settings of scenario text without its comments and layout: the TOML document
     /// written back canonically (tables and keys in sorted order). Two files with the same
-    /// settings give the same text; `None` if the text is not TOML.
+    /// settings give the same text; `None` if the text is not TOML. For a file that extends
+    /// others, [`ScenarioFiles::settings_text`] gives the whole chain's.
     pub fn settings_text(text: &str) -> Option<String> {
         let table: toml::Table = text.parse().ok()?;
         toml::to_string(&table).ok()
+    }
+
+    /// The scenario with every default filled in and every path resolved, as TOML: what a
+    /// chain of files amounts to (`trepan check --print-resolved`).
+    pub fn resolved_toml(&self) -> String {
+        toml::to_string(self).expect("a scenario writes back as TOML")
     }
 
     /// The backend's time limit for one session, seconds: `[sim] max_time_min` in the

@@ -1,5 +1,6 @@
 //! The scenario format's tests: parsing, every check, locations, the shipped files.
 
+use super::error::location_of;
 use super::*;
 
 fn parse(text: &str) -> Result<Scenario, ScenarioError> {
@@ -15,7 +16,11 @@ fn edited(from: &str, to: &str) -> String {
 }
 
 fn problem(text: &str) -> FieldProblem {
-    match parse(text) {
+    problem_of(parse(text))
+}
+
+fn problem_of(parsed: Result<Scenario, ScenarioError>) -> FieldProblem {
+    match parsed {
         Err(ScenarioError::Invalid { problems, .. }) => problems[0].clone(),
         other => panic!("expected invalid fields, got {other:?}"),
     }
@@ -181,21 +186,34 @@ fn syntax_errors_have_a_location() {
 }
 
 const REAL: &str = include_str!("../../../scenarios/real-cobotta.toml");
+/// The shipped scenarios' folder, which `real-cobotta.toml`'s `extends` is relative to.
+const SCENARIOS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios");
+
+/// Scenario text read as if it were `scenarios/real-cobotta.toml`.
+fn parse_real(text: &str) -> Result<Scenario, ScenarioError> {
+    let dir = Path::new(SCENARIOS);
+    Scenario::from_toml_str(text, &dir.join("real-cobotta.toml"), dir)
+}
 
 fn real_problem(from: &str, to: &str) -> FieldProblem {
     assert!(REAL.contains(from), "{from:?} not in real-cobotta.toml");
-    problem(&REAL.replacen(from, to, 1))
+    problem_of(parse_real(&REAL.replacen(from, to, 1)))
+}
+
+/// The real scenario with `extra` (TOML tables) appended.
+fn real_with(extra: &str) -> String {
+    format!("{REAL}\n{extra}")
 }
 
 #[test]
 fn real_backend_is_validated() {
-    let s = parse(REAL).unwrap();
+    let s = parse_real(REAL).unwrap();
     let real = s.backend.real().unwrap();
     assert_eq!(real.address.to_string(), "127.0.0.1");
     assert_eq!(real.protocol, TransportKind::Udp);
     // The replay folder resolves against the scenario's directory; [egg] defaults.
     match &real.camera {
-        RealCameraConfig::Folder { path, .. } => assert!(path.starts_with("/base")),
+        RealCameraConfig::Folder { path, .. } => assert!(path.starts_with(SCENARIOS)),
         other => panic!("{other:?}"),
     }
     assert_eq!(s.egg, Scenario::default_with_base(Path::new("")).egg);
@@ -258,7 +276,7 @@ fn round_trips_through_serialization() {
     // so they come back as they went).
     for s in [
         Scenario::default_with_base(Path::new("/base")),
-        parse(REAL).unwrap(),
+        parse_real(REAL).unwrap(),
     ] {
         let text = toml::to_string(&s).unwrap();
         assert_eq!(parse(&text).unwrap(), s, "{text}");
@@ -272,7 +290,7 @@ fn the_backend_table_matches_its_kind() {
     assert_eq!(p.field, "backend", "{p:?}");
     assert!(p.message.contains("kind = \"sim\""), "{p:?}");
     assert!(p.location.is_some(), "{p:?}");
-    let s = parse(REAL).unwrap();
+    let s = parse_real(REAL).unwrap();
     assert_eq!(s.backend.name(), "real");
     assert_eq!(
         s.max_time_s(),
@@ -340,17 +358,17 @@ fn a_method_is_read_and_one_that_reads_force_needs_a_sensor() {
     assert_eq!(p.field, "perception.force_model", "{p:?}");
     assert!(p.message.contains("trepan"), "{p:?}");
     // The real backend runs a method that reads force only with its sensor configured.
-    let p = real_problem("[planner]\n", "[planner]\nmethod = \"journal\"\n");
+    let journal = "[planner]\nmethod = \"journal\"\n";
+    let p = problem_of(parse_real(&real_with(journal)));
     assert_eq!(p.field, "backend.real.force_sensor", "{p:?}");
     assert!(p.message.contains("force sensor"), "{p:?}");
-    let with_sensor = REAL.replace("[planner]\n", "[planner]\nmethod = \"journal\"\n").replace(
-        "[backend.real.camera]",
-        "[backend.real.force_sensor]\naddress = \"127.0.0.1\"\ncounts_per_n = 1e6\ncounts_per_n_m = 1e6\n\n[backend.real.camera]",
-    );
-    let s = parse(&with_sensor).unwrap();
+    let sensor = "[backend.real.force_sensor]\naddress = \"127.0.0.1\"\ncounts_per_n = 1e6\ncounts_per_n_m = 1e6\n";
+    let with_sensor = real_with(&format!("{journal}\n{sensor}"));
+    let s = parse_real(&with_sensor).unwrap();
     let fs = s.backend.real().unwrap().force_sensor.as_ref().unwrap();
     assert_eq!((fs.port, fs.max_lost), (49152, 10));
-    let p = problem(&with_sensor.replace("counts_per_n = 1e6", "counts_per_n = 0.0"));
+    let zero = with_sensor.replace("counts_per_n = 1e6", "counts_per_n = 0.0");
+    let p = problem_of(parse_real(&zero));
     assert_eq!(p.field, "backend.real.force_sensor.counts_per_n", "{p:?}");
 }
 
@@ -371,10 +389,7 @@ fn a_reading_latency_is_the_simulators_and_not_negative() {
         "perception_hz = 5.0\nlatency_ms = -1.0",
     ));
     assert_eq!(p.field, "perception.latency_ms", "{p:?}");
-    let p = real_problem(
-        "perception_hz = 5.0",
-        "perception_hz = 5.0\nlatency_ms = 300.0",
-    );
+    let p = problem_of(parse_real(&real_with("[perception]\nlatency_ms = 300.0\n")));
     assert_eq!(p.field, "perception.latency_ms", "{p:?}");
     assert!(p.message.contains("real backend"), "{p:?}");
 }

@@ -685,6 +685,7 @@ impl Validator {
             field: field.to_owned(),
             message,
             location: None,
+            file: None,
         });
     }
 
