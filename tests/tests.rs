@@ -3,6 +3,7 @@
 mod batch;
 mod check;
 mod dataset;
+mod envelope;
 mod golden;
 mod hw;
 mod kinematics;

@@ -2,7 +2,7 @@
 //! follows the constrained spline of the paper scenario (R = 8 mm, 30 Hz).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use trepan_core::arm::{Arm, IdealArm};
+use trepan_core::arm::{Arm, VelocityArm};
 use trepan_core::control::{Controller, ToolGoal};
 use trepan_core::kinematics::{SerialChain, poses};
 use trepan_core::planner::Planner;
@@ -27,7 +27,7 @@ pub fn track(laps: u64) -> (Vec<f64>, Vec<u64>) {
         UnitQuaternion::identity(),
     );
     // Start the arm on the path: move the home pose onto the first target.
-    let mut arm = IdealArm::new(&q0, controller.velocity_bounds());
+    let mut arm = VelocityArm::new(&q0, controller.velocity_bounds());
     let first = ToolGoal::from_target(&frame, &planner.target());
     for _ in 0..300 {
         let out = controller.step(&arm.joint_positions(), &first, None);

@@ -464,7 +464,7 @@ fn solve_qp(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::arm::{Arm, IdealArm};
+    use crate::arm::{Arm, VelocityArm};
     use crate::kinematics::poses;
     use proptest::prelude::*;
 
@@ -485,7 +485,7 @@ mod tests {
     /// Runs `ticks` periods on an ideal arm, returning the position error after each.
     fn run(
         c: &Controller,
-        arm: &mut IdealArm,
+        arm: &mut VelocityArm,
         goal: &ToolGoal,
         plane: Option<&HalfSpace>,
         ticks: usize,
@@ -511,7 +511,7 @@ mod tests {
         let start = c.chain().forward(&q0).unwrap().translation.vector;
         let offset = Vector3::new(3.0, -3.0, 2.0).normalize() * 5e-3;
         let goal = ToolGoal::at_rest(start + offset, down());
-        let mut arm = IdealArm::new(&q0, c.velocity_bounds());
+        let mut arm = VelocityArm::new(&q0, c.velocity_bounds());
         let errors = run(&c, &mut arm, &goal, None, 120, |_, _| {});
         let first = errors.iter().position(|&e| e < 10e-6).expect("converges") + 1;
         println!("5 mm step: below 10 µm after {:.3} s", first as f64 * T);
@@ -550,7 +550,7 @@ mod tests {
         };
         // Target 4 mm down: 3 mm below the plane.
         let goal = ToolGoal::at_rest(start - Vector3::new(0.0, 0.0, 4e-3), down());
-        let mut arm = IdealArm::new(&q0, c.velocity_bounds());
+        let mut arm = VelocityArm::new(&q0, c.velocity_bounds());
         let mut qp_used = false;
         run(&c, &mut arm, &goal, Some(&plane), 300, |out, _| {
             qp_used |= out.path == SolvePath::Qp;
@@ -648,7 +648,7 @@ mod tests {
                 normal: Vector3::z_axis(),
             };
             let plane = with_plane.then_some(&plane);
-            let mut arm = IdealArm::new(&q0, c.velocity_bounds());
+            let mut arm = VelocityArm::new(&q0, c.velocity_bounds());
             for _ in 0..8 {
                 let q = arm.joint_positions();
                 let out = c.step(&q, &goal, plane);

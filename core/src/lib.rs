@@ -16,6 +16,7 @@ pub mod calibration;
 pub mod camera;
 pub mod contact;
 pub mod control;
+pub mod envelope;
 pub mod error;
 pub mod force;
 pub mod force_window;

@@ -11,7 +11,7 @@ use trepan_core::arm::{Arm, ArmError, check_command};
 use trepan_core::error::chain;
 
 use crate::bcap::{Array, BcapError, Client, ClientConfig, Hresult, Variant};
-use crate::safety::{Envelope, SafetyViolation};
+use trepan_core::envelope::{Envelope, SafetyViolation};
 
 /// The provider string of an RC8 controller.
 pub const PROVIDER: &str = "caoProv.DENSO.VRC";

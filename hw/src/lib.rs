@@ -1,6 +1,6 @@
-//! The real platform: the b-CAP protocol, the COBOTTA slave-mode driver, cameras, the safety
-//! envelope, the set-up of a real run from its scenario, and a fake b-CAP controller for tests
-//! and dry runs (docs/hardware.md).
+//! The real platform: the b-CAP protocol, the COBOTTA slave-mode driver, cameras, the set-up
+//! of a real run from its scenario, and a fake b-CAP controller for tests and dry runs
+//! (docs/hardware.md). The safety envelope the driver checks is trepan-core's.
 
 pub mod bcap;
 pub mod camera;
@@ -9,5 +9,4 @@ pub mod fake;
 pub mod netft;
 pub mod real;
 pub mod realtime;
-pub mod safety;
 pub mod schedule;

@@ -19,8 +19,8 @@ use trepan_core::session::{LoopParts, LoopSetupError, Observation, Platform, Pla
 use crate::bcap::{Client, ClientConfig, Protocol};
 use crate::camera::FolderCamera;
 use crate::cobotta::{CobottaArm, CobottaLink, CycleConfig, DriverError, LinkConfig};
-use crate::safety::Envelope;
 use crate::schedule::{PeriodStats, TickSchedule};
+use trepan_core::envelope::Envelope;
 
 /// Why the real platform could not be set up.
 #[derive(Debug, thiserror::Error)]

@@ -4,7 +4,8 @@
 use std::f64::consts::TAU;
 
 use nalgebra::{Isometry3, Vector3};
-use trepan_core::arm::{Arm, ArmError, HeldVelocity};
+use trepan_core::arm::{Arm, Guarded, VelocityArm};
+use trepan_core::envelope::Envelope;
 use trepan_core::force::{ForceSummary, Wrench};
 use trepan_core::kinematics::SerialChain;
 use trepan_core::outcome::{Rupture, RuptureCause, RuptureKind};
@@ -54,28 +55,6 @@ struct Recording {
     every_s: f64,
     next_s: f64,
     sink: FrameSink,
-}
-
-/// The arm as the loop sees it: the measured joints of the rapier multibody and the command
-/// the platform applies during the next tick.
-#[derive(Debug, Clone)]
-pub struct SimArm {
-    q: Vec<f64>,
-    held: HeldVelocity,
-}
-
-impl Arm for SimArm {
-    fn dof(&self) -> usize {
-        self.q.len()
-    }
-
-    fn joint_positions(&self) -> Vec<f64> {
-        self.q.clone()
-    }
-
-    fn command(&mut self, u: &[f64]) -> Result<(), ArmError> {
-        self.held.set(u)
-    }
 }
 
 /// Limits of the membrane's damage model, as shares of its thickness where the burr is.
@@ -144,7 +123,9 @@ pub struct ContactStats {
 /// The simulated arm, egg and band.
 pub struct SimPlatform {
     scene: Scene,
-    arm: SimArm,
+    /// The arm as the loop sees it: the measured joints of the rapier multibody and the command
+    /// applied during the next tick, under the same safety envelope as the real arm.
+    arm: Guarded<VelocityArm>,
     chain: SerialChain,
     band: Band,
     frame: Isometry3<f64>,
@@ -168,7 +149,8 @@ pub struct SimPlatform {
 impl SimPlatform {
     /// Assembles a platform. `frame` is the drilling frame in the arm's base frame; the band
     /// lives in drilling-frame coordinates; `angles` are the planner's point angles on a circle
-    /// of `radius_m`.
+    /// of `radius_m`; every command, held for the control period `period_s`, is checked against
+    /// `envelope`.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         scene: Scene,
@@ -181,13 +163,12 @@ impl SimPlatform {
         compliance: Compliance,
         substeps: u32,
         limits: MembraneLimits,
+        envelope: Envelope,
+        period_s: f64,
     ) -> Self {
-        let q = scene.joint_positions().to_vec();
+        let arm = VelocityArm::new(scene.joint_positions(), &chain.velocity_limits());
         Self {
-            arm: SimArm {
-                q,
-                held: HeldVelocity::new(&chain.velocity_limits()),
-            },
+            arm: Guarded::new(arm, envelope, period_s),
             scene,
             chain,
             band,
@@ -216,6 +197,11 @@ impl SimPlatform {
     /// every observation.
     pub fn attach_force_sensor(&mut self, sensor: ForceSensor) {
         self.sensor = Some(sensor);
+    }
+
+    /// The arm under its safety envelope (and what the envelope refused, if anything).
+    pub fn guarded_arm(&self) -> &Guarded<VelocityArm> {
+        &self.arm
     }
 
     /// How far above its command the burr is now (the compliance), metres.
@@ -258,7 +244,7 @@ impl SimPlatform {
     fn tip_in_frame(&self) -> Result<Isometry3<f64>, RenderError> {
         let tip = self
             .chain
-            .forward(&self.arm.q)
+            .forward(self.arm.inner().joints())
             .map_err(|e| RenderError::Pose(e.to_string()))?;
         Ok(self.frame.inverse() * tip)
     }
@@ -464,7 +450,7 @@ impl Platform for SimPlatform {
 
     fn tick(&mut self, period_s: f64) -> Result<(), PlatformError> {
         let dt = period_s / self.substeps as f64;
-        let u = self.arm.held.get().to_vec();
+        let u = self.arm.inner().velocity().to_vec();
         for _ in 0..self.substeps {
             self.scene.step(&u);
             self.time_s += dt;
@@ -475,10 +461,10 @@ impl Platform for SimPlatform {
                 ));
             }
             self.contact_step(&q, dt)?;
-            self.arm.q = q;
+            self.arm.inner_mut().set_joint_positions(&q);
         }
         let ideal = self.burr_in_frame(self.scene.servo_targets())?;
-        let actual = self.burr_in_frame(&self.arm.q)?;
+        let actual = self.burr_in_frame(self.arm.inner().joints())?;
         self.stats.max_servo_error_m = self.stats.max_servo_error_m.max((ideal - actual).norm());
         Ok(())
     }

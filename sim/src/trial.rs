@@ -9,6 +9,7 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use trepan_core::envelope::{DEFAULT_CLEARANCE_M, DEFAULT_WORKSPACE_MARGIN_M, Envelope};
 use trepan_core::force::ForceSummary;
 use trepan_core::kinematics::CVR038_URDF;
 use trepan_core::outcome::{EggReport, HeldTruth, TrialReport};
@@ -89,6 +90,33 @@ impl Placement {
             highest_m: hi,
         })
     }
+}
+
+/// The safety envelope's depth limit for the burr centre under a placed specimen: the soft
+/// layer's underside at its deepest under the groove (the circle, and either edge of the band),
+/// less the burr's radius. The burr centre there has the burr through the soft layer wherever
+/// it is on the circle, so a trial stopped by it had already failed; the limit is the
+/// simulator's counterpart of the depth limit an operator sets for the real arm from the
+/// measured specimen.
+fn depth_limit_m(
+    placed: &dyn Specimen,
+    radius_m: f64,
+    half_width_m: f64,
+    burr_radius_m: f64,
+) -> f64 {
+    const SAMPLES: usize = 720;
+    let mut deepest = f64::INFINITY;
+    for r in [radius_m - half_width_m, radius_m, radius_m + half_width_m] {
+        let mut last = None;
+        for k in 0..SAMPLES {
+            let a = TAU * k as f64 / SAMPLES as f64;
+            if let Some(c) = placed.column_near(r * a.cos(), r * a.sin(), last) {
+                last = Some(c.outer_z);
+                deepest = deepest.min(c.membrane_bottom_z);
+            }
+        }
+    }
+    -(deepest + burr_radius_m)
 }
 
 /// The drawn egg and its placement in the units of the scenario file.
@@ -329,6 +357,13 @@ impl Trial {
                 burr_radius_m,
             },
         );
+        let envelope = Envelope::new(
+            chain.clone(),
+            frame,
+            radius + DEFAULT_WORKSPACE_MARGIN_M,
+            DEFAULT_CLEARANCE_M,
+            depth_limit_m(placed.as_ref(), radius, half_width, burr_radius_m),
+        );
         let mut platform = SimPlatform::new(
             scene,
             chain,
@@ -340,6 +375,8 @@ impl Trial {
             compliance,
             substeps,
             soft.limits,
+            envelope,
+            period_s,
         );
         let substep_s = period_s / substeps as f64;
         // A stream of its own, so that the sensor changes nothing else in the trial.

@@ -181,10 +181,10 @@ fn default_start_tolerance_mm() -> f64 {
     1.0
 }
 fn default_workspace_margin_mm() -> f64 {
-    3.0
+    crate::envelope::DEFAULT_WORKSPACE_MARGIN_M * 1e3
 }
 fn default_clearance_mm() -> f64 {
-    10.0
+    crate::envelope::DEFAULT_CLEARANCE_M * 1e3
 }
 fn default_max_buf_full() -> u32 {
     5

@@ -25,7 +25,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use std::collections::VecDeque;
 
-use crate::arm::{Arm, ArmError, IdealArm};
+use crate::arm::{Arm, ArmError, VelocityArm};
 use crate::breakthrough::{BreakthroughDetector, BreakthroughParams};
 use crate::contact::ThrustMonitor;
 use crate::control::{ControlError, ControlOutput, Controller, ToolGoal};
@@ -466,7 +466,7 @@ pub fn reach(
     max_ticks: usize,
 ) -> (Vec<f64>, f64) {
     let goal = ToolGoal::at_rest(position, axis);
-    let mut arm = IdealArm::new(q0, controller.velocity_bounds());
+    let mut arm = VelocityArm::new(q0, controller.velocity_bounds());
     let mut error = f64::INFINITY;
     for _ in 0..max_ticks {
         let out = controller.step(&arm.joint_positions(), &goal, None);
@@ -494,7 +494,7 @@ mod tests {
     /// An ideal arm over a flat "shell" whose completion grows with how far below z = 0 the
     /// burr has been at each point: enough to exercise the loop without a simulator.
     struct FlatPlatform {
-        arm: IdealArm,
+        arm: VelocityArm,
         chain: SerialChain,
         frame: Isometry3<f64>,
         time: f64,
@@ -572,7 +572,7 @@ mod tests {
         };
         let q0 = parts.start_pose().unwrap();
         let platform = FlatPlatform {
-            arm: IdealArm::new(&q0, parts.controller.velocity_bounds()),
+            arm: VelocityArm::new(&q0, parts.controller.velocity_bounds()),
             chain,
             frame,
             time: 0.0,

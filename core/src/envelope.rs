@@ -1,9 +1,16 @@
-//! The safety envelope around the planned circle: every joint target is checked before it is
-//! sent, and a target that would put the burr outside the workspace box or below the depth
-//! limit is never sent.
+//! The safety envelope around the planned circle: a box around the circle, a depth limit
+//! under it and the joints' ranges and speeds. Every target is checked before it reaches an
+//! arm, the real one's joint targets ([`Envelope::check_step`]) and any arm's velocity
+//! commands through [`Guarded`](crate::arm::Guarded), so a simulated trial runs under the
+//! same guard as a real one.
 
+use crate::kinematics::SerialChain;
 use nalgebra::{Isometry3, Point3};
-use trepan_core::kinematics::SerialChain;
+
+/// How far the box reaches beyond the circle in x and y, unless a scenario says otherwise.
+pub const DEFAULT_WORKSPACE_MARGIN_M: f64 = 3e-3;
+/// How far the box reaches above the drilling frame's origin, unless a scenario says otherwise.
+pub const DEFAULT_CLEARANCE_M: f64 = 10e-3;
 
 /// Why a target was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -160,8 +167,8 @@ impl Envelope {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kinematics::poses;
     use nalgebra::{Translation3, UnitQuaternion};
-    use trepan_core::kinematics::poses;
 
     fn envelope_at_home() -> (Envelope, Vec<f64>) {
         let chain = SerialChain::cvr038();
