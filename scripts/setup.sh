@@ -6,9 +6,10 @@
 #   libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1
 #                       headless rendering without a GPU: wgpu's GL backend over EGL on llvmpipe
 #   libclang-dev        bindgen, for the V4L2 camera feature (v4l2-sys-mit generates its bindings)
+#   python3             scripts/module-cycles.py (the import-cycle check) and scripts/coco-ap50.py
 set -euo pipefail
 
-packages=(fonts-dejavu-core libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libclang-dev)
+packages=(fonts-dejavu-core libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libclang-dev python3)
 
 missing=()
 for p in "${packages[@]}"; do

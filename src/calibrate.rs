@@ -9,21 +9,19 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, bail, ensure};
-use serde::{Deserialize, Serialize};
 use trepan_core::calibration::{
-    Calibration, ReadingSpread, ReliabilityBin, expected_calibration_error, reliability,
+    Calibration, ReliabilityBin, expected_calibration_error, reliability,
 };
 use trepan_core::scenario::Scenario;
 use trepan_core::session::{CompletionEstimator, EstimatorError, Observation, OracleEstimator};
+use trepan_net::calibration_file::{CALIBRATION_FILE, CalibrationFile, HeldOut};
 use trepan_net::estimator::NetworkEstimator;
+use trepan_net::model_dir::ModelDir;
 use trepan_sim::trial::{Trial, trial_seed};
 
 use crate::cli::CalibrateArgs;
-use crate::files::write_atomically;
-use crate::trial::{model_dir, open_raw_network, require_sim};
-
-/// The calibration file's name in a model directory.
-pub const CALIBRATION_FILE: &str = "calibration.json";
+use crate::estimators::{model_dir, open_raw_network};
+use crate::trial::require_sim;
 
 /// Bins of the reliability tables.
 const BINS: usize = 10;
@@ -33,69 +31,6 @@ const BINS: usize = 10;
 /// it; fitted, such readings would lift every zero reading (see
 /// docs/experiments/2026-12-17-network-calibration.md).
 const COUNT_FROM: f64 = 0.05;
-
-/// What `calibration.json` holds.
-#[derive(Debug, Serialize, Deserialize)]
-pub struct CalibrationFile {
-    /// The map from reading to truth (validated as it is read).
-    pub calibration: Calibration,
-    /// Where its pairs came from.
-    pub trials: [u64; 2],
-    /// The scenario's seed the trials' seeds derive from.
-    pub scenario_seed: u64,
-    /// Pairs fitted.
-    pub pairs: usize,
-    /// The raw readings' reliability on the fitted pairs.
-    pub raw: Vec<ReliabilityBin>,
-    /// Expected calibration error of the raw readings.
-    pub raw_error: f64,
-    /// The calibrated readings' reliability on the fitted pairs.
-    pub calibrated: Vec<ReliabilityBin>,
-    /// Expected calibration error of the calibrated readings.
-    pub calibrated_error: f64,
-    /// The calibrated readings on held-out trials (`--evaluate --write-spread`): where the
-    /// reading's uncertainty comes from when present, else from `calibrated`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub held_out: Option<HeldOut>,
-}
-
-/// The calibration measured on trials it was not fitted on.
-#[derive(Debug, Serialize, Deserialize)]
-pub struct HeldOut {
-    /// The trials, [first, last + 1).
-    pub trials: [u64; 2],
-    /// Pairs measured.
-    pub pairs: usize,
-    /// The calibrated readings' reliability there (with each bin's truth spread).
-    pub calibrated: Vec<ReliabilityBin>,
-    /// Their expected calibration error.
-    pub calibrated_error: f64,
-}
-
-/// Reads a model directory's calibration, naming the file in every error, with the spread of
-/// its calibrated readings (none in a file written before it was kept).
-pub fn load(dir: &std::path::Path) -> anyhow::Result<(Calibration, Option<ReadingSpread>)> {
-    let file = read_file(dir)?;
-    let curve = file
-        .held_out
-        .as_ref()
-        .map_or(&file.calibrated, |h| &h.calibrated);
-    let spread = ReadingSpread::from_curve(curve);
-    Ok((file.calibration, spread))
-}
-
-/// Reads a model directory's whole `calibration.json`, naming the file in every error.
-fn read_file(dir: &std::path::Path) -> anyhow::Result<CalibrationFile> {
-    let path = dir.join(CALIBRATION_FILE);
-    let text = std::fs::read_to_string(&path).with_context(|| {
-        format!(
-            "cannot read {} (make it with `trepan calibrate`)",
-            path.display()
-        )
-    })?;
-    serde_json::from_str(&text)
-        .with_context(|| format!("{} is not a valid calibration file", path.display()))
-}
 
 /// The network beside the oracle: returns the truth, keeps (reading, truth) pairs.
 struct Beside {
@@ -151,7 +86,7 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     // Raw: the pairs are the network's own readings, whatever the scenario's method.
     let network = open_raw_network(&scenario, &model)?;
     let existing = if args.evaluate {
-        Some(read_file(&model)?)
+        Some(ModelDir::new(&model).calibration()?)
     } else {
         None
     };
@@ -212,8 +147,7 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
             calibrated: filled(calibrated),
             calibrated_error,
         });
-        let text = serde_json::to_string_pretty(&file)?;
-        write_atomically(&path, |tmp| Ok(std::fs::write(tmp, &text)?))?;
+        file.write(&model)?;
         println!("wrote the held-out spread into {}", path.display());
         return Ok(());
     }
@@ -235,53 +169,7 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     if path.exists() && !args.force {
         bail!("{} exists; --force replaces it", path.display());
     }
-    let text = serde_json::to_string_pretty(&file)?;
-    write_atomically(&path, |tmp| Ok(std::fs::write(tmp, &text)?))?;
+    file.write(&model)?;
     println!("wrote {}", path.display());
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn shipped() -> PathBuf {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models/completion-net-frame")
-    }
-
-    #[test]
-    fn the_shipped_calibration_reads_the_floor_as_finished() {
-        let (c, spread) = load(&shipped()).unwrap();
-        let spread = spread.expect("the shipped calibration states its spread");
-        // Finished points read with a small spread, mid-range ones with a wide one.
-        assert!(spread.std_at(0.97) < spread.std_at(0.5), "{spread:?}");
-        assert_eq!(c.apply(0.0), 0.0);
-        // Its fit: a high reading stands for a truth nearer finished than it says.
-        assert!(c.apply(0.87) > 0.9, "{}", c.apply(0.87));
-        assert!(c.apply(0.95) > 0.97, "{}", c.apply(0.95));
-        let mut last = 0.0;
-        for k in 0..=100 {
-            let v = c.apply(k as f64 / 100.0);
-            assert!(v >= last && (0.0..=1.0).contains(&v));
-            last = v;
-        }
-    }
-
-    #[test]
-    fn a_missing_or_broken_calibration_is_named() {
-        let dir = std::env::temp_dir().join(format!("trepan-calibration-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let e = format!("{:#}", load(&dir).unwrap_err());
-        assert!(
-            e.contains("calibration.json") && e.contains("trepan calibrate"),
-            "{e}"
-        );
-        let mut text = std::fs::read_to_string(shipped().join(CALIBRATION_FILE)).unwrap();
-        // Truths that fall as the reading rises.
-        text = text.replacen("\"truths\": [\n", "\"truths\": [\n    0.9,\n", 1);
-        std::fs::write(dir.join(CALIBRATION_FILE), text).unwrap();
-        let e = format!("{:#}", load(&dir).unwrap_err());
-        assert!(e.contains("not a valid calibration file"), "{e}");
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
 }

@@ -6,6 +6,7 @@ mod check;
 mod cli;
 mod dataset;
 mod dataset_import;
+mod estimators;
 mod eval;
 mod fake;
 mod files;

@@ -13,7 +13,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use trepan_core::scenario::Scenario;
 use trepan_sim::egg::{Egg, EggParams};
-use trepan_sim::trial::{Placement, trial_seed};
+use trepan_sim::specimen::Placement;
+use trepan_sim::trial::trial_seed;
 
 use crate::cli::PlacementArgs;
 use crate::files::write_atomically;

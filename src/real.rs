@@ -18,7 +18,7 @@ use trepan_hw::real::{RealPlatform, RealSetup};
 use trepan_hw::schedule::PeriodStats;
 
 use crate::cli::{PerceptionChoice, TrialArgs};
-use crate::trial::open_network;
+use crate::estimators::open_network;
 
 /// What a real run did, as `--json` prints it.
 #[derive(Debug, Serialize)]

@@ -8,16 +8,15 @@ use std::path::Path;
 use anyhow::{Context, bail};
 use trepan_core::batch::NetworkReading;
 use trepan_core::kinematics::{CVR038_URDF, SerialChain};
-use trepan_core::method::Method;
 use trepan_core::outcome::{Outcome, TrialReport};
 use trepan_core::scenario::{Backend, PerceptionKind, Scenario};
 use trepan_core::session::{Agreement, CompletionEstimator, Observer, OracleEstimator, Platform};
-use trepan_net::estimator::NetworkEstimator;
 use trepan_net::force_net::ForceNetEstimator;
 use trepan_sim::platform::SimPlatform;
 use trepan_sim::trial::Trial;
 
 use crate::cli::{PerceptionChoice, TrialArgs};
+use crate::estimators::open_network;
 use crate::record::{Recording, Sink};
 
 /// Refuses a scenario whose backend is not the simulator, naming the command.
@@ -29,38 +28,6 @@ pub fn require_sim(scenario: &Scenario, command: &str) -> anyhow::Result<()> {
         );
     }
     Ok(())
-}
-
-/// The network's model directory: `model`, or else the scenario's `[perception] model`.
-pub fn model_dir<'a>(scenario: &'a Scenario, model: Option<&'a Path>) -> anyhow::Result<&'a Path> {
-    model
-        .or(scenario.perception.model.as_deref())
-        .context("the scenario's [perception] names no model")
-}
-
-/// The network in `dir` for the scenario's circle, its readings raw.
-pub fn open_raw_network(scenario: &Scenario, dir: &Path) -> anyhow::Result<NetworkEstimator> {
-    let p = &scenario.planner;
-    NetworkEstimator::open(dir, p.radius_mm * 1e-3, p.n_points)
-        .with_context(|| format!("cannot open the network in {}", dir.display()))
-}
-
-/// The network estimator for the scenario's circle and method, from `model` or else the
-/// scenario's `[perception] model`.
-pub fn open_network(scenario: &Scenario, model: Option<&Path>) -> anyhow::Result<NetworkEstimator> {
-    let dir = model_dir(scenario, model)?;
-    let network = open_raw_network(scenario, dir)?;
-    // trepan's method reads calibrated completions; the paper's and the journal's raw ones.
-    if scenario.planner.method == Method::Trepan {
-        let (calibration, spread) = crate::calibrate::load(dir)
-            .context("the trepan method reads the network's calibrated completion")?;
-        let network = network.with_calibration(calibration);
-        return Ok(match spread {
-            Some(spread) => network.with_spread(spread),
-            None => network,
-        });
-    }
-    Ok(network)
 }
 
 /// Runs a trial of `scenario` with `seed` and the chosen estimator (`model` overrides the

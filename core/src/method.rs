@@ -49,7 +49,21 @@ impl Method {
 
     /// Whether it reads the force sensor.
     pub fn needs_force(self) -> bool {
-        self != Method::Paper
+        match self {
+            Method::Paper => false,
+            Method::Journal | Method::Trepan => true,
+        }
+    }
+
+    /// Whether it reads the network's completions calibrated against the truth (and their
+    /// spread), rather than as the network gives them: trepan's holds and floors compare a
+    /// reading with completions the truth defines; the paper's and the journal's descents
+    /// take the raw reading, as the real systems did.
+    pub fn reads_calibrated_completion(self) -> bool {
+        match self {
+            Method::Paper | Method::Journal => false,
+            Method::Trepan => true,
+        }
     }
 }
 

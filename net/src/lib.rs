@@ -5,6 +5,7 @@
 //! The CPU backend is burn's `flex`; nothing here needs a GPU.
 
 pub mod boxes;
+pub mod calibration_file;
 pub mod coco;
 pub mod cpu;
 pub mod data;
@@ -14,6 +15,7 @@ pub mod force_net;
 pub mod force_train;
 pub mod loss;
 pub mod model;
+pub mod model_dir;
 pub mod predict;
 pub mod store;
 pub mod train;

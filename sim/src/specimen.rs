@@ -180,22 +180,18 @@ impl SpecimenParams {
     /// `placed` is this specimen as the trial placed it.
     pub fn report(
         &self,
-        placement: &crate::trial::Placement,
+        placement: &Placement,
         placed: &dyn Specimen,
     ) -> (Option<EggReport>, Option<SkullReport>) {
         match *self {
-            SpecimenParams::Egg(p) => (Some(crate::trial::egg_report(&p, placement)), None),
+            SpecimenParams::Egg(p) => (Some(egg_report(&p, placement)), None),
             SpecimenParams::Skull(p) => (None, Some(skull_report(&p, placement, placed))),
         }
     }
 }
 
 /// The drawn skull, placed as `placed`, in the units of the scenario file.
-fn skull_report(
-    p: &SkullParams,
-    placement: &crate::trial::Placement,
-    placed: &dyn Specimen,
-) -> SkullReport {
+fn skull_report(p: &SkullParams, placement: &Placement, placed: &dyn Specimen) -> SkullReport {
     let tilt = placed
         .surface(0.0, 0.0)
         .map_or(f64::NAN, |(_, n)| n.z.clamp(-1.0, 1.0).acos().to_degrees());
@@ -214,6 +210,50 @@ fn skull_report(
         pitch_deg: p.pitch_rad.to_degrees(),
         surface_tilt_deg: tilt,
         height_spread_mm: placement.height_spread_m * 1e3,
+    }
+}
+
+/// Where the drawn egg's shell lies under the circle: what its placement did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Placement {
+    /// Horizontal distance from the circle's centre to the shell's highest point, metres.
+    pub apex_offset_m: f64,
+    /// Highest minus lowest point of the shell along the circle, metres.
+    pub height_spread_m: f64,
+    /// The highest point of the shell along the circle, metres, in the egg's own heights.
+    pub highest_m: f64,
+}
+
+impl Placement {
+    /// Measures a placed specimen under a circle of `radius_m` about the origin; `None` when
+    /// the circle leaves it.
+    pub fn of(specimen: &dyn Specimen, radius_m: f64) -> Option<Self> {
+        let (lo, hi) = specimen.heights_along_circle(radius_m, 720)?;
+        let apex = specimen.highest_point()?;
+        Some(Self {
+            apex_offset_m: apex.x.hypot(apex.y),
+            height_spread_m: hi - lo,
+            highest_m: hi,
+        })
+    }
+}
+
+/// The drawn egg and its placement in the units of the scenario file.
+pub fn egg_report(p: &EggParams, placement: &Placement) -> EggReport {
+    EggReport {
+        length_mm: p.length_m * 1e3,
+        breadth_mm: p.breadth_m * 1e3,
+        asymmetry: p.asymmetry,
+        offset_x_mm: p.offset_x_m * 1e3,
+        offset_y_mm: p.offset_y_m * 1e3,
+        tilt_x_deg: p.tilt_x_rad.to_degrees(),
+        tilt_y_deg: p.tilt_y_rad.to_degrees(),
+        tilt_deg: p.tilt_rad().to_degrees(),
+        shell_thickness_mm: p.shell_thickness_m * 1e3,
+        membrane_thickness_mm: p.membrane_thickness_m * 1e3,
+        clamp_height_mm: Some(p.clamp_height_m * 1e3),
+        apex_offset_mm: Some(placement.apex_offset_m * 1e3),
+        height_spread_mm: Some(placement.height_spread_m * 1e3),
     }
 }
 

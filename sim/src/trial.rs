@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use trepan_core::envelope::{DEFAULT_CLEARANCE_M, DEFAULT_WORKSPACE_MARGIN_M, Envelope};
 use trepan_core::force::ForceSummary;
 use trepan_core::kinematics::CVR038_URDF;
-use trepan_core::outcome::{EggReport, HeldTruth, TrialReport};
+use trepan_core::outcome::{HeldTruth, TrialReport};
 use trepan_core::scenario::{CameraConfig, Scenario};
 use trepan_core::session::{
     CompletionEstimator, DrillingSession, ForceEstimator, LoopParts, LoopSetupError, Observer,
@@ -26,7 +26,7 @@ use crate::judge::Judge;
 use crate::platform::{DrillParams, MembraneLimits, SimCamera, SimPlatform};
 use crate::render::{DrillShape, Look, RenderError, Renderer};
 use crate::scene::{Fixtures, Scene, SceneError, ServoParams};
-use crate::specimen::{Specimen, SpecimenParams};
+use crate::specimen::{Placement, Specimen, SpecimenParams};
 
 /// The seed of trial `k` of a batch whose scenario seed is `scenario_seed` (SplitMix64 of the
 /// pair: neighbouring k give unrelated streams, and the map never changes between versions).
@@ -67,31 +67,6 @@ pub enum TrialError {
     },
 }
 
-/// Where the drawn egg's shell lies under the circle: what its placement did.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Placement {
-    /// Horizontal distance from the circle's centre to the shell's highest point, metres.
-    pub apex_offset_m: f64,
-    /// Highest minus lowest point of the shell along the circle, metres.
-    pub height_spread_m: f64,
-    /// The highest point of the shell along the circle, metres, in the egg's own heights.
-    pub highest_m: f64,
-}
-
-impl Placement {
-    /// Measures a placed specimen under a circle of `radius_m` about the origin; `None` when
-    /// the circle leaves it.
-    pub fn of(specimen: &dyn Specimen, radius_m: f64) -> Option<Self> {
-        let (lo, hi) = specimen.heights_along_circle(radius_m, 720)?;
-        let apex = specimen.highest_point()?;
-        Some(Self {
-            apex_offset_m: apex.x.hypot(apex.y),
-            height_spread_m: hi - lo,
-            highest_m: hi,
-        })
-    }
-}
-
 /// The safety envelope's depth limit for the burr centre under a placed specimen: the soft
 /// layer's underside at its deepest under the groove (the circle, and either edge of the band),
 /// less the burr's radius. The burr centre there has the burr through the soft layer wherever
@@ -117,25 +92,6 @@ fn depth_limit_m(
         }
     }
     -(deepest + burr_radius_m)
-}
-
-/// The drawn egg and its placement in the units of the scenario file.
-pub fn egg_report(p: &EggParams, placement: &Placement) -> EggReport {
-    EggReport {
-        length_mm: p.length_m * 1e3,
-        breadth_mm: p.breadth_m * 1e3,
-        asymmetry: p.asymmetry,
-        offset_x_mm: p.offset_x_m * 1e3,
-        offset_y_mm: p.offset_y_m * 1e3,
-        tilt_x_deg: p.tilt_x_rad.to_degrees(),
-        tilt_y_deg: p.tilt_y_rad.to_degrees(),
-        tilt_deg: p.tilt_rad().to_degrees(),
-        shell_thickness_mm: p.shell_thickness_m * 1e3,
-        membrane_thickness_mm: p.membrane_thickness_m * 1e3,
-        clamp_height_mm: Some(p.clamp_height_m * 1e3),
-        apex_offset_mm: Some(placement.apex_offset_m * 1e3),
-        height_spread_mm: Some(placement.height_spread_m * 1e3),
-    }
 }
 
 /// The hard layer's material: how the burr wears it and how it bends.

@@ -29,7 +29,7 @@ fn model_fingerprint(scenario: &Scenario, dir: &std::path::Path) -> anyhow::Resu
     let mut bytes = std::fs::read(&weights)
         .with_context(|| format!("cannot read the network's weights {}", weights.display()))?;
     if scenario.planner.method == Method::Trepan {
-        let path = dir.join(crate::calibrate::CALIBRATION_FILE);
+        let path = dir.join(trepan_net::calibration_file::CALIBRATION_FILE);
         bytes.extend(std::fs::read(&path).with_context(|| {
             format!("cannot read the network's calibration {}", path.display())
         })?);
@@ -51,7 +51,7 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     let model = match perception {
         PerceptionKind::Oracle => None,
         PerceptionKind::Network => {
-            Some(crate::trial::model_dir(&scenario, args.model.as_deref())?.to_path_buf())
+            Some(crate::estimators::model_dir(&scenario, args.model.as_deref())?.to_path_buf())
         }
     };
     let model_fingerprint = model
@@ -381,7 +381,7 @@ mod tests {
         assert_eq!(weights_only, fnv1a64(b"weights"));
         let e = format!("{:#}", model_fingerprint(&trepan, &dir).unwrap_err());
         assert!(e.contains("calibration.json"), "{e}");
-        let calibration = dir.join(crate::calibrate::CALIBRATION_FILE);
+        let calibration = dir.join(trepan_net::calibration_file::CALIBRATION_FILE);
         std::fs::write(&calibration, b"one").unwrap();
         let one = model_fingerprint(&trepan, &dir).unwrap();
         std::fs::write(&calibration, b"two").unwrap();
