@@ -16,17 +16,16 @@ if [ "${TREPAN_REQUIRE_SLURM:-1}" = 1 ]; then
 fi
 export TREPAN_REQUIRE_SLURM="${TREPAN_REQUIRE_SLURM:-1}"
 cargo fmt --all --check
-# No crate's modules may import each other in a circle. trepan-core's planner, method, session
-# and their neighbours still do (issue 38, item 2): it joins the list once they do not.
-scripts/module-cycles.py sim net hw trepan
+# No crate's modules may import each other in a circle: each crate reads as layers.
+scripts/module-cycles.py
 cargo clippy --workspace --all-targets --locked -- -D warnings
 # The V4L2 camera is behind a feature (bindgen needs libclang): lint it, and build the tests
 # with it. Naming it across the workspace keeps one feature resolution (no second build).
 cargo clippy --workspace --all-targets --locked --features trepan-hw/v4l2 -- -D warnings
 # The tests that measure time (the real loop's periods, the Net F/T stream, the armed run) sit
-# in modules named `timing`: they run in a step of their own, so that the batch tests do not
-# share their two cores, one at a time. The benches run once each in test mode in a step of their own too
-# (criterion's harness takes no `--skip`).
+# in modules named `timing`: they run in a step of their own, one at a time, so that the batch
+# tests do not share their two cores. The benches run once each in test mode in a step of
+# their own too (criterion's harness takes no `--skip`).
 cargo test --workspace --tests --locked --features trepan-hw/v4l2 -- --skip timing::
 cargo test --workspace --bench '*' --locked --features trepan-hw/v4l2
 cargo test --workspace --tests --locked --features trepan-hw/v4l2 timing:: -- --test-threads 1

@@ -24,7 +24,24 @@ use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Unit, UnitQuaternion, Vecto
 use serde::{Deserialize, Serialize};
 
 use crate::kinematics::{KinematicsError, SerialChain};
-use crate::planner::ToolTarget;
+
+/// Where the drill should be: a point of the closed path and the unit tangent of travel there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ToolTarget {
+    /// Position in the drilling frame, metres.
+    pub position_m: Vector3<f64>,
+    /// Unit tangent of the path in the direction of travel.
+    pub tangent: Vector3<f64>,
+    /// Velocity of the target along the path at the tangential speed, m/s (the slow sinking
+    /// of the points is left to feedback).
+    pub velocity_m_per_s: Vector3<f64>,
+    /// Angle around the circle, in [0, 2π).
+    pub angle_rad: f64,
+    /// Completed laps before this point.
+    pub lap: u64,
+    /// Direction of the drill axis, drilling frame.
+    pub axis: Unit<Vector3<f64>>,
+}
 
 /// The controller's gains and limits (scenario section `[controller]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -93,3 +93,12 @@ pub struct ForceSummary {
     #[serde(default)]
     pub breakthroughs_detected: u32,
 }
+/// A completion read from the force of one pass over a point
+/// ([`crate::force_window::PassWindow`]), with its uncertainty.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForceEstimate {
+    /// Completion in [0, 1].
+    pub completion: f64,
+    /// Its standard deviation (> 0).
+    pub std: f64,
+}

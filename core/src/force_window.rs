@@ -11,8 +11,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::circle::Circle;
 use crate::contact::ThrustReading;
-use crate::planner::Circle;
 
 /// Bins of a window.
 pub const BINS: usize = 16;

@@ -14,6 +14,7 @@ pub mod batch;
 pub mod breakthrough;
 pub mod calibration;
 pub mod camera;
+pub mod circle;
 pub mod contact;
 pub mod control;
 pub mod envelope;

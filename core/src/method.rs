@@ -19,10 +19,15 @@ use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
 
-use crate::planner::{BREAKTHROUGH_PLAUSIBLE_FROM, Circle};
-use crate::session::ForceEstimate;
+use crate::circle::Circle;
+use crate::force::ForceEstimate;
 use crate::surface::SurfaceModel;
 use crate::tracking::{SurfaceTracker, Thickness, median};
+
+/// The least completion at which a breakthrough the force shows is believed. The force alone is
+/// not enough: on the paper's eggs the detector also fires where the shell is not through, and
+/// a point held there fails the egg (see docs/experiments/2026-12-18-breakthrough-detector.md).
+pub const BREAKTHROUGH_PLAUSIBLE_FROM: f64 = 0.5;
 
 /// Which method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

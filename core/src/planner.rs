@@ -10,9 +10,12 @@ use std::f64::consts::TAU;
 
 use nalgebra::{Unit, Vector3};
 
+pub use crate::circle::Circle;
+use crate::circle::CircleError;
 use crate::contact::ThrustReading;
-use crate::method::{Method, MethodParams, MethodState};
-use crate::session::ForceEstimate;
+pub use crate::control::ToolTarget;
+use crate::force::ForceEstimate;
+use crate::method::{BREAKTHROUGH_PLAUSIBLE_FROM, Method, MethodParams, MethodState};
 use crate::spline::{ClosedSpline, SplineError, SplineKind};
 
 /// Why the planner refused its input.
@@ -71,6 +74,18 @@ pub enum PlannerError {
     Spline(#[from] SplineError),
 }
 
+impl From<CircleError> for PlannerError {
+    fn from(e: CircleError) -> Self {
+        match e {
+            CircleError::TooFewPoints { n } => PlannerError::TooFewPoints { n },
+            CircleError::NotPositiveRadius { value } => PlannerError::NotPositive {
+                name: "radius",
+                value,
+            },
+        }
+    }
+}
+
 fn positive(name: &'static str, value: f64) -> Result<f64, PlannerError> {
     if value.is_finite() && value > 0.0 {
         Ok(value)
@@ -101,62 +116,6 @@ fn fraction(name: &'static str, value: f64) -> Result<f64, PlannerError> {
         Ok(value)
     } else {
         Err(PlannerError::NotAFraction { name, value })
-    }
-}
-
-/// The n points of the circular path in the x–y plane of the drilling frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Circle {
-    n: usize,
-    radius_m: f64,
-}
-
-impl Circle {
-    /// A circle of `n ≥ 3` points and radius `radius_m > 0`.
-    pub fn new(n: usize, radius_m: f64) -> Result<Self, PlannerError> {
-        if n < 3 {
-            return Err(PlannerError::TooFewPoints { n });
-        }
-        Ok(Self {
-            n,
-            radius_m: positive("radius", radius_m)?,
-        })
-    }
-
-    /// Number of points.
-    pub fn len(&self) -> usize {
-        self.n
-    }
-
-    /// Always false: a circle has at least three points.
-    pub fn is_empty(&self) -> bool {
-        false
-    }
-
-    /// Radius in metres.
-    pub fn radius_m(&self) -> f64 {
-        self.radius_m
-    }
-
-    /// Angle of point i, θ_i = 2πi/n.
-    pub fn angle(&self, i: usize) -> f64 {
-        TAU * i as f64 / self.n as f64
-    }
-
-    /// The point nearest to `angle_rad`: the point whose zone holds it.
-    pub fn nearest(&self, angle_rad: f64) -> usize {
-        ((angle_rad.rem_euclid(TAU) / TAU * self.n as f64).round() as usize) % self.n
-    }
-
-    /// The first point at or after `angle_rad` in the direction of travel (growing angles).
-    pub fn ahead(&self, angle_rad: f64) -> usize {
-        ((angle_rad.rem_euclid(TAU) / TAU * self.n as f64).ceil() as usize) % self.n
-    }
-
-    /// The x–y position on the circle at an angle.
-    pub fn xy(&self, angle_rad: f64) -> [f64; 2] {
-        let (sin, cos) = angle_rad.sin_cos();
-        [self.radius_m * cos, self.radius_m * sin]
     }
 }
 
@@ -351,24 +310,6 @@ impl DepthLaw {
     }
 }
 
-/// Where the drill should be: a point of the closed path and the unit tangent of travel there.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ToolTarget {
-    /// Position in the drilling frame, metres.
-    pub position_m: Vector3<f64>,
-    /// Unit tangent of the path in the direction of travel.
-    pub tangent: Vector3<f64>,
-    /// Velocity of the target along the path at the tangential speed, m/s (the slow sinking
-    /// of the points is left to feedback).
-    pub velocity_m_per_s: Vector3<f64>,
-    /// Angle around the circle, in [0, 2π).
-    pub angle_rad: f64,
-    /// Completed laps before this point.
-    pub lap: u64,
-    /// Direction of the drill axis, drilling frame.
-    pub axis: Unit<Vector3<f64>>,
-}
-
 /// Motion around the circle at a constant tangential speed (measured in the x–y plane),
 /// counter-clockwise seen from above, lap after lap.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -455,11 +396,6 @@ pub struct PlannerParams {
     /// The method and its parameters ([`crate::method`]).
     pub method: MethodParams,
 }
-
-/// The least completion at which a breakthrough the force shows is believed. The force alone is
-/// not enough: on the paper's eggs the detector also fires where the shell is not through, and
-/// a point held there fails the egg (see docs/experiments/2026-12-18-breakthrough-detector.md).
-pub const BREAKTHROUGH_PLAUSIBLE_FROM: f64 = 0.5;
 
 /// The whole planner: completion in, tool target out, once per control period.
 #[derive(Debug, Clone)]

@@ -15,7 +15,7 @@
 //! the cut by the arm's lag, but the same lag is in every point's figure, so the completion
 //! the geometry implies, (s − z)/t̂, carries it consistently.
 
-use crate::planner::Circle;
+use crate::circle::Circle;
 use crate::surface::{FittedSurface, SurfaceFit, SurfaceModel};
 
 /// The lowest completion a point's figure counts toward the thickness estimate.

@@ -100,15 +100,7 @@ impl<E: CompletionEstimator + ?Sized> CompletionEstimator for Box<E> {
     }
 }
 
-/// A completion read from the force of one pass over a point
-/// ([`crate::force_window::PassWindow`]), with its uncertainty.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ForceEstimate {
-    /// Completion in [0, 1].
-    pub completion: f64,
-    /// Its standard deviation (> 0).
-    pub std: f64,
-}
+pub use crate::force::ForceEstimate;
 
 /// Turns one pass's force window into the completion of its point.
 ///
