@@ -3,7 +3,7 @@
 //! window every 0.84 s per pass, 240 contact readings a second):
 //! - `method/trepan_fuse_30_points`: one observation of 30 points fused (image weighed against
 //!   the force model's reading, the geometry, the holds) and taken by the planner;
-//! - `method/trepan_fuse_30_points_median_9`: the same with `median_of_readings` 9 (each
+//! - `method/trepan_fuse_30_points_median_9`: the same with `[method.reading] median_of` 9 (each
 //!   point's median of its last 9 readings);
 //! - `method/contact_reading`: one force sample through the tare, the window, the contact and
 //!   the breakthrough detector;
@@ -18,29 +18,26 @@ use trepan_core::breakthrough::{BreakthroughDetector, BreakthroughParams};
 use trepan_core::contact::{ContactParams, ThrustMonitor, ThrustReading};
 use trepan_core::force::{ForceSample, Wrench};
 use trepan_core::force_window::{BINS, PassWindow};
-use trepan_core::method::{Method, MethodParams};
-use trepan_core::planner::{Planner, PlannerParams, StopRule};
+use trepan_core::method::MethodRules;
+use trepan_core::planner::{Planner, PlannerParams};
 use trepan_core::session::{ForceEstimate, ForceEstimator};
 use trepan_core::spline::SplineKind;
 use trepan_net::force_net::ForceNetEstimator;
 
 const N: usize = 30;
 
-fn planner(median_of_readings: usize) -> Planner {
+fn planner(median_of: Option<usize>) -> Planner {
+    let mut method = MethodRules::trepan();
+    method.reading.median_of = median_of;
     let params = PlannerParams {
         n_points: N,
         radius_m: 8e-3,
         v0_m_per_s: 6e-6,
         period_s: 1.0 / 30.0,
         tangential_speed_m_per_s: 2e-3,
-        stop: StopRule::new(0.8, 0.85).unwrap(),
         interpolation: SplineKind::Constrained,
         tool_axis: -Vector3::z_axis(),
-        method: MethodParams {
-            method: Method::Trepan,
-            median_of_readings,
-            ..MethodParams::paper()
-        },
+        method,
     };
     let mut planner = Planner::new(params, 0.0).unwrap();
     // Two laps of contact all round: the surface fitted, every point passed.
@@ -72,14 +69,14 @@ fn planner(median_of_readings: usize) -> Planner {
 fn bench(c: &mut Criterion) {
     let image: Vec<f64> = (0..N).map(|i| 0.3 + 0.01 * i as f64).collect();
     let std = vec![0.08; N];
-    for (name, median_of_readings) in [
-        ("method/trepan_fuse_30_points", 1),
-        ("method/trepan_fuse_30_points_median_9", 9),
+    for (name, median_of) in [
+        ("method/trepan_fuse_30_points", None),
+        ("method/trepan_fuse_30_points_median_9", Some(9)),
     ] {
-        let mut base = planner(median_of_readings);
+        let mut base = planner(median_of);
         // Fill every point's window but one, so that the benched observation takes a full
         // median (none for a window of one: the bench as it was).
-        for _ in 1..median_of_readings {
+        for _ in 1..median_of.unwrap_or(1) {
             base.observe_with(&image, Some(&std)).unwrap();
         }
         c.bench_function(name, |b| {

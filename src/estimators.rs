@@ -23,10 +23,11 @@ pub fn open_raw_network(scenario: &Scenario, dir: &Path) -> anyhow::Result<Netwo
 }
 
 /// The network estimator for the scenario's circle and method, from `model` or else the
-/// scenario's `[perception] model`: calibrated where the method reads calibrated completions.
+/// scenario's `[perception] model`: calibrated where the method's reading filter says so
+/// (`[method.reading] calibrated`).
 pub fn open_network(scenario: &Scenario, model: Option<&Path>) -> anyhow::Result<NetworkEstimator> {
     let dir = model_dir(scenario, model)?;
     let p = &scenario.planner;
-    let calibrated = p.method.reads_calibrated_completion();
+    let calibrated = scenario.method.rules()?.reading.calibrated;
     Ok(ModelDir::new(dir).network(p.radius_mm * 1e-3, p.n_points, calibrated)?)
 }

@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use serde::Serialize;
 use trepan_core::error::chain;
+use trepan_core::method::REPORTED_COMPLETION;
 use trepan_core::scenario::{PerceptionKind, RealConfig, Scenario};
 use trepan_core::session::{
     AsyncEstimator, CompletionEstimator, DrillingSession, Observation, SessionEnd,
@@ -286,7 +287,7 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
     let completed = report
         .completion
         .iter()
-        .filter(|&&c| c >= p.stop_completion)
+        .filter(|&&c| c >= REPORTED_COMPLETION)
         .count();
     let out = RealReport {
         controller: name,
@@ -330,7 +331,7 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
             out.drilling_time_s,
             completed,
             points,
-            p.stop_completion * 100.0,
+            REPORTED_COMPLETION * 100.0,
             stats.slv_moves,
             stats.cycles,
             stats.watchdog_holds,

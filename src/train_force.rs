@@ -100,12 +100,12 @@ fn windows(
 pub fn run(args: &TrainForceArgs) -> anyhow::Result<()> {
     let mut scenario = Scenario::load(&args.scenario)?;
     require_sim(&scenario, "trepan train-force")?;
-    let method = scenario.planner.method;
+    let method = scenario.method.rules()?;
     ensure!(
         method.needs_force(),
-        "{}: planner.method \"{}\" reads no force; the windows need a method that does",
+        "{}: method \"{}\" reads no force; the windows need a method that does",
         args.scenario.display(),
-        method.name()
+        method.name
     );
     let drive = args.drive.kind();
     scenario.perception.kind = drive;
@@ -151,7 +151,7 @@ pub fn run(args: &TrainForceArgs) -> anyhow::Result<()> {
     net.save(&config.model, &args.out)?;
     let file = MetricsFile {
         scenario_seed: scenario.trials.seed,
-        method: method.name(),
+        method: method.name,
         driven_by: drive.name(),
         fused_force_model: match drive {
             PerceptionKind::Network => scenario

@@ -94,13 +94,27 @@ const CASES: &[Case] = &[
     },
     Case {
         name: "fraction 1.5",
-        make: Make::Replace("stop_point_fraction = 0.8", "stop_point_fraction = 1.5"),
-        field: "planner.stop_point_fraction",
+        make: Make::Replace(
+            "preset = \"paper\"",
+            "preset = \"paper\"\n[method.stop]\npoint_fraction = 1.5",
+        ),
+        field: "method.stop.point_fraction",
     },
     Case {
         name: "zero completion threshold",
-        make: Make::Replace("stop_completion = 0.85", "stop_completion = 0.0"),
-        field: "planner.stop_completion",
+        make: Make::Replace(
+            "preset = \"paper\"",
+            "preset = \"paper\"\n[method.stop]\ncompletion = 0.0",
+        ),
+        field: "method.stop.completion",
+    },
+    Case {
+        name: "a knob the method does not use",
+        make: Make::Replace(
+            "preset = \"paper\"",
+            "preset = \"paper\"\n[method.hold]\nlift_um = 40.0",
+        ),
+        field: "method.hold.lift_um",
     },
     Case {
         name: "NaN speed",

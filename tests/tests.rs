@@ -13,6 +13,7 @@ mod render;
 mod skull;
 mod slurm;
 mod spline;
+mod toy_method;
 mod tracking;
 mod trial;
 

@@ -14,7 +14,10 @@ use crate::root;
 /// completes linearly over a time that differs from point to point, so the spline is uneven.
 pub fn track(laps: u64) -> (Vec<f64>, Vec<u64>) {
     let scenario = Scenario::load(root().join("scenarios/paper-egg.toml")).unwrap();
-    let params = scenario.planner.params().unwrap();
+    let params = scenario
+        .planner
+        .params(scenario.method.rules().unwrap())
+        .unwrap();
     let mut planner = Planner::new(params, scenario.planner.start_z_m()).unwrap();
     let chain = SerialChain::cvr038();
     let controller =

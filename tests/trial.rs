@@ -267,7 +267,7 @@ fn observers_and_decorators_leave_the_trial_as_it_is() {
     let ticks = (plain.drilling_time_s * scenario.planner.control_hz).round() as u64;
     assert_eq!(counting.ticks, ticks);
     assert_eq!(counting.last_tick, Some(ticks - 1));
-    assert!(counting.max_completion >= scenario.planner.stop_completion);
+    assert!(counting.max_completion >= scenario.method.rules().unwrap().stop.unwrap().completion());
     // The oracle agrees with the truth exactly.
     assert_eq!(measured.mean_abs_error().map(|e| e.0), Some(0.0));
 }
@@ -367,7 +367,7 @@ fn a_trepan_trial_gives_each_pass_to_the_force_estimator_and_the_oracle_outweigh
     let force = with_force.force.expect("the force summary");
     if force.breakthroughs_detected == 0 {
         assert!(
-            held.min_true_completion >= scenario.planner.hold_completion,
+            held.min_true_completion >= scenario.method.rules().unwrap().hold.unwrap().completion,
             "{held:?}"
         );
     }

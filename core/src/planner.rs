@@ -15,7 +15,8 @@ use crate::circle::CircleError;
 use crate::contact::ThrustReading;
 pub use crate::control::ToolTarget;
 use crate::force::ForceEstimate;
-use crate::method::{BREAKTHROUGH_PLAUSIBLE_FROM, Method, MethodParams, MethodState};
+pub use crate::method::StopRule;
+use crate::method::{BREAKTHROUGH_PLAUSIBLE_FROM, MethodRules, MethodState, RuleError};
 use crate::spline::{ClosedSpline, SplineError, SplineKind};
 
 /// Why the planner refused its input.
@@ -74,6 +75,14 @@ pub enum PlannerError {
     Spline(#[from] SplineError),
 }
 
+impl From<RuleError> for PlannerError {
+    fn from(e: RuleError) -> Self {
+        match e {
+            RuleError::NotAFraction { name, value } => PlannerError::NotAFraction { name, value },
+        }
+    }
+}
+
 impl From<CircleError> for PlannerError {
     fn from(e: CircleError) -> Self {
         match e {
@@ -108,14 +117,6 @@ fn check_std(std: &[f64], n: usize) -> Result<(), PlannerError> {
             value,
         }),
         None => Ok(()),
-    }
-}
-
-fn fraction(name: &'static str, value: f64) -> Result<f64, PlannerError> {
-    if value > 0.0 && value <= 1.0 {
-        Ok(value)
-    } else {
-        Err(PlannerError::NotAFraction { name, value })
     }
 }
 
@@ -166,46 +167,6 @@ impl Completion {
             return Err(PlannerError::CompletionOutOfRange { index, value });
         }
         Ok(())
-    }
-}
-
-/// The stop rule: drilling ends when at least `point_fraction` of the points have a completion
-/// of at least `completion` (both inclusive; paper: 80 % of the points at ≥ 85 %).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StopRule {
-    point_fraction: f64,
-    completion: f64,
-}
-
-impl StopRule {
-    /// Both thresholds must lie in (0, 1].
-    pub fn new(point_fraction: f64, completion: f64) -> Result<Self, PlannerError> {
-        Ok(Self {
-            point_fraction: fraction("stop point fraction", point_fraction)?,
-            completion: fraction("stop completion", completion)?,
-        })
-    }
-
-    /// The fraction of points that must be complete.
-    pub fn point_fraction(&self) -> f64 {
-        self.point_fraction
-    }
-
-    /// The completion a point needs to count as complete.
-    pub fn completion(&self) -> f64 {
-        self.completion
-    }
-
-    /// Whether the rule holds for these levels.
-    pub fn is_met(&self, levels: &[f64]) -> bool {
-        if levels.is_empty() {
-            return false;
-        }
-        let done = levels.iter().filter(|&&c| c >= self.completion).count();
-        // A fraction written in decimal (0.8) is not exact in binary; this slack makes exactly
-        // 24 of 30 points count as 80 % while 23 of 30 (76.7 %) stays far below it.
-        const SLACK: f64 = 1e-12;
-        done as f64 / levels.len() as f64 >= self.point_fraction - SLACK
     }
 }
 
@@ -386,15 +347,13 @@ pub struct PlannerParams {
     pub period_s: f64,
     /// Speed of the drill along the circle (x–y plane).
     pub tangential_speed_m_per_s: f64,
-    /// When to stop.
-    pub stop: StopRule,
     /// The spline joining the points.
     pub interpolation: SplineKind,
     /// Direction of the drill axis (handpiece toward burr) in the drilling frame; straight
     /// down is −z.
     pub tool_axis: Unit<Vector3<f64>>,
-    /// The method and its parameters ([`crate::method`]).
-    pub method: MethodParams,
+    /// The method: its composition of rules ([`crate::method`]).
+    pub method: MethodRules,
 }
 
 /// The whole planner: completion in, tool target out, once per control period.
@@ -407,7 +366,7 @@ pub struct Planner {
     spline: ClosedSpline,
     traversal: Traversal,
     ticks: u64,
-    /// The per-point state of a method that reads force; `None` for the paper's.
+    /// The per-point state of a method whose rules keep one; `None` for the paper's.
     state: Option<MethodState>,
 }
 
@@ -430,16 +389,28 @@ impl Planner {
         })
     }
 
-    /// Takes a per-point completion estimate (see [`Completion::observe`]). The trepan method
-    /// fuses it with the geometry's first ([`MethodState::fuse`]) and holds the points that
-    /// reach the hold completion.
+    /// A fresh planner (tick 0) with this one's parameters and start height, drilling by
+    /// `method` instead: a composition that no scenario names can drill the same circle.
+    pub fn with_method(&self, method: MethodRules) -> Result<Self, PlannerError> {
+        Self::new(
+            PlannerParams {
+                method,
+                ..self.params
+            },
+            self.depth.start_z_m(),
+        )
+    }
+
+    /// Takes a per-point completion estimate (see [`Completion::observe`]). A method that keeps
+    /// per-point state passes it through its reading filter first ([`MethodState::fuse`]) and,
+    /// with a hold, holds the points that reach the hold completion.
     pub fn observe(&mut self, estimate: &[f64]) -> Result<(), PlannerError> {
         self.observe_with(estimate, None)
     }
 
     /// [`observe`](Self::observe) with each value's standard deviation, when the estimator
-    /// states it: the trepan method then weighs the image against the force model's reading
-    /// ([`MethodState::fuse`]); other methods ignore it.
+    /// states it: a reading filter that weighs the force model then weighs the image against the
+    /// force model's reading ([`MethodState::fuse`]); other methods ignore it.
     pub fn observe_with(
         &mut self,
         estimate: &[f64],
@@ -507,7 +478,7 @@ impl Planner {
     }
 
     /// The force model's reading of point `i` after a pass ([`crate::session::ForceEstimator`]),
-    /// kept by the trepan method until the next pass and weighed against the image at the
+    /// kept until the next pass by a reading filter that weighs it against the image at the
     /// next [`observe_with`](Self::observe_with); other methods ignore it.
     pub fn observe_force(&mut self, i: usize, read: ForceEstimate) -> Result<(), PlannerError> {
         let n = self.circle.len();
@@ -531,7 +502,7 @@ impl Planner {
     }
 
     /// The force showed a breakthrough with the burr at `angle_rad` ([`crate::breakthrough`]):
-    /// the trepan method holds the point there and lifts it, as at the hold completion (the
+    /// a method with a hold holds the point there and lifts it, as at the hold completion (the
     /// shell under the burr is gone; lowering it further would only press on the membrane),
     /// if its completion is at least [`BREAKTHROUGH_PLAUSIBLE_FROM`]. Other methods ignore it.
     pub fn broke_through(&mut self, angle_rad: f64) {
@@ -552,7 +523,7 @@ impl Planner {
     pub fn tick(&mut self) -> ToolTarget {
         let period = self.params.period_s;
         match &mut self.state {
-            Some(state) if state.params().method == Method::Trepan => {
+            Some(state) => {
                 let rates: Vec<f64> = (0..self.circle.len())
                     .map(|i| {
                         let c = self.completion.levels()[i];
@@ -583,7 +554,7 @@ impl Planner {
                     }
                 }
             }
-            _ => self.depth.step(self.completion.levels(), period),
+            None => self.depth.step(self.completion.levels(), period),
         }
         self.spline
             .rebuild(self.depth.depths())
@@ -616,17 +587,22 @@ impl Planner {
             .target(&self.circle, &self.spline, self.params.tool_axis)
     }
 
-    /// Whether the stop rule holds (trepan: every point is held).
+    /// Whether drilling is over: the method's stop rule holds, or, with a hold, every point
+    /// is held.
     pub fn is_done(&self) -> bool {
-        match &self.state {
-            Some(state) if state.params().method == Method::Trepan => {
-                (0..self.circle.len()).all(|i| state.is_held(i))
-            }
-            _ => self.params.stop.is_met(self.completion.levels()),
-        }
+        let rules = &self.params.method;
+        let stopped = rules
+            .stop
+            .is_some_and(|stop| stop.is_met(self.completion.levels()));
+        let all_held = rules.hold.is_some()
+            && self
+                .state
+                .as_ref()
+                .is_some_and(|state| (0..self.circle.len()).all(|i| state.is_held(i)));
+        stopped || all_held
     }
 
-    /// The per-point state of a method that reads force.
+    /// The per-point state of a method whose rules keep one.
     pub fn method_state(&self) -> Option<&MethodState> {
         self.state.as_ref()
     }
@@ -681,20 +657,16 @@ mod tests {
             v0_m_per_s: V0,
             period_s: T,
             tangential_speed_m_per_s: 2e-3,
-            stop: StopRule::new(0.8, 0.85).unwrap(),
             interpolation: SplineKind::Constrained,
             tool_axis: -Vector3::z_axis(),
-            method: MethodParams::paper(),
+            method: MethodRules::paper(),
         }
     }
 
     /// [`params`] for the trepan method.
     fn trepan_params() -> PlannerParams {
         PlannerParams {
-            method: MethodParams {
-                method: Method::Trepan,
-                ..MethodParams::paper()
-            },
+            method: MethodRules::trepan(),
             ..params(30)
         }
     }
@@ -800,7 +772,7 @@ mod tests {
         for (fraction, completion, bad) in
             [(0.0, 0.5, 0.0), (1.5, 0.5, 1.5), (0.5, f64::NAN, f64::NAN)]
         {
-            match StopRule::new(fraction, completion) {
+            match StopRule::new(fraction, completion).map_err(PlannerError::from) {
                 Err(PlannerError::NotAFraction { value, .. }) => {
                     assert!(value == bad || (value.is_nan() && bad.is_nan()), "{value}")
                 }
@@ -970,7 +942,7 @@ mod tests {
         let before = planner.depths()[4];
         planner.broke_through(angle);
         assert!(planner.method_state().unwrap().is_held(4));
-        assert!((planner.depths()[4] - before - p.method.lift_m).abs() < 1e-12);
+        assert!((planner.depths()[4] - before - p.method.hold.unwrap().lift_m).abs() < 1e-12);
         // Held: it no longer sinks while the others do.
         let held = planner.depths()[4];
         planner.tick();
@@ -981,7 +953,7 @@ mod tests {
     #[test]
     fn a_held_point_is_lifted_clear_of_the_deflection_its_last_pass_pressed() {
         let mut p = trepan_params();
-        p.method.compliance_m_per_n = 1e-3; // 1 N/mm at the burr
+        p.method.hold.as_mut().unwrap().compliance_m_per_n = Some(1e-3); // 1 N/mm at the burr
         let mut planner = Planner::new(p, 0.0).unwrap();
         let angle = planner.circle().angle(4);
         // The burr cuts at point 4 pressing 60 mN: it rides 60 µm above its command.
@@ -999,7 +971,7 @@ mod tests {
         assert!(planner.method_state().unwrap().is_held(4));
         let lifted = planner.depths()[4] - before;
         assert!(
-            (lifted - (p.method.lift_m + 60e-6)).abs() < 1e-12,
+            (lifted - (p.method.hold.unwrap().lift_m + 60e-6)).abs() < 1e-12,
             "lifted {lifted} m"
         );
     }
@@ -1007,7 +979,7 @@ mod tests {
     #[test]
     fn a_kept_point_is_held_once_its_force_stops_falling_and_not_lowered_before() {
         let mut p = trepan_params();
-        p.method.hold_on_settled_force = true;
+        p.method.hold.as_mut().unwrap().once_force_settles = true;
         let mut planner = Planner::new(p, 0.0).unwrap();
         let mut image = vec![0.5; 30];
         image[4] = 0.95;
@@ -1042,7 +1014,7 @@ mod tests {
         assert!(planner.depths()[3] < kept, "its neighbours sink");
         let lifted = planner.depths()[4] - kept;
         assert!(
-            (lifted - p.method.lift_m).abs() < 1e-12,
+            (lifted - p.method.hold.unwrap().lift_m).abs() < 1e-12,
             "lifted {lifted} m"
         );
     }
@@ -1122,13 +1094,13 @@ mod tests {
         );
     }
 
-    /// With [`MethodParams::hold_on_settled_force`], a point at its depth cap is kept there
+    /// With the hold [`once_force_settles`](crate::method::Hold::once_force_settles), a point at its depth cap is kept there
     /// and held once its force settles (here no force at all), whatever the image reads: the
     /// under-reading image no longer keeps the trial going for good.
     #[test]
     fn with_the_settled_hold_points_at_their_cap_are_held_and_drilling_ends() {
         let mut p = trepan_params();
-        p.method.hold_on_settled_force = true;
+        p.method.hold.as_mut().unwrap().once_force_settles = true;
         let (planner, lowest_below_surface) = drill_under_reading_image(p);
         assert!(planner.is_done(), "every point held at its cap");
         let t = planner.method_state().unwrap().thickness().unwrap();

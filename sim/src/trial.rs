@@ -12,6 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use trepan_core::envelope::{DEFAULT_CLEARANCE_M, DEFAULT_WORKSPACE_MARGIN_M, Envelope};
 use trepan_core::force::ForceSummary;
 use trepan_core::kinematics::CVR038_URDF;
+use trepan_core::method::{MethodRules, REPORTED_COMPLETION};
 use trepan_core::outcome::{HeldTruth, TrialReport};
 use trepan_core::scenario::{CameraConfig, Scenario};
 use trepan_core::session::{
@@ -182,7 +183,6 @@ pub struct Trial {
     platform: SimPlatform,
     parts: LoopParts,
     judge: Judge,
-    stop_completion: f64,
     burr_radius_m: f64,
     /// Reads each pass's force window (the trepan method's force model).
     force_estimator: Option<Box<dyn ForceEstimator>>,
@@ -193,6 +193,17 @@ impl Trial {
     pub fn with_force_estimator(mut self, estimator: Box<dyn ForceEstimator>) -> Self {
         self.force_estimator = Some(estimator);
         self
+    }
+
+    /// Drills by `method` instead of the scenario's `[method]` (a composition no preset
+    /// names); before [`run`](Self::run), while the planner is fresh.
+    pub fn with_method(mut self, method: MethodRules) -> Result<Self, TrialError> {
+        self.parts.planner = self
+            .parts
+            .planner
+            .with_method(method)
+            .map_err(LoopSetupError::from)?;
+        Ok(self)
     }
 
     /// Draws the specimen of `seed` and builds the scene, the band and the loop.
@@ -355,7 +366,6 @@ impl Trial {
                 residual_limit_m: sim.residual_shell_um * 1e-6,
             },
             burr_radius_m: sim.burr_radius_mm * 1e-3,
-            stop_completion: scenario.planner.stop_completion,
             force_estimator: None,
         })
     }
@@ -484,7 +494,7 @@ impl Trial {
             completed_points: report
                 .completion
                 .iter()
-                .filter(|&&c| c >= self.stop_completion)
+                .filter(|&&c| c >= REPORTED_COMPLETION)
                 .count(),
             removed_volume_mm3: band.removed_volume_m3() * 1e9,
             rupture: platform.rupture().copied(),

@@ -10,7 +10,6 @@ use std::path::Path;
 
 use anyhow::{Context, anyhow, bail, ensure};
 use trepan_core::batch::{BatchLine, Shard, Summary};
-use trepan_core::method::Method;
 use trepan_core::outcome::Outcome;
 use trepan_core::scenario::PerceptionKind;
 use trepan_core::scenario::{Scenario, ScenarioFiles};
@@ -23,12 +22,12 @@ use store::{
 };
 
 /// The fingerprint of what the scenario's network estimator reads in `dir`: the weights, and
-/// for the trepan method the calibration too.
+/// the calibration too where the method reads calibrated completions.
 fn model_fingerprint(scenario: &Scenario, dir: &std::path::Path) -> anyhow::Result<String> {
     let weights = dir.join("model.bpk");
     let mut bytes = std::fs::read(&weights)
         .with_context(|| format!("cannot read the network's weights {}", weights.display()))?;
-    if scenario.planner.method == Method::Trepan {
+    if scenario.method.rules()?.reading.calibrated {
         let path = dir.join(trepan_net::calibration_file::CALIBRATION_FILE);
         bytes.extend(std::fs::read(&path).with_context(|| {
             format!("cannot read the network's calibration {}", path.display())
@@ -375,7 +374,7 @@ mod tests {
         std::fs::write(dir.join("model.bpk"), b"weights").unwrap();
         let paper = Scenario::default_with_base(&dir);
         let mut trepan = paper.clone();
-        trepan.planner.method = Method::Trepan;
+        trepan.method = trepan_core::scenario::MethodConfig::of_preset("trepan");
         // The paper's method reads no calibration: none needed, none fingerprinted.
         let weights_only = model_fingerprint(&paper, &dir).unwrap();
         assert_eq!(weights_only, fnv1a64(b"weights"));

@@ -1,6 +1,7 @@
 //! The scenario file: typed TOML, validated after parsing.
 //!
-//! A scenario says which platform runs (`[backend]`), how the planner drills (`[planner]`),
+//! A scenario says which platform runs (`[backend]`), the planner's path (`[planner]`), the
+//! method that lowers it (`[method]`: a preset and what differs from it),
 //! which specimen is drilled (`[specimen]`: an egg drawn from `[egg]`, or a mouse skull from
 //! `[skull]`), how completion is estimated (`[perception]`) and how many
 //! trials run from which seed (`[trials]`). Fields carry their unit in their name
@@ -24,6 +25,7 @@
 
 mod error;
 mod layers;
+pub mod method;
 pub mod real;
 pub mod sections;
 pub mod specimen;
@@ -39,6 +41,7 @@ use crate::control::ControllerConfig;
 
 pub use error::{FieldProblem, Location, ScenarioError};
 pub use layers::{EXTENDS, ExtendsProblem, ScenarioFiles};
+pub use method::{MethodConfig, MethodConfigError};
 pub use real::{NetFtSensorConfig, RealCameraConfig, RealConfig, TransportKind};
 pub use sections::{
     CameraConfig, Dist, EggConfig, ForceSensorConfig, PerceptionConfig, PerceptionKind,
@@ -63,6 +66,9 @@ pub struct Scenario {
     pub backend: Backend,
     /// The trajectory planner.
     pub planner: PlannerConfig,
+    /// The drilling method (the paper's when the section is left out).
+    #[serde(default)]
+    pub method: MethodConfig,
     /// The distributions eggs are drawn from (used by the simulator; the paper's eggs when
     /// the section is left out).
     #[serde(default)]
@@ -288,7 +294,11 @@ impl Scenario {
     /// The scenario with every default filled in and every path resolved, as TOML: what a
     /// chain of files amounts to (`trepan check --print-resolved`).
     pub fn resolved_toml(&self) -> String {
-        toml::to_string(self).expect("a scenario writes back as TOML")
+        let mut resolved = self.clone();
+        if let Some(method) = self.method.resolved() {
+            resolved.method = method;
+        }
+        toml::to_string(&resolved).expect("a scenario writes back as TOML")
     }
 
     /// The backend's time limit for one session, seconds: `[sim] max_time_min` in the

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::method::{Method, MethodParams};
-use crate::planner::{PlannerError, PlannerParams, StopRule};
+use crate::method::MethodRules;
+use crate::planner::{PlannerError, PlannerParams};
 use crate::scenario::Scenario;
 use crate::spline::SplineKind;
 
@@ -24,10 +24,6 @@ pub struct PlannerConfig {
     pub control_hz: f64,
     /// Speed of the drill along the circle, in the x–y plane.
     pub tangential_speed_mm_per_s: f64,
-    /// Stop when at least this fraction of the points ...
-    pub stop_point_fraction: f64,
-    /// ... has at least this completion.
-    pub stop_completion: f64,
     /// Initial z of every point above the drilling frame's origin.
     #[serde(default)]
     pub start_height_mm: f64,
@@ -38,107 +34,25 @@ pub struct PlannerConfig {
     /// camera above sees the burr.
     #[serde(default)]
     pub tool_tilt_deg: f64,
-    /// `"paper"`, `"journal"` or `"trepan"` ([`crate::method`]).
-    #[serde(default)]
-    pub method: Method,
-    /// Journal, trepan: a never-touched point starts this far above the fitted surface (plus
-    /// three of the fit's standard errors).
-    #[serde(default = "default_surface_clearance_um")]
-    pub surface_clearance_um: f64,
-    /// Trepan: each point stops at this completion; drilling ends when all have.
-    #[serde(default = "default_hold_completion")]
-    pub hold_completion: f64,
-    /// Trepan: a held point is lifted this far off its floor ...
-    #[serde(default = "default_lift_um")]
-    pub lift_um: f64,
-    /// ... plus the arm's and handpiece's compliance at the burr times the contact force of
-    /// the point's latest pass (the burr's deflection, which it springs back by when the
-    /// shell under it goes); 0 for none.
-    #[serde(default = "default_compliance_um_per_mn")]
-    pub compliance_um_per_mn: f64,
-    /// Trepan: a point whose last pass read more thrust than this is not lowered until a pass
-    /// reads less.
-    #[serde(default = "default_thrust_limit_mn")]
-    pub thrust_limit_mn: f64,
-    /// Trepan: a point's completion rises to the median of its last this many readings (1:
-    /// each reading as it comes).
-    #[serde(default = "default_median_of_readings")]
-    pub median_of_readings: usize,
-    /// Trepan: a point at the hold completion is kept where it is and held only once the
-    /// force over it settles ([`MethodParams::hold_on_settled_force`]).
-    #[serde(default = "default_hold_on_settled_force")]
-    pub hold_on_settled_force: bool,
-    /// Trepan: from this completion on, a point is lowered only after a pass that read at
-    /// most `finish_thrust_limit_mn` (default 1: never) ...
-    #[serde(default = "default_finish_from_completion")]
-    pub finish_from_completion: f64,
-    /// ... this (default: `thrust_limit_mn`).
-    pub finish_thrust_limit_mn: Option<f64>,
 }
 
 fn default_interpolation() -> SplineKind {
     SplineKind::Constrained
 }
 
-fn default_surface_clearance_um() -> f64 {
-    MethodParams::paper().surface_clearance_m * 1e6
-}
-
-fn default_hold_completion() -> f64 {
-    MethodParams::paper().hold_completion
-}
-
-fn default_thrust_limit_mn() -> f64 {
-    MethodParams::paper().thrust_limit_n * 1e3
-}
-
-fn default_median_of_readings() -> usize {
-    MethodParams::paper().median_of_readings
-}
-
-fn default_compliance_um_per_mn() -> f64 {
-    // m/N is 1e3 µm/mN.
-    MethodParams::paper().compliance_m_per_n * 1e3
-}
-
-fn default_hold_on_settled_force() -> bool {
-    MethodParams::paper().hold_on_settled_force
-}
-
-fn default_finish_from_completion() -> f64 {
-    MethodParams::paper().finish_from_completion
-}
-
-fn default_lift_um() -> f64 {
-    MethodParams::paper().lift_m * 1e6
-}
-
 impl PlannerConfig {
-    /// The planner's parameters in SI.
-    pub fn params(&self) -> Result<PlannerParams, PlannerError> {
+    /// The planner's parameters in SI, drilling by `method` (`[method]`,
+    /// [`super::MethodConfig::rules`]).
+    pub fn params(&self, method: MethodRules) -> Result<PlannerParams, PlannerError> {
         Ok(PlannerParams {
             n_points: self.n_points,
             radius_m: self.radius_mm * 1e-3,
             v0_m_per_s: self.v0_um_per_s * 1e-6,
             period_s: 1.0 / self.control_hz,
             tangential_speed_m_per_s: self.tangential_speed_mm_per_s * 1e-3,
-            stop: StopRule::new(self.stop_point_fraction, self.stop_completion)?,
             interpolation: self.interpolation,
             tool_axis: self.tool_axis(),
-            method: MethodParams {
-                method: self.method,
-                surface_clearance_m: self.surface_clearance_um * 1e-6,
-                hold_completion: self.hold_completion,
-                lift_m: self.lift_um * 1e-6,
-                // µm/mN is mm/N: 1e-3 m/N.
-                compliance_m_per_n: self.compliance_um_per_mn * 1e-3,
-                thrust_limit_n: self.thrust_limit_mn * 1e-3,
-                median_of_readings: self.median_of_readings,
-                hold_on_settled_force: self.hold_on_settled_force,
-                finish_from_completion: self.finish_from_completion,
-                finish_thrust_limit_n: self.finish_thrust_limit_mn.unwrap_or(self.thrust_limit_mn)
-                    * 1e-3,
-            },
+            method,
         })
     }
 

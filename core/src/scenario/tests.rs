@@ -33,11 +33,13 @@ fn default_scenario_is_the_papers_experiment() {
     assert_eq!(s.planner.v0_um_per_s, 6.0);
     assert_eq!(s.planner.radius_mm, 8.0);
     assert_eq!(s.planner.control_hz, 30.0);
-    assert_eq!(s.planner.stop_point_fraction, 0.8);
-    assert_eq!(s.planner.stop_completion, 0.85);
+    let method = s.method.rules().unwrap();
+    assert_eq!(method, crate::method::MethodRules::paper());
+    let stop = method.stop.unwrap();
+    assert_eq!((stop.point_fraction(), stop.completion()), (0.8, 0.85));
     assert_eq!(s.trials.count, 20);
     assert_eq!(s.perception.kind, PerceptionKind::Network);
-    let params = s.planner.params().unwrap();
+    let params = s.planner.params(method).unwrap();
     assert!((params.period_s - 1.0 / 30.0).abs() < 1e-15);
     assert!((params.radius_m - 8e-3).abs() < 1e-15);
     assert!((params.v0_m_per_s - 6e-6).abs() < 1e-18);
@@ -87,13 +89,13 @@ fn wrong_type_is_named() {
 #[test]
 fn validation_reports_every_problem_with_its_location() {
     let text = edited("radius_mm = 8.0", "radius_mm = -8.0").replacen(
-        "stop_completion = 0.85",
-        "stop_completion = 1.5",
+        "preset = \"paper\"",
+        "preset = \"paper\"\n[method.stop]\ncompletion = 1.5",
         1,
     );
     let err = parse(&text).unwrap_err();
     let fields: Vec<&str> = err.problems().iter().map(|p| p.field.as_str()).collect();
-    assert_eq!(fields, ["planner.radius_mm", "planner.stop_completion"]);
+    assert_eq!(fields, ["planner.radius_mm", "method.stop.completion"]);
     assert!(err.problems().iter().all(|p| p.location.is_some()));
     let shown = err.to_string();
     assert!(shown.contains("t.toml:"), "{shown}");
@@ -314,41 +316,74 @@ fn locations_count_characters_from_one() {
     assert_eq!(location_of("é = 1", 3), Location { line: 1, column: 3 });
 }
 
-/// The problem with the reference scenario given one more `[planner]` line.
-fn planner_problem(line: &str) -> FieldProblem {
+/// The problem with the reference scenario given `lines` after its `[method]` preset.
+fn method_problem(lines: &str) -> FieldProblem {
     problem(&edited(
-        "tool_tilt_deg = 55.0",
-        &format!("tool_tilt_deg = 55.0\n{line}"),
+        "preset = \"paper\"",
+        &format!("preset = \"paper\"\n{lines}"),
     ))
 }
 
 #[test]
 fn a_method_is_read_and_one_that_reads_force_needs_a_sensor() {
     let s = Scenario::from_toml_str(
-        &edited(
-            "tool_tilt_deg = 55.0",
-            "tool_tilt_deg = 55.0\nmethod = \"trepan\"",
-        ),
+        &edited("preset = \"paper\"", "preset = \"trepan\""),
         Path::new("x.toml"),
         Path::new("."),
     )
     .unwrap();
-    assert_eq!(s.planner.method, crate::method::Method::Trepan);
-    let p = planner_problem("method = \"stereo\"");
-    assert!(p.field.starts_with("planner.method"), "{p:?}");
-    let p = planner_problem("hold_completion = 1.5");
-    assert_eq!(p.field, "planner.hold_completion", "{p:?}");
-    let p = planner_problem("thrust_limit_mn = 0.0");
-    assert_eq!(p.field, "planner.thrust_limit_mn", "{p:?}");
-    let p = planner_problem("compliance_um_per_mn = -1.0");
-    assert_eq!(p.field, "planner.compliance_um_per_mn", "{p:?}");
-    let p = planner_problem("finish_from_completion = 1.5");
-    assert_eq!(p.field, "planner.finish_from_completion", "{p:?}");
-    let p = planner_problem("finish_thrust_limit_mn = -40.0");
-    assert_eq!(p.field, "planner.finish_thrust_limit_mn", "{p:?}");
-    for bad in ["0", "101"] {
-        let p = planner_problem(&format!("median_of_readings = {bad}"));
-        assert_eq!(p.field, "planner.median_of_readings", "{p:?}");
+    assert_eq!(
+        s.method.rules().unwrap(),
+        crate::method::MethodRules::trepan()
+    );
+    let p = problem(&edited("preset = \"paper\"", "preset = \"stereo\""));
+    assert_eq!(p.field, "method.preset", "{p:?}");
+    assert!(p.message.contains("\"trepan\""), "{p:?}");
+    // The old place of the method is refused, not ignored.
+    let p = problem(&edited(
+        "tool_tilt_deg = 55.0",
+        "tool_tilt_deg = 55.0\nmethod = \"trepan\"",
+    ));
+    assert_eq!(p.field, "planner.method", "{p:?}");
+    assert!(p.message.contains("unknown field `method`"), "{p:?}");
+    // A knob of a rule the paper's composition does not have is named, at its line.
+    let p = method_problem("[method.feed_limit]\nthrust_limit_mn = 150.0");
+    assert_eq!(p.field, "method.feed_limit.thrust_limit_mn", "{p:?}");
+    assert!(p.message.contains("no feed_limit rule"), "{p:?}");
+    assert!(p.location.is_some(), "{p:?}");
+    let trepan = |lines: &str| {
+        problem(&edited(
+            "preset = \"paper\"",
+            &format!("preset = \"trepan\"\n{lines}"),
+        ))
+    };
+    for (lines, field) in [
+        ("[method.hold]\ncompletion = 1.5", "method.hold.completion"),
+        (
+            "[method.feed_limit]\nthrust_limit_mn = 0.0",
+            "method.feed_limit.thrust_limit_mn",
+        ),
+        (
+            "[method.hold]\ncompliance_um_per_mn = -1.0",
+            "method.hold.compliance_um_per_mn",
+        ),
+        (
+            "[method.feed_limit.finish]\nfrom_completion = 1.5\nthrust_limit_mn = 40.0",
+            "method.feed_limit.finish.from_completion",
+        ),
+        (
+            "[method.feed_limit.finish]\nfrom_completion = 0.7\nthrust_limit_mn = -40.0",
+            "method.feed_limit.finish.thrust_limit_mn",
+        ),
+        ("[method.stop]\ncompletion = 0.9", "method.stop.completion"),
+    ] {
+        let p = trepan(lines);
+        assert_eq!(p.field, field, "{lines}: {p:?}");
+        assert!(p.location.is_some(), "{lines}: {p:?}");
+    }
+    for bad in ["1", "101"] {
+        let p = trepan(&format!("[method.reading]\nmedian_of = {bad}"));
+        assert_eq!(p.field, "method.reading.median_of", "{p:?}");
         assert!(p.message.contains(bad), "{p:?}");
     }
     let p = problem(&edited(
@@ -356,9 +391,9 @@ fn a_method_is_read_and_one_that_reads_force_needs_a_sensor() {
         "perception_hz = 5.0\nforce_model = \"force-net\"",
     ));
     assert_eq!(p.field, "perception.force_model", "{p:?}");
-    assert!(p.message.contains("trepan"), "{p:?}");
+    assert!(p.message.contains("weigh_force_model"), "{p:?}");
     // The real backend runs a method that reads force only with its sensor configured.
-    let journal = "[planner]\nmethod = \"journal\"\n";
+    let journal = "[method]\npreset = \"journal\"\n";
     let p = problem_of(parse_real(&real_with(journal)));
     assert_eq!(p.field, "backend.real.force_sensor", "{p:?}");
     assert!(p.message.contains("force sensor"), "{p:?}");

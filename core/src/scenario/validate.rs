@@ -1,7 +1,6 @@
 //! Every value and relation check of a parsed scenario: each problem names its dotted field;
 //! [`super::error`] then finds it in the file.
 
-use crate::method::Method;
 use crate::scenario::error::FieldProblem;
 use crate::scenario::{Backend, Dist, PerceptionKind, RealCameraConfig, Scenario, SpecimenKind};
 
@@ -92,11 +91,11 @@ impl Scenario {
                 v.positive(&g("counts_per_n_m"), fs.counts_per_n_m);
                 v.positive(&g("stale_after_ms"), fs.stale_after_ms);
             }
-            None if self.planner.method.needs_force() => v.fail(
+            None if self.method.rules().is_ok_and(|m| m.needs_force()) => v.fail(
                 &f("force_sensor"),
                 format!(
-                    "planner.method \"{}\" reads a force sensor: add [backend.real.force_sensor]",
-                    self.planner.method.name()
+                    "method \"{}\" reads a force sensor: add [backend.real.force_sensor]",
+                    self.method.preset
                 ),
             ),
             None => {}
@@ -280,33 +279,21 @@ impl Scenario {
             "planner.tangential_speed_mm_per_s",
             p.tangential_speed_mm_per_s,
         );
-        v.fraction("planner.stop_point_fraction", p.stop_point_fraction);
-        v.fraction("planner.stop_completion", p.stop_completion);
         v.at_least("planner.start_height_mm", p.start_height_mm, 0.0);
-        v.at_least("planner.surface_clearance_um", p.surface_clearance_um, 0.0);
-        v.fraction("planner.hold_completion", p.hold_completion);
-        v.at_least("planner.lift_um", p.lift_um, 0.0);
-        v.at_least("planner.compliance_um_per_mn", p.compliance_um_per_mn, 0.0);
-        v.positive("planner.thrust_limit_mn", p.thrust_limit_mn);
-        v.fraction("planner.finish_from_completion", p.finish_from_completion);
-        if let Some(limit) = p.finish_thrust_limit_mn {
-            v.positive("planner.finish_thrust_limit_mn", limit);
+        for problem in self.method.problems() {
+            v.fail(&problem.field, problem.message);
         }
-        if !(1..=MAX_MEDIAN_OF_READINGS).contains(&p.median_of_readings) {
-            v.fail(
-                "planner.median_of_readings",
-                format!(
-                    "must lie in 1..={MAX_MEDIAN_OF_READINGS} readings, got {}",
-                    p.median_of_readings
-                ),
-            );
-        }
-        if self.perception.force_model.is_some() && p.method != Method::Trepan {
+        if self.perception.force_model.is_some()
+            && self
+                .method
+                .rules()
+                .is_ok_and(|m| !m.reading.weigh_force_model)
+        {
             v.fail(
                 "perception.force_model",
                 format!(
-                    "only the trepan method reads a force model; planner.method is \"{}\"",
-                    p.method.name()
+                    "is not read: method \"{}\" does not weigh a force model (method.reading.weigh_force_model)",
+                    self.method.preset
                 ),
             );
         }
@@ -670,10 +657,6 @@ impl Range {
     }
 }
 
-/// The longest median window, in readings: at the shipped scenarios' 5 Hz, 20 s, under a lap
-/// (25 s); a longer one would have a point's completion trail its last pass by a lap.
-const MAX_MEDIAN_OF_READINGS: usize = 100;
-
 #[derive(Default)]
 struct Validator {
     problems: Vec<FieldProblem>,
@@ -705,12 +688,6 @@ impl Validator {
     fn at_least(&mut self, field: &str, x: f64, min: f64) {
         if self.finite(field, x) && x < min {
             self.fail(field, format!("must be ≥ {min}, got {x}"));
-        }
-    }
-
-    fn fraction(&mut self, field: &str, x: f64) {
-        if self.finite(field, x) && !(x > 0.0 && x <= 1.0) {
-            self.fail(field, format!("must lie in (0, 1], got {x}"));
         }
     }
 

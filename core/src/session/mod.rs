@@ -193,7 +193,6 @@ impl<'a> DrillingSession<'a> {
             .planner
             .params()
             .method
-            .method
             .needs_force()
             .then(|| ThrustMonitor::new(parts.contact));
         Self {
@@ -333,8 +332,8 @@ impl<'a> DrillingSession<'a> {
             return Ok(());
         };
         if observation.force.is_empty() && monitor.tare().is_none() && observation.time_s > 1.0 {
-            let method = self.parts.planner.params().method.method;
-            return Err(SessionError::NoForce(method.name()));
+            let method = self.parts.planner.params().method;
+            return Err(SessionError::NoForce(method.name));
         }
         for sample in &observation.force {
             // The path's place at the last tick that began at or before the sample.
@@ -487,7 +486,7 @@ mod tests {
     use super::*;
     use crate::control::ControllerConfig;
     use crate::kinematics::{SerialChain, poses};
-    use crate::planner::{PlannerParams, StopRule};
+    use crate::planner::PlannerParams;
     use crate::spline::SplineKind;
     use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
@@ -554,10 +553,9 @@ mod tests {
             v0_m_per_s: 20e-6,
             period_s: period,
             tangential_speed_m_per_s: 4e-3,
-            stop: StopRule::new(0.8, 0.85).unwrap(),
             interpolation: SplineKind::Constrained,
             tool_axis: -Vector3::z_axis(),
-            method: crate::method::MethodParams::paper(),
+            method: crate::method::MethodRules::paper(),
         };
         let parts = LoopParts {
             planner: Planner::new(params, 0.0).unwrap(),

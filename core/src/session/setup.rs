@@ -22,6 +22,9 @@ pub enum LoopSetupError {
     /// The planner's parameters.
     #[error("planner")]
     Planner(#[from] PlannerError),
+    /// The scenario's `[method]` does not compose.
+    #[error("method")]
+    Method(#[from] crate::scenario::MethodConfigError),
     /// The controller's parameters.
     #[error("controller")]
     Controller(#[from] ControlError),
@@ -59,7 +62,7 @@ impl LoopParts {
         scenario: &Scenario,
         drilling_frame: Isometry3<f64>,
     ) -> Result<Self, LoopSetupError> {
-        let params = scenario.planner.params()?;
+        let params = scenario.planner.params(scenario.method.rules()?)?;
         let controller = Controller::new(
             SerialChain::cvr038(),
             scenario.controller.clone(),
@@ -163,11 +166,21 @@ mod tests {
     #[test]
     fn bad_parameters_keep_their_type_and_cause() {
         let mut scenario = Scenario::default_with_base(Path::new(""));
-        scenario.planner.stop_point_fraction = 2.0;
+        scenario.planner.n_points = 2;
         let e = LoopParts::from_scenario(&scenario, over_home()).unwrap_err();
         assert!(matches!(e, LoopSetupError::Planner(_)), "{e:?}");
         let cause = std::error::Error::source(&e).unwrap().to_string();
-        assert!(cause.contains("(0, 1]"), "{cause}");
+        assert!(cause.contains("at least 3 points"), "{cause}");
+        assert!(!e.to_string().contains(&cause), "the cause is printed once");
+        // A method that does not compose keeps its field.
+        scenario.planner.n_points = 30;
+        scenario.method.preset = "stereo".into();
+        let e = LoopParts::from_scenario(&scenario, over_home()).unwrap_err();
+        assert!(
+            matches!(&e, LoopSetupError::Method(m) if m.field == "method.preset"),
+            "{e:?}"
+        );
+        let cause = std::error::Error::source(&e).unwrap().to_string();
         assert!(!e.to_string().contains(&cause), "the cause is printed once");
     }
 }

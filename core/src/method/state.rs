@@ -1,135 +1,15 @@
-//! The drilling methods the planner can follow (docs/design.md, "Methods").
-//!
-//! - **paper** (arXiv 2303.12265): every point starts at one height and sinks at (1 − c_i)·v0
-//!   until the stop rule holds; perception is the image alone.
-//! - **journal** (its journal version, arXiv 2406.14135, as far as its abstract describes it):
-//!   the force sensor's first contacts fit a plane online, and a point never touched starts
-//!   from that plane instead of descending through the air; otherwise the paper's law and
-//!   stop rule. The journal's force LSTM is not reproduced: force enters through the surface.
-//! - **trepan** (ours): the surface fitted as a quadric; each point stops at the hold
-//!   completion and is lifted off its floor while the others finish, and drilling ends when
-//!   every point is held; the image's calibrated completion is weighed against the force
-//!   model's where one is given; the feed is force-limited; and no point is ever commanded
-//!   below its surface by more than the egg's thickness estimate.
-//!
-//! Journal and trepan need a force sensor: the session errors when the platform sends no
-//! samples.
+//! The per-point state a method's rules keep ([`MethodState`]): each point's phase, its
+//! latest passes and readings, and the surface record.
 
 use std::collections::VecDeque;
-
-use serde::{Deserialize, Serialize};
 
 use crate::circle::Circle;
 use crate::force::ForceEstimate;
 use crate::surface::SurfaceModel;
 use crate::tracking::{SurfaceTracker, Thickness, median};
 
-/// The least completion at which a breakthrough the force shows is believed. The force alone is
-/// not enough: on the paper's eggs the detector also fires where the shell is not through, and
-/// a point held there fails the egg (see docs/experiments/2026-12-18-breakthrough-detector.md).
-pub const BREAKTHROUGH_PLAUSIBLE_FROM: f64 = 0.5;
-
-/// Which method.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Method {
-    /// The paper's.
-    #[default]
-    Paper,
-    /// The journal version's plane fit.
-    Journal,
-    /// trepan's.
-    Trepan,
-}
-
-impl Method {
-    /// Its name in a scenario.
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Paper => "paper",
-            Method::Journal => "journal",
-            Method::Trepan => "trepan",
-        }
-    }
-
-    /// Whether it reads the force sensor.
-    pub fn needs_force(self) -> bool {
-        match self {
-            Method::Paper => false,
-            Method::Journal | Method::Trepan => true,
-        }
-    }
-
-    /// Whether it reads the network's completions calibrated against the truth (and their
-    /// spread), rather than as the network gives them: trepan's holds and floors compare a
-    /// reading with completions the truth defines; the paper's and the journal's descents
-    /// take the raw reading, as the real systems did.
-    pub fn reads_calibrated_completion(self) -> bool {
-        match self {
-            Method::Paper | Method::Journal => false,
-            Method::Trepan => true,
-        }
-    }
-}
-
-/// A method and its parameters, SI.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MethodParams {
-    /// Which method.
-    pub method: Method,
-    /// Journal, trepan: a never-touched point starts this far above the fitted surface, plus
-    /// three of the fit's standard errors there.
-    pub surface_clearance_m: f64,
-    /// Trepan: a point stops lowering at this completion, and drilling ends when all have.
-    pub hold_completion: f64,
-    /// Trepan: a held point is lifted this far off its floor ...
-    pub lift_m: f64,
-    /// ... plus this compliance of the arm and handpiece at the burr times the highest
-    /// contact force of the point's latest pass, m/N: while it cuts, the burr rides that far
-    /// above its command, and it springs down by as much once the last shell under it goes.
-    /// 0 lifts by `lift_m` alone.
-    pub compliance_m_per_n: f64,
-    /// Trepan: a point whose last pass read a thrust above this is not lowered until a pass
-    /// reads less (a force-limited feed), newtons.
-    pub thrust_limit_n: f64,
-    /// Trepan: what a point's completion rises to is the median of its last this many fused
-    /// readings (1: each reading as it comes). One frame that over-reads a point would
-    /// otherwise hold it for good: the running maximum keeps every spike.
-    pub median_of_readings: usize,
-    /// Trepan: a point at the hold completion, or at its depth floor ([`MethodState::floor_z`])
-    /// whatever its reading, is kept still until the force over it (the burr within a quarter
-    /// of the points' spacing) settles: a kept pass without contact, or one whose peak fell by
-    /// less than [`SETTLED_FALL`]. Only then is it held and lifted: a falling force is shell
-    /// still giving way under the burr, a steady one the membrane
-    /// (see docs/experiments/2026-12-21-hold-on-settled-force.md).
-    pub hold_on_settled_force: bool,
-    /// Trepan: from this completion on, a point is lowered only after a pass that read at
-    /// most [`finish_thrust_limit_n`](Self::finish_thrust_limit_n) ...
-    pub finish_from_completion: f64,
-    /// ... newtons: the command's lead over the cut (force ÷ the arm's stiffness) springs into
-    /// the membrane when the last shell under the burr gives way, so near the end it is kept
-    /// under what the membrane bears (see docs/experiments/2026-12-24-finishing-the-cut.md).
-    /// Equal to `thrust_limit_n`, it changes nothing.
-    pub finish_thrust_limit_n: f64,
-}
-
-impl MethodParams {
-    /// The paper's method (the other fields unused).
-    pub fn paper() -> Self {
-        Self {
-            method: Method::Paper,
-            surface_clearance_m: 30e-6,
-            hold_completion: 0.9,
-            lift_m: 20e-6,
-            compliance_m_per_n: 0.0,
-            thrust_limit_n: 0.15,
-            median_of_readings: 1,
-            hold_on_settled_force: false,
-            finish_from_completion: 1.0,
-            finish_thrust_limit_n: 0.15,
-        }
-    }
-}
+use super::BREAKTHROUGH_PLAUSIBLE_FROM;
+use super::rules::{FinishingLimit, Hold, MethodRules};
 
 /// Standard deviation of one surface sample's height: the contact threshold is reached a few
 /// microns into the shell, and the path's height is read at the reading's tick.
@@ -142,6 +22,53 @@ const TRUSTED_POINTS: usize = 10;
 /// (see docs/experiments/2026-12-17-surface-fit-and-thickness.md).
 const TRUSTED_SPREAD: f64 = 0.1;
 
+/// A kept point's force has settled when a pass's peak fell by less than this share of the
+/// one before: under a still command shell gives way pass by pass and the peak falls steeply,
+/// while the membrane's stays steady. Chosen between the two, not fitted
+/// (see docs/experiments/2026-12-21-hold-on-settled-force.md).
+pub const SETTLED_FALL: f64 = 0.25;
+
+/// Two passes are at one command when it moved by at most this between them: a stalled
+/// point is lowered only while the force of a new pass is still under the limit, a fraction
+/// of a second at about a micron a second.
+const STILL_M: f64 = 2e-6;
+
+/// A pass "over" a point is the burr within this share of the points' spacing of it: the
+/// zone (half the spacing) reaches the shell toward the neighbours, which may still be there
+/// when the point is through.
+const NEAR_SHARE: f64 = 0.25;
+
+/// Where a point is in its drilling.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// Lowered by the descent law (within the feed limit and above its floor).
+    Lowering,
+    /// At the hold completion, kept still until the force over it settles.
+    KeptAtHoldCompletion,
+    /// At its depth floor, kept still until the force over it settles or the floor drops
+    /// away from it.
+    KeptAtFloor,
+    /// Done: lifted off its floor, never lowered again.
+    Held,
+}
+
+impl Phase {
+    /// Whether the point is kept still, waiting for its force to settle.
+    pub fn is_kept(self) -> bool {
+        matches!(self, Phase::KeptAtHoldCompletion | Phase::KeptAtFloor)
+    }
+}
+
+/// What bounds a point's depth from below.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Floor {
+    /// Its sampled surface less the thickness estimate, once both are known.
+    Sampled,
+    /// None: the point settled at its floor while it read under half done, so the floor was
+    /// above the shell (its surface sample was wrong), and it has none from then on.
+    AboveShell,
+}
+
 /// The inverse-variance mean of a reading and the force model's (an exact reading, σ = 0,
 /// wins outright).
 fn weighed(c: f64, std: f64, force: ForceEstimate) -> f64 {
@@ -151,48 +78,6 @@ fn weighed(c: f64, std: f64, force: ForceEstimate) -> f64 {
     let (w, w_force) = (std.powi(-2), force.std.powi(-2));
     ((w * c + w_force * force.completion) / (w + w_force)).clamp(0.0, 1.0)
 }
-
-/// The per-point state a force-reading method keeps.
-#[derive(Debug, Clone)]
-pub struct MethodState {
-    params: MethodParams,
-    tracker: SurfaceTracker,
-    held: Vec<bool>,
-    thickness: Option<Thickness>,
-    /// The highest thrust read in each point's zone during the burr's latest pass there, N.
-    zone_thrust: Vec<f64>,
-    /// The zone of the latest reading.
-    reading_zone: Option<usize>,
-    /// The force model's latest reading of each point.
-    force: Vec<Option<ForceEstimate>>,
-    /// Each point's latest fused readings, oldest first, at most `median_of_readings` (kept
-    /// only when that is more than one).
-    recent: Vec<VecDeque<f64>>,
-    /// Reused by [`fuse`](Self::fuse) to take each point's median of its recent readings.
-    median_scratch: Vec<f64>,
-    /// The point whose near window the latest reading fell in, and the pass through it so far.
-    near: Option<(usize, NearPass)>,
-    /// Per point: its latest two whole passes through its near window, the latest first.
-    near_passes: Vec<[Option<NearPass>; 2]>,
-    /// Per point: kept at the hold completion or at its depth floor until its force settles
-    /// ([`MethodParams::hold_on_settled_force`]); unset only when a point kept at its floor is
-    /// released ([`left_floor`](Self::left_floor)).
-    kept: Vec<bool>,
-    /// Per point: kept because its command reached its depth floor
-    /// ([`reached_floor`](Self::reached_floor)), until the floor drops away from it
-    /// ([`left_floor`](Self::left_floor)).
-    floor_kept: Vec<bool>,
-    /// Per point: its floor was found above the shell ([`hold`](Self::hold)), and it has
-    /// none from then on.
-    floor_above_shell: Vec<bool>,
-}
-
-/// A floor-kept point is released once its floor has dropped this far below its command: the
-/// thickness estimate grows as more points reach mid-range, and a point kept at an early
-/// floor keeps the shell under it (see docs/experiments/2026-12-21-settled-hold-test-seed.md).
-/// About one surface sample's noise ([`SAMPLE_NOISE_M`]), so that the floor's small changes do
-/// not release and keep a point over and over. Chosen, not fitted.
-pub const FLOOR_RELEASE_M: f64 = 10e-6;
 
 /// One pass of the burr through a point's near window.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -216,51 +101,66 @@ impl NearPass {
     }
 }
 
-/// A kept point's force has settled when a pass's peak fell by less than this share of the
-/// one before: under a still command shell gives way pass by pass and the peak falls steeply,
-/// while the membrane's stays steady. Chosen between the two, not fitted
-/// (see docs/experiments/2026-12-21-hold-on-settled-force.md).
-pub const SETTLED_FALL: f64 = 0.25;
+/// What the rules keep of one point.
+#[derive(Debug, Clone)]
+struct PointState {
+    phase: Phase,
+    floor: Floor,
+    /// The highest thrust read in its zone during the burr's latest pass there, N.
+    zone_thrust_n: f64,
+    /// The force model's latest reading of it.
+    force: Option<ForceEstimate>,
+    /// Its latest fused readings, oldest first (kept only with a median filter).
+    recent: VecDeque<f64>,
+    /// Its latest two whole passes through its near window, the latest first.
+    near_passes: [Option<NearPass>; 2],
+}
 
-/// Two passes are at one command when it moved by at most this between them: a stalled
-/// point is lowered only while the force of a new pass is still under the limit, a fraction
-/// of a second at about a micron a second.
-const STILL_M: f64 = 2e-6;
-
-/// A pass "over" a point is the burr within this share of the points' spacing of it: the
-/// zone (half the spacing) reaches the shell toward the neighbours, which may still be there
-/// when the point is through.
-const NEAR_SHARE: f64 = 0.25;
+/// The per-point state of a method whose rules keep one ([`MethodRules::keeps_point_state`]).
+#[derive(Debug, Clone)]
+pub struct MethodState {
+    rules: MethodRules,
+    tracker: SurfaceTracker,
+    thickness: Option<Thickness>,
+    points: Vec<PointState>,
+    /// The zone of the latest reading.
+    reading_zone: Option<usize>,
+    /// Reused by [`fuse`](Self::fuse) to take each point's median of its recent readings.
+    median_scratch: Vec<f64>,
+    /// The point whose near window the latest reading fell in, and the pass through it so far.
+    near: Option<(usize, NearPass)>,
+}
 
 impl MethodState {
-    /// For a method that reads force; `None` for the paper's.
-    pub fn new(params: MethodParams, circle: &Circle) -> Option<Self> {
-        let model = match params.method {
-            Method::Paper => return None,
-            Method::Journal => SurfaceModel::Plane,
-            Method::Trepan => SurfaceModel::Quadric,
+    /// For a method whose rules keep per-point state; `None` for one that keeps none (the
+    /// paper's).
+    pub fn new(rules: MethodRules, circle: &Circle) -> Option<Self> {
+        if !rules.keeps_point_state() {
+            return None;
+        }
+        let model = rules.surface.map_or(SurfaceModel::Plane, |s| s.model);
+        let point = PointState {
+            phase: Phase::Lowering,
+            floor: Floor::Sampled,
+            zone_thrust_n: 0.0,
+            force: None,
+            recent: VecDeque::new(),
+            near_passes: [None; 2],
         };
         Some(Self {
-            params,
+            rules,
             tracker: SurfaceTracker::new(circle, model, SAMPLE_NOISE_M),
-            held: vec![false; circle.len()],
             thickness: None,
-            zone_thrust: vec![0.0; circle.len()],
+            points: vec![point; circle.len()],
             reading_zone: None,
-            force: vec![None; circle.len()],
-            recent: vec![VecDeque::new(); circle.len()],
-            median_scratch: Vec::with_capacity(params.median_of_readings),
+            median_scratch: Vec::with_capacity(rules.reading.median_of.unwrap_or(1)),
             near: None,
-            near_passes: vec![[None; 2]; circle.len()],
-            kept: vec![false; circle.len()],
-            floor_kept: vec![false; circle.len()],
-            floor_above_shell: vec![false; circle.len()],
         })
     }
 
-    /// The parameters.
-    pub fn params(&self) -> &MethodParams {
-        &self.params
+    /// The rules.
+    pub fn rules(&self) -> &MethodRules {
+        &self.rules
     }
 
     /// The surface record.
@@ -273,26 +173,42 @@ impl MethodState {
         &mut self.tracker
     }
 
+    /// Point `i`'s phase.
+    pub fn phase(&self, i: usize) -> Phase {
+        self.points[i].phase
+    }
+
+    /// The hold, when it keeps points until their force settles.
+    fn settling_hold(&self) -> Option<Hold> {
+        self.rules.hold.filter(|h| h.once_force_settles)
+    }
+
+    /// The finishing limit, if the feed limit has one.
+    fn finishing(&self) -> Option<FinishingLimit> {
+        self.rules.feed_limit.and_then(|f| f.finish)
+    }
+
     /// Records the contact force with the burr at `angle_rad` on the path at `z_m` (the path
     /// moving toward larger angles): a pass's figure starts afresh when the burr enters a zone
-    /// and keeps the highest reading while it stays. Trepan, with the force over the limit:
-    /// returns the burr's own point and the next two ahead, which the path must not go below
-    /// `z_m` at: the path sinks toward points lowered since their last pass, and pressing on
-    /// would only raise the force. Held level, not along the fitted surface: level never lowers
-    /// a point, while the fit's slope can be wrong where the first lap's samples were taken
-    /// late and lead the path into the shell (see docs/experiments/2026-12-18-force-limit.md).
+    /// and keeps the highest reading while it stays. With the feed limit and the force over
+    /// it: returns the burr's own point and the next two ahead, which the path must not go
+    /// below `z_m` at: the path sinks toward points lowered since their last pass, and pressing
+    /// on would only raise the force. Held level, not along the fitted surface: level never
+    /// lowers a point, while the fit's slope can be wrong where the first lap's samples were
+    /// taken late and lead the path into the shell (see docs/experiments/2026-12-18-force-limit.md).
     /// Two ahead: the spline toward the second would still sink the path before the next
-    /// readings arrive (the burr moves 0.4 mm between estimates at 5 Hz, a quarter of the
-    /// points' spacing), and each clamp would start from the sunken height.
+    /// readings arrive, and each clamp would start from the sunken height.
     pub fn on_thrust(&mut self, angle_rad: f64, force_n: f64) -> Option<[usize; 3]> {
         let zone = self.tracker.zone(angle_rad);
+        let thrust = &mut self.points[zone].zone_thrust_n;
         if self.reading_zone == Some(zone) {
-            self.zone_thrust[zone] = self.zone_thrust[zone].max(force_n);
+            *thrust = thrust.max(force_n);
         } else {
-            self.zone_thrust[zone] = force_n;
+            *thrust = force_n;
             self.reading_zone = Some(zone);
         }
-        if self.params.method != Method::Trepan || force_n <= self.params.thrust_limit_n {
+        let limit = self.rules.feed_limit?;
+        if force_n <= limit.thrust_limit_n {
             return None;
         }
         let circle = self.tracker.circle();
@@ -301,9 +217,9 @@ impl MethodState {
     }
 
     /// Records the contact force with the burr at `angle_rad`, and whether it is contact
-    /// ([`crate::contact`]), with the nearest point commanded at `command_z_m`, for
-    /// [`MethodParams::hold_on_settled_force`]: a pass through a point's near window ends
-    /// when a reading falls outside it.
+    /// ([`crate::contact`]), with the nearest point commanded at `command_z_m`, for the hold
+    /// [`once_force_settles`](Hold::once_force_settles): a pass through a point's near window
+    /// ends when a reading falls outside it.
     pub fn on_near_force(
         &mut self,
         angle_rad: f64,
@@ -312,7 +228,7 @@ impl MethodState {
         command_z_m: f64,
     ) {
         use std::f64::consts::{PI, TAU};
-        if !self.params.hold_on_settled_force {
+        if self.settling_hold().is_none() {
             // Nothing reads the passes: keep the force sample's path as it was.
             return;
         }
@@ -329,7 +245,7 @@ impl MethodState {
             }
             previous => {
                 if let Some((j, pass)) = previous {
-                    let passes = &mut self.near_passes[j];
+                    let passes = &mut self.points[j].near_passes;
                     *passes = [Some(pass), passes[0]];
                 }
                 self.near = inside.then_some((
@@ -337,7 +253,7 @@ impl MethodState {
                     NearPass {
                         contact: in_contact,
                         peak_n: force_n,
-                        kept: self.kept[i],
+                        kept: self.points[i].phase.is_kept(),
                         command_z_m,
                     },
                 ));
@@ -345,10 +261,9 @@ impl MethodState {
         }
     }
 
-    /// Whether point `i`'s force has settled while it was kept
-    /// ([`MethodParams::hold_on_settled_force`]).
+    /// Whether point `i`'s force has settled while it was kept.
     fn force_settled(&self, i: usize) -> bool {
-        match self.near_passes[i] {
+        match self.points[i].near_passes {
             [Some(last), _] if last.kept && !last.contact => true,
             [Some(last), Some(before)] if last.kept && before.kept => last.steady_after(&before),
             _ => false,
@@ -356,18 +271,21 @@ impl MethodState {
     }
 
     /// Whether point `i`, at `completion`, shows the membrane's signature while the finishing
-    /// limit stalls it ([`MethodParams::finish_thrust_limit_n`]): its last two passes both in
-    /// contact above that limit, at one command (so nothing lowered it between them), the
-    /// later peak fallen by less than [`SETTLED_FALL`]. Under a still command shell gives way
-    /// pass by pass, and the lead with it; the membrane does not, and a point stalled on it
-    /// wears it through (see docs/experiments/2026-12-24-finishing-the-cut.md). The passes are
-    /// recorded only with [`MethodParams::hold_on_settled_force`]; without it this is never so.
+    /// limit stalls it: its last two passes both in contact above that limit, at one command
+    /// (so nothing lowered it between them), the later peak fallen by less than
+    /// [`SETTLED_FALL`]. Under a still command shell gives way pass by pass, and the lead with
+    /// it; the membrane does not, and a point stalled on it wears it through (see
+    /// docs/experiments/2026-12-24-finishing-the-cut.md). Needs both the finishing limit and
+    /// the settling hold, which records the passes.
     fn through_while_stalled(&self, i: usize, completion: f64) -> bool {
-        if completion < self.params.finish_from_completion {
+        let (Some(finish), Some(_)) = (self.finishing(), self.settling_hold()) else {
+            return false;
+        };
+        if completion < finish.from_completion {
             return false;
         }
-        let limit = self.params.finish_thrust_limit_n;
-        match self.near_passes[i] {
+        let limit = finish.thrust_limit_n;
+        match self.points[i].near_passes {
             [Some(last), Some(before)] => {
                 last.contact
                     && before.contact
@@ -381,39 +299,42 @@ impl MethodState {
     }
 
     /// Whether point `i`, with `completion`, is kept at the hold completion or its depth floor
-    /// until its force settles ([`MethodParams::hold_on_settled_force`]): it is then not
-    /// lowered.
+    /// until its force settles: it is then not lowered.
     pub fn awaits_settled_force(&self, i: usize, completion: f64) -> bool {
-        self.params.hold_on_settled_force
-            && !self.held[i]
-            && (completion >= self.params.hold_completion || self.kept[i])
+        let Some(hold) = self.settling_hold() else {
+            return false;
+        };
+        let phase = self.points[i].phase;
+        phase != Phase::Held
+            && (completion >= hold.completion || phase.is_kept())
             && !self.force_settled(i)
     }
 
-    /// Point `i`'s command has reached its depth floor ([`floor_z`](Self::floor_z)): with
-    /// [`MethodParams::hold_on_settled_force`] it is kept there until its force settles, and
-    /// then held by [`hold`](Self::hold) whatever its reading.
+    /// Point `i`'s command has reached its depth floor ([`floor_z`](Self::floor_z)): with the
+    /// settling hold it is kept there until its force settles, and then held by
+    /// [`hold`](Self::hold) whatever its reading.
     pub fn reached_floor(&mut self, i: usize) {
-        if self.params.hold_on_settled_force && !self.held[i] {
-            self.kept[i] = true;
-            self.floor_kept[i] = true;
+        if self.settling_hold().is_some() && self.points[i].phase != Phase::Held {
+            self.points[i].phase = Phase::KeptAtFloor;
         }
     }
 
     /// Point `i`'s depth floor is now at `floor_m`, with its command at `z_m`: a point kept at
-    /// its floor is released, to be lowered on, once the floor has dropped more than
-    /// [`FLOOR_RELEASE_M`] below the command; its passes while kept no longer count.
+    /// its floor is released, to be lowered on, once the floor has dropped more than the
+    /// floor's release margin below the command; its passes while kept no longer count.
     pub fn left_floor(&mut self, i: usize, z_m: f64, floor_m: f64) {
-        if self.floor_kept[i] && !self.held[i] && z_m - floor_m > FLOOR_RELEASE_M {
+        let Some(floor) = self.rules.depth_floor else {
+            return;
+        };
+        if self.points[i].phase == Phase::KeptAtFloor && z_m - floor_m > floor.release_m {
             self.release(i);
         }
     }
 
     /// Point `i`, kept at its floor, is lowered on; its passes while kept no longer count.
     fn release(&mut self, i: usize) {
-        self.floor_kept[i] = false;
-        self.kept[i] = false;
-        self.near_passes[i] = [None; 2];
+        self.points[i].phase = Phase::Lowering;
+        self.points[i].near_passes = [None; 2];
         // A pass under way began at the old floor: it must not count as a kept one.
         if let Some((j, pass)) = self.near.as_mut()
             && *j == i
@@ -422,94 +343,96 @@ impl MethodState {
         }
     }
 
-    /// Trepan: whether point `i`, at `completion`, may be lowered, its latest pass having read
-    /// at most the thrust limit (from [`MethodParams::finish_from_completion`] on, the
-    /// finishing limit). The arm is position-controlled: a point lowered faster than the burr
-    /// cuts there only raises the force, and the command runs ahead of the cut by force ÷
-    /// stiffness; when the shell under the burr gives way that lead is released into the
-    /// membrane at once. Capping the force caps the lead, whatever the stiffness.
+    /// Whether point `i`, at `completion`, may be lowered: always without a feed limit; with
+    /// one, when its latest pass read at most the thrust limit (from the finishing limit's
+    /// completion on, at most the finishing limit).
     pub fn may_lower(&self, i: usize, completion: f64) -> bool {
-        if self.params.method != Method::Trepan {
+        let Some(feed) = self.rules.feed_limit else {
             return true;
-        }
-        let limit = if completion >= self.params.finish_from_completion {
-            self.params.finish_thrust_limit_n
-        } else {
-            self.params.thrust_limit_n
         };
-        self.zone_thrust[i] <= limit
+        let limit = match feed.finish {
+            Some(finish) if completion >= finish.from_completion => finish.thrust_limit_n,
+            _ => feed.thrust_limit_n,
+        };
+        self.points[i].zone_thrust_n <= limit
     }
 
-    /// Trepan: how far to lift point `i` as it is held: [`MethodParams::lift_m`] plus the
-    /// deflection its latest pass's contact force implies.
+    /// How far to lift point `i` as it is held: the hold's lift plus the deflection its latest
+    /// pass's contact force implies (0 without a hold).
     pub fn lift_of(&self, i: usize) -> f64 {
-        self.params.lift_m + self.params.compliance_m_per_n * self.zone_thrust[i]
+        let Some(hold) = self.rules.hold else {
+            return 0.0;
+        };
+        match hold.compliance_m_per_n {
+            Some(compliance) => hold.lift_m + compliance * self.points[i].zone_thrust_n,
+            None => hold.lift_m,
+        }
     }
 
-    /// The latest thickness estimate.
+    /// The latest thickness estimate (kept with a depth floor).
     pub fn thickness(&self) -> Option<Thickness> {
         self.thickness
     }
 
     /// Whether point `i` is held.
     pub fn is_held(&self, i: usize) -> bool {
-        self.held[i]
+        self.points[i].phase == Phase::Held
     }
 
-    /// How high a never-touched point `i` need start: the fitted surface plus the clearance
-    /// and three standard errors; `None` for a touched point or without a fit.
+    /// With the surface approach: how high a never-touched point `i` need start, the fitted
+    /// surface plus the clearance and three standard errors; `None` for a touched point,
+    /// without a fit or without the rule.
     pub fn approach_z(&self, i: usize) -> Option<f64> {
+        let surface = self.rules.surface?;
         if self.tracker.touched(i) {
             return None;
         }
         let (h, std) = self.tracker.plane_height_at(i)?;
-        Some(h + self.params.surface_clearance_m + 3.0 * std)
+        Some(h + surface.clearance_m + 3.0 * std)
     }
 
-    /// The deepest point `i` may be commanded (trepan): its surface where it was sampled in
-    /// its own zone less the thickness estimate (none for a zone without a sample).
+    /// With the depth floor: the deepest point `i` may be commanded, its surface where it was
+    /// sampled in its own zone less the thickness estimate (none for a zone without a sample).
     pub fn floor_z(&self, i: usize) -> Option<f64> {
-        if self.params.method != Method::Trepan {
-            return None;
-        }
-        if self.floor_above_shell[i] {
+        self.rules.depth_floor?;
+        if self.points[i].floor == Floor::AboveShell {
             return None;
         }
         let t = self.thickness?;
         Some(self.tracker.sampled_height(i)? - t.median_m)
     }
 
-    /// Keeps the force model's reading of point `i` (trepan).
+    /// Keeps the force model's reading of point `i`, where the readings are weighed against
+    /// it.
     pub fn observe_force(&mut self, i: usize, read: ForceEstimate) {
-        if self.params.method == Method::Trepan {
-            self.force[i] = Some(read);
+        if self.rules.reading.weigh_force_model {
+            self.points[i].force = Some(read);
         }
     }
 
-    /// Trepan: the image's estimate weighed against the force model's reading where both
-    /// state their uncertainty (inverse-variance weights: the mean of two Gaussians' product),
-    /// then, per point, the median of its last [`MethodParams::median_of_readings`] such
-    /// readings. Other methods: the image's as it is. `levels` are the kept completions (for
-    /// the thickness estimate that caps each point's depth, [`floor_z`](Self::floor_z)).
+    /// The reading filter: the image's estimate weighed against the force model's reading
+    /// where both state their uncertainty (inverse-variance weights: the mean of two
+    /// Gaussians' product), then, with a median filter, per point the median of its last
+    /// readings. `levels` are the kept completions (for the thickness estimate that caps each
+    /// point's depth, [`floor_z`](Self::floor_z)).
     ///
     /// The geometry's completion, (s − z_pass)/t̂, is not fused: once the surface samples
     /// were right it over-read (the path runs ahead of the cut by the arm's lag, and t̂ rests
     /// on the network's own mid-range readings), and taken as the larger of it and the
     /// image's it held points with shell left (see docs/experiments/2026-12-21-contact-fix.md).
     pub fn fuse(&mut self, image: &[f64], image_std: Option<&[f64]>, levels: &[f64]) -> Vec<f64> {
-        if self.params.method != Method::Trepan {
-            return image.to_vec();
-        }
-        if let Some(t) = self.tracker.thickness(levels)
+        if self.rules.depth_floor.is_some()
+            && let Some(t) = self.tracker.thickness(levels)
             && t.points >= TRUSTED_POINTS
             && t.spread_m <= TRUSTED_SPREAD * t.median_m
         {
             self.thickness = Some(t);
         }
-        let window = self.params.median_of_readings.max(1);
+        let window = self.rules.reading.median_of.unwrap_or(1).max(1);
         let mut out = Vec::with_capacity(image.len());
         for (i, &c_image) in image.iter().enumerate() {
-            let fused = match (image_std.map(|s| s[i]), self.force[i]) {
+            let point = &mut self.points[i];
+            let fused = match (image_std.map(|s| s[i]), point.force) {
                 (Some(s_image), Some(force)) => weighed(c_image, s_image, force),
                 _ => c_image,
             };
@@ -518,7 +441,7 @@ impl MethodState {
                 out.push(fused);
                 continue;
             }
-            let recent = &mut self.recent[i];
+            let recent = &mut point.recent;
             if recent.len() == window {
                 recent.pop_front();
             }
@@ -531,43 +454,45 @@ impl MethodState {
         out
     }
 
-    /// Trepan: holds point `i` (a breakthrough there); whether it was not held yet.
+    /// With a hold: holds point `i` (a breakthrough there); whether it was not held yet.
     pub fn hold_point(&mut self, i: usize) -> bool {
-        if self.params.method != Method::Trepan || self.held[i] {
+        if self.rules.hold.is_none() || self.points[i].phase == Phase::Held {
             return false;
         }
-        self.held[i] = true;
+        self.points[i].phase = Phase::Held;
         true
     }
 
-    /// Trepan: marks the points at or above the hold completion as held (for good), with
-    /// [`MethodParams::hold_on_settled_force`] once their force has settled (and then also the
-    /// points kept at their depth floors); returns the points newly held.
+    /// With a hold: marks the points at or above the hold completion as held (for good), with
+    /// the settling hold once their force has settled (and then also the points kept at their
+    /// depth floors); returns the points newly held.
     pub fn hold(&mut self, levels: &[f64]) -> Vec<usize> {
-        if self.params.method != Method::Trepan {
+        let Some(hold) = self.rules.hold else {
             return Vec::new();
-        }
-        let hold = self.params.hold_completion;
+        };
         let mut newly = Vec::new();
         for (i, &c) in levels.iter().enumerate() {
-            if !self.held[i] && self.through_while_stalled(i, c) {
-                self.held[i] = true;
+            let phase = self.points[i].phase;
+            if phase != Phase::Held && self.through_while_stalled(i, c) {
+                self.points[i].phase = Phase::Held;
                 newly.push(i);
                 continue;
             }
-            if self.held[i] || (c < hold && !self.kept[i]) {
+            if phase == Phase::Held || (c < hold.completion && !phase.is_kept()) {
                 continue;
             }
             if self.awaits_settled_force(i, c) {
-                self.kept[i] = true;
-            } else if self.floor_kept[i] && c < BREAKTHROUGH_PLAUSIBLE_FROM {
+                if phase == Phase::Lowering {
+                    self.points[i].phase = Phase::KeptAtHoldCompletion;
+                }
+            } else if phase == Phase::KeptAtFloor && c < BREAKTHROUGH_PLAUSIBLE_FROM {
                 // Settled at its floor while it reads under half done: the floor is where
                 // the shell is not (its surface sample was wrong; see
                 // docs/experiments/2026-12-24-finishing-the-cut.md). Lower on.
-                self.floor_above_shell[i] = true;
+                self.points[i].floor = Floor::AboveShell;
                 self.release(i);
             } else {
-                self.held[i] = true;
+                self.points[i].phase = Phase::Held;
                 newly.push(i);
             }
         }
@@ -578,20 +503,37 @@ impl MethodState {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::method::rules::{FeedLimit, FinishingLimit};
 
-    fn trepan() -> MethodParams {
-        MethodParams {
-            method: Method::Trepan,
-            ..MethodParams::paper()
-        }
+    fn trepan() -> MethodRules {
+        MethodRules::trepan()
+    }
+
+    /// trepan's rules with its hold changed by `change`.
+    fn trepan_holding(change: impl FnOnce(&mut Hold)) -> MethodRules {
+        let mut rules = trepan();
+        change(rules.hold.as_mut().expect("trepan holds"));
+        rules
+    }
+
+    /// trepan's rules with a finishing limit of `limit_n` from `from`.
+    fn finishing(mut rules: MethodRules, from: f64, limit_n: f64) -> MethodRules {
+        let feed = rules.feed_limit.as_mut().expect("trepan limits its feed");
+        *feed = FeedLimit {
+            finish: Some(FinishingLimit {
+                from_completion: from,
+                thrust_limit_n: limit_n,
+            }),
+            ..*feed
+        };
+        rules
     }
 
     #[test]
-    fn the_paper_keeps_no_state_and_needs_no_force() {
+    fn the_paper_keeps_no_state() {
         let circle = Circle::new(30, 8e-3).unwrap();
-        assert!(MethodState::new(MethodParams::paper(), &circle).is_none());
-        assert!(!Method::Paper.needs_force());
-        assert!(Method::Journal.needs_force() && Method::Trepan.needs_force());
+        assert!(MethodState::new(MethodRules::paper(), &circle).is_none());
+        assert!(MethodState::new(MethodRules::journal(), &circle).is_some());
     }
 
     #[test]
@@ -610,19 +552,18 @@ mod tests {
         assert!(state.hold_point(1));
         assert!(!state.hold_point(1), "held already");
         assert!(state.is_held(1) && !state.is_held(0) && !state.is_held(2));
-        let journal = MethodParams {
-            method: Method::Journal,
-            ..MethodParams::paper()
-        };
-        let mut state = MethodState::new(journal, &circle).unwrap();
-        assert!(!state.hold_point(0), "only trepan holds points");
+        let mut state = MethodState::new(MethodRules::journal(), &circle).unwrap();
+        assert!(
+            !state.hold_point(0),
+            "a method without a hold holds no point"
+        );
     }
 
     #[test]
     fn pressing_over_the_limit_names_the_burrs_point_and_two_ahead() {
         let circle = Circle::new(30, 8e-3).unwrap();
         let mut state = MethodState::new(trepan(), &circle).unwrap();
-        let limit = state.params().thrust_limit_n;
+        let limit = state.rules().feed_limit.unwrap().thrust_limit_n;
         assert_eq!(state.on_thrust(13f64.to_radians(), limit), None);
         assert_eq!(
             state.on_thrust(13f64.to_radians(), limit * 1.01),
@@ -641,11 +582,7 @@ mod tests {
     #[test]
     fn near_the_end_a_point_is_lowered_only_under_the_finishing_limit() {
         let circle = Circle::new(30, 8e-3).unwrap();
-        let params = MethodParams {
-            finish_from_completion: 0.7,
-            finish_thrust_limit_n: 0.04,
-            ..trepan()
-        };
+        let params = finishing(trepan(), 0.7, 0.04);
         let mut state = MethodState::new(params, &circle).unwrap();
         // A pass over point 1 at 60 mN: under the thrust limit, over the finishing one.
         state.on_thrust(12f64.to_radians(), 0.06);
@@ -655,7 +592,7 @@ mod tests {
         state.on_thrust(36f64.to_radians(), 0.0);
         state.on_thrust(12f64.to_radians(), 0.035);
         assert!(state.may_lower(1, 0.8));
-        // Off by default: the paper's parameters keep one limit.
+        // Off in the preset: one limit.
         let mut plain = MethodState::new(trepan(), &circle).unwrap();
         plain.on_thrust(12f64.to_radians(), 0.06);
         assert!(plain.may_lower(1, 0.99));
@@ -706,10 +643,7 @@ mod tests {
     #[test]
     fn a_held_point_is_lifted_by_the_deflection_its_last_pass_pressed() {
         let circle = Circle::new(30, 8e-3).unwrap();
-        let params = MethodParams {
-            compliance_m_per_n: 1e-3, // 1 N/mm
-            ..trepan()
-        };
+        let params = trepan_holding(|h| h.compliance_m_per_n = Some(1e-3)); // 1 N/mm
         let mut state = MethodState::new(params, &circle).unwrap();
         let zone = state.tracker().zone(circle.angle(3));
         state.on_thrust(circle.angle(3), 0.07);
@@ -736,12 +670,9 @@ mod tests {
         }
     }
 
-    /// The trepan method's state with [`MethodParams::hold_on_settled_force`] on.
+    /// The trepan method's state with the hold [`once_force_settles`](Hold::once_force_settles).
     fn settled_hold(circle: &Circle) -> MethodState {
-        let params = MethodParams {
-            hold_on_settled_force: true,
-            ..trepan()
-        };
+        let params = trepan_holding(|h| h.once_force_settles = true);
         MethodState::new(params, circle).unwrap()
     }
 
@@ -855,10 +786,8 @@ mod tests {
     #[test]
     fn one_over_read_frame_does_not_raise_a_point_through_the_median() {
         let circle = Circle::new(3, 8e-3).unwrap();
-        let params = MethodParams {
-            median_of_readings: 5,
-            ..trepan()
-        };
+        let mut params = trepan();
+        params.reading.median_of = Some(5);
         let mut state = MethodState::new(params, &circle).unwrap();
         let levels = [0.0; 3];
         // Point 0 reads 0.6 but for one frame at 0.95; point 1 climbs steadily.
@@ -907,12 +836,7 @@ mod tests {
     fn a_point_stalled_by_the_finishing_limit_is_held_on_the_membrane_s_steady_force() {
         let circle = Circle::new(30, 8e-3).unwrap();
         let stalled = || {
-            let params = MethodParams {
-                hold_on_settled_force: true,
-                finish_from_completion: 0.7,
-                finish_thrust_limit_n: 0.04,
-                ..trepan()
-            };
+            let params = finishing(trepan_holding(|h| h.once_force_settles = true), 0.7, 0.04);
             MethodState::new(params, &circle).unwrap()
         };
         let mut levels = vec![0.0; 30];
@@ -962,6 +886,6 @@ mod tests {
         let (state, newly) = settle_at_floor(0.3);
         assert!(newly.is_empty() && !state.is_held(5));
         assert!(!state.awaits_settled_force(5, 0.3), "no longer kept");
-        assert!(state.floor_above_shell[5] && state.floor_z(5).is_none());
+        assert!(state.points[5].floor == Floor::AboveShell && state.floor_z(5).is_none());
     }
 }
