@@ -48,5 +48,7 @@ fn a_toy_method_from_this_file_alone_drills_a_trial_by_its_rules() {
         "{}",
         report.detail
     );
-    assert!(report.force.is_none(), "the toy reads no force");
+    // It reads no force: no breakthrough detector ran.
+    let force = report.force.expect("the simulator reports its sensor");
+    assert_eq!(force.breakthroughs_detected, 0);
 }
