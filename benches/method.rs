@@ -19,8 +19,8 @@ use trepan_core::contact::{ContactParams, ThrustMonitor, ThrustReading};
 use trepan_core::force::{ForceSample, Wrench};
 use trepan_core::force_window::{BINS, PassWindow};
 use trepan_core::method::MethodRules;
-use trepan_core::planner::{Planner, PlannerParams};
-use trepan_core::session::{ForceEstimate, ForceEstimator};
+use trepan_core::planner::{Planner, PlannerInput, PlannerParams};
+use trepan_core::session::{Estimate, ForceEstimate, ForceEstimator};
 use trepan_core::spline::SplineKind;
 use trepan_net::force_net::ForceNetEstimator;
 
@@ -49,18 +49,22 @@ fn planner(median_of: Option<usize>) -> Planner {
             force_n: 0.06,
             in_contact: (tick / 10) % 2 == 0,
         };
-        planner.sense(target.angle_rad, target.position_m.z, target.lap, &reading);
+        let thrust = PlannerInput::Thrust {
+            angle_rad: target.angle_rad,
+            z_m: target.position_m.z,
+            lap: target.lap,
+            reading: &reading,
+        };
+        planner.take(thrust).unwrap();
         planner.tick();
     }
     for i in 0..N {
+        let read = ForceEstimate {
+            completion: 0.4,
+            std: 0.1,
+        };
         planner
-            .observe_force(
-                i,
-                ForceEstimate {
-                    completion: 0.4,
-                    std: 0.1,
-                },
-            )
+            .take(PlannerInput::ForceReading { point: i, read })
             .unwrap();
     }
     planner
@@ -69,6 +73,7 @@ fn planner(median_of: Option<usize>) -> Planner {
 fn bench(c: &mut Criterion) {
     let image: Vec<f64> = (0..N).map(|i| 0.3 + 0.01 * i as f64).collect();
     let std = vec![0.08; N];
+    let estimate = Estimate::with_std(image.clone(), std.clone());
     for (name, median_of) in [
         ("method/trepan_fuse_30_points", None),
         ("method/trepan_fuse_30_points_median_9", Some(9)),
@@ -77,12 +82,15 @@ fn bench(c: &mut Criterion) {
         // Fill every point's window but one, so that the benched observation takes a full
         // median (none for a window of one: the bench as it was).
         for _ in 1..median_of.unwrap_or(1) {
-            base.observe_with(&image, Some(&std)).unwrap();
+            base.take(PlannerInput::Estimate(&estimate)).unwrap();
         }
         c.bench_function(name, |b| {
             b.iter_batched_ref(
                 || base.clone(),
-                |p| p.observe_with(black_box(&image), Some(&std)).unwrap(),
+                |p| {
+                    p.take(PlannerInput::Estimate(black_box(&estimate)))
+                        .unwrap()
+                },
                 criterion::BatchSize::SmallInput,
             )
         });

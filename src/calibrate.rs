@@ -13,7 +13,9 @@ use trepan_core::calibration::{
     Calibration, ReliabilityBin, expected_calibration_error, reliability,
 };
 use trepan_core::scenario::Scenario;
-use trepan_core::session::{CompletionEstimator, EstimatorError, Observation, OracleEstimator};
+use trepan_core::session::{
+    CompletionEstimator, Estimate, EstimatorError, Observation, OracleEstimator,
+};
 use trepan_net::calibration_file::{CALIBRATION_FILE, CalibrationFile, HeldOut};
 use trepan_net::estimator::NetworkEstimator;
 use trepan_net::model_dir::ModelDir;
@@ -39,14 +41,14 @@ struct Beside {
 }
 
 impl CompletionEstimator for Beside {
-    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
+    fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
         let truth = OracleEstimator.estimate(observation)?;
         let frame = observation
             .frame
             .as_ref()
             .ok_or(EstimatorError::Missing("a camera image"))?;
         if let Some(points) = self.network.read(frame, &observation.drilling_frame) {
-            for (&r, &t) in points.iter().zip(&truth) {
+            for (&r, &t) in points.iter().zip(&truth.completion) {
                 if r >= COUNT_FROM {
                     self.pairs.push((r, t));
                 }

@@ -180,7 +180,8 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
             drilling_frame: setup.drilling_frame(),
             force: Vec::new(),
         })
-        .context("the network cannot read the camera's frame")?;
+        .context("the network cannot read the camera's frame")?
+        .completion;
     let name = setup.controller_name();
     let mut guard = LinkGuard(Some(
         setup

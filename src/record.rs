@@ -30,7 +30,7 @@ use rerun::blueprint::{
 use trepan_core::kinematics::SerialChain;
 use trepan_core::outcome::TrialReport;
 use trepan_core::session::{
-    CompletionEstimator, EstimatorError, Inspection, Observation, Observer, TickRecord,
+    CompletionEstimator, Estimate, EstimatorError, Inspection, Observation, Observer, TickRecord,
 };
 use trepan_core::spline::{ClosedSpline, SplineKind};
 use trepan_net::estimator::BAR_BINS;
@@ -456,9 +456,9 @@ impl<E: CompletionEstimator> RecordedEstimator<'_, E> {
 }
 
 impl<E: CompletionEstimator> CompletionEstimator for RecordedEstimator<'_, E> {
-    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
+    fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
         let c = self.inner.estimate(observation)?;
-        if let Err(e) = self.log(observation, &c) {
+        if let Err(e) = self.log(observation, &c.completion) {
             static WARNED: std::sync::Once = std::sync::Once::new();
             WARNED.call_once(|| eprintln!("warning: recording: {e:#}"));
         }
@@ -467,10 +467,6 @@ impl<E: CompletionEstimator> CompletionEstimator for RecordedEstimator<'_, E> {
 
     fn inspection(&self) -> Option<&Inspection> {
         self.inner.inspection()
-    }
-
-    fn uncertainty(&self) -> Option<&[f64]> {
-        self.inner.uncertainty()
     }
 }
 

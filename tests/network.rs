@@ -4,7 +4,7 @@ use std::path::Path;
 
 use rand::SeedableRng;
 use trepan_core::scenario::Scenario;
-use trepan_core::session::{CompletionEstimator, EstimatorError, Observation};
+use trepan_core::session::{CompletionEstimator, Estimate, EstimatorError, Observation};
 use trepan_net::estimator::NetworkEstimator;
 use trepan_sim::egg::EggParams;
 use trepan_sim::render::or_skip_without_adapter;
@@ -396,14 +396,14 @@ struct Seen {
 }
 
 impl<E: CompletionEstimator> CompletionEstimator for Watched<E> {
-    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
+    fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
         let c = self.inner.estimate(observation)?;
         self.seen.push(Seen {
             truth: observation
                 .true_completion
                 .clone()
                 .expect("the simulator's truth"),
-            estimate: c.clone(),
+            estimate: c.completion.clone(),
             read: self.inner.inspection().is_some_and(|i| i.accepted),
         });
         Ok(c)

@@ -4,8 +4,9 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use trepan_core::arm::{Arm, VelocityArm};
 use trepan_core::control::{Controller, ToolGoal};
+use trepan_core::estimate::Estimate;
 use trepan_core::kinematics::{SerialChain, poses};
-use trepan_core::planner::Planner;
+use trepan_core::planner::{Planner, PlannerInput};
 use trepan_core::scenario::Scenario;
 
 use crate::root;
@@ -45,7 +46,8 @@ pub fn track(laps: u64) -> (Vec<f64>, Vec<u64>) {
     while planner.target().lap < laps {
         let t = planner.time_s();
         let estimate: Vec<f64> = rates.iter().map(|r| (r * t).min(1.0)).collect();
-        planner.observe(&estimate).unwrap();
+        let estimate = Estimate::new(estimate);
+        planner.take(PlannerInput::Estimate(&estimate)).unwrap();
         let goal = ToolGoal::from_target(&frame, &planner.target());
         let out = controller.step(&arm.joint_positions(), &goal, None);
         assert!(out.fault.is_none(), "{:?}", out.fault);

@@ -6,8 +6,8 @@ use trepan_core::force_window::PassWindow;
 use trepan_core::outcome::{Cause, Outcome, RuptureKind, TrialReport};
 use trepan_core::scenario::Scenario;
 use trepan_core::session::{
-    Agreement, CompletionEstimator, EstimatorError, ForceEstimate, ForceEstimator, Observation,
-    Observer, OracleEstimator, TickRecord,
+    Agreement, CompletionEstimator, Estimate, EstimatorError, ForceEstimate, ForceEstimator,
+    Observation, Observer, OracleEstimator, TickRecord,
 };
 use trepan_sim::egg::EggParams;
 use trepan_sim::trial::Trial;
@@ -39,13 +39,9 @@ fn run(
 struct BiasedLow(OracleEstimator, f64);
 
 impl CompletionEstimator for BiasedLow {
-    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
-        Ok(self
-            .0
-            .estimate(observation)?
-            .iter()
-            .map(|c| c * self.1)
-            .collect())
+    fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
+        let truth = self.0.estimate(observation)?.completion;
+        Ok(Estimate::new(truth.iter().map(|c| c * self.1).collect()))
     }
 }
 

@@ -19,6 +19,7 @@ pub mod contact;
 pub mod control;
 pub mod envelope;
 pub mod error;
+pub mod estimate;
 pub mod force;
 pub mod force_window;
 pub mod kinematics;

@@ -14,6 +14,7 @@ pub use crate::circle::Circle;
 use crate::circle::CircleError;
 use crate::contact::ThrustReading;
 pub use crate::control::ToolTarget;
+use crate::estimate::Estimate;
 use crate::force::ForceEstimate;
 pub use crate::method::StopRule;
 use crate::method::{BREAKTHROUGH_PLAUSIBLE_FROM, MethodRules, MethodState, RuleError};
@@ -356,6 +357,40 @@ pub struct PlannerParams {
     pub method: MethodRules,
 }
 
+/// What the planner takes in ([`Planner::take`]): the estimates, and the events the force
+/// sensing turns the sensor's samples into.
+#[derive(Debug, Clone, Copy)]
+pub enum PlannerInput<'a> {
+    /// A completion estimate, with its uncertainty where the estimator states it.
+    Estimate(&'a Estimate),
+    /// A thrust reading ([`crate::contact`]) with the burr at `angle_rad` on the path at
+    /// `z_m`, in lap `lap`: methods that read force fit the surface from it and bring
+    /// never-touched points down to it; the paper's ignores it.
+    Thrust {
+        /// Where the burr was along the circle.
+        angle_rad: f64,
+        /// The path's height there.
+        z_m: f64,
+        /// The lap.
+        lap: u64,
+        /// The reading.
+        reading: &'a ThrustReading,
+    },
+    /// The force model's reading of point `point` after a pass
+    /// ([`crate::session::ForceEstimator`]).
+    ForceReading {
+        /// The point.
+        point: usize,
+        /// Its reading.
+        read: ForceEstimate,
+    },
+    /// The force showed a breakthrough with the burr at `angle_rad` ([`crate::breakthrough`]).
+    Breakthrough {
+        /// Where the burr was along the circle.
+        angle_rad: f64,
+    },
+}
+
 /// The whole planner: completion in, tool target out, once per control period.
 #[derive(Debug, Clone)]
 pub struct Planner {
@@ -401,21 +436,37 @@ impl Planner {
         )
     }
 
-    /// Takes a per-point completion estimate (see [`Completion::observe`]). A method that keeps
-    /// per-point state passes it through its reading filter first ([`MethodState::fuse`]) and,
-    /// with a hold, holds the points that reach the hold completion.
-    pub fn observe(&mut self, estimate: &[f64]) -> Result<(), PlannerError> {
-        self.observe_with(estimate, None)
+    /// Takes one input: every estimate and force event reaches the planner here. An estimate
+    /// or a force reading it refuses changes nothing and is an error; the force events are
+    /// always taken.
+    pub fn take(&mut self, input: PlannerInput<'_>) -> Result<(), PlannerError> {
+        match input {
+            PlannerInput::Estimate(estimate) => self.observe(estimate),
+            PlannerInput::Thrust {
+                angle_rad,
+                z_m,
+                lap,
+                reading,
+            } => {
+                self.sense(angle_rad, z_m, lap, reading);
+                Ok(())
+            }
+            PlannerInput::ForceReading { point, read } => self.observe_force(point, read),
+            PlannerInput::Breakthrough { angle_rad } => {
+                self.broke_through(angle_rad);
+                Ok(())
+            }
+        }
     }
 
-    /// [`observe`](Self::observe) with each value's standard deviation, when the estimator
-    /// states it: a reading filter that weighs the force model then weighs the image against the
-    /// force model's reading ([`MethodState::fuse`]); other methods ignore it.
-    pub fn observe_with(
-        &mut self,
-        estimate: &[f64],
-        std: Option<&[f64]>,
-    ) -> Result<(), PlannerError> {
+    /// Takes a per-point completion estimate (see [`Completion::observe`]). A method that keeps
+    /// per-point state passes it through its reading filter first ([`MethodState::fuse`]: with
+    /// `weigh_force_model`, the values weighed against the force model's readings by their
+    /// standard deviations where the estimate states them) and, with a hold, holds the points
+    /// that reach the hold completion.
+    fn observe(&mut self, estimate: &Estimate) -> Result<(), PlannerError> {
+        let std = estimate.std.as_deref();
+        let estimate = estimate.completion.as_slice();
         let Some(state) = self.state.as_mut() else {
             return self.completion.observe(estimate);
         };
@@ -435,7 +486,7 @@ impl Planner {
     /// A thrust reading of the force sensor with the burr at `angle_rad` on the path at
     /// `z_m`, in lap `lap` ([`crate::contact`]). Methods that read force fit the surface from
     /// it and bring never-touched points down to it; the paper's ignores it.
-    pub fn sense(&mut self, angle_rad: f64, z_m: f64, lap: u64, reading: &ThrustReading) {
+    fn sense(&mut self, angle_rad: f64, z_m: f64, lap: u64, reading: &ThrustReading) {
         let Some(state) = self.state.as_mut() else {
             return;
         };
@@ -479,8 +530,8 @@ impl Planner {
 
     /// The force model's reading of point `i` after a pass ([`crate::session::ForceEstimator`]),
     /// kept until the next pass by a reading filter that weighs it against the image at the
-    /// next [`observe_with`](Self::observe_with); other methods ignore it.
-    pub fn observe_force(&mut self, i: usize, read: ForceEstimate) -> Result<(), PlannerError> {
+    /// next [`observe`](Self::observe); other methods ignore it.
+    fn observe_force(&mut self, i: usize, read: ForceEstimate) -> Result<(), PlannerError> {
         let n = self.circle.len();
         if i >= n {
             return Err(PlannerError::CompletionLength {
@@ -505,7 +556,7 @@ impl Planner {
     /// a method with a hold holds the point there and lifts it, as at the hold completion (the
     /// shell under the burr is gone; lowering it further would only press on the membrane),
     /// if its completion is at least [`BREAKTHROUGH_PLAUSIBLE_FROM`]. Other methods ignore it.
-    pub fn broke_through(&mut self, angle_rad: f64) {
+    fn broke_through(&mut self, angle_rad: f64) {
         let Some(state) = self.state.as_mut() else {
             return;
         };
@@ -600,6 +651,13 @@ impl Planner {
                 .as_ref()
                 .is_some_and(|state| (0..self.circle.len()).all(|i| state.is_held(i)));
         stopped || all_held
+    }
+
+    /// How far the path at `z_m`, with the burr at `angle_rad`, is under the surface sampled
+    /// in that zone; `None` without a surface record or a sample there.
+    pub fn depth_under_surface(&self, angle_rad: f64, z_m: f64) -> Option<f64> {
+        let tracker = self.state.as_ref()?.tracker();
+        tracker.surface_at(tracker.zone(angle_rad)).map(|s| s - z_m)
     }
 
     /// The per-point state of a method whose rules keep one.
@@ -847,10 +905,10 @@ mod tests {
         assert!(!planner.is_done());
         let mut estimate = vec![0.9; 30];
         estimate[..7].fill(0.0);
-        planner.observe(&estimate).unwrap();
+        planner.observe(&Estimate::new(estimate.clone())).unwrap();
         assert!(!planner.is_done(), "23 of 30 complete");
         estimate[6] = 0.85;
-        planner.observe(&estimate).unwrap();
+        planner.observe(&Estimate::new(estimate.clone())).unwrap();
         assert!(planner.is_done(), "24 of 30 complete");
         // Completed points hold still, the rest keep sinking.
         let before = planner.depths().to_vec();
@@ -915,12 +973,12 @@ mod tests {
         let mut std = vec![0.1; 30];
         std[4] = f64::NAN;
         assert!(matches!(
-            planner.observe_with(&image, Some(&std)),
+            planner.observe(&Estimate::with_std(image.clone(), std.clone())),
             Err(PlannerError::NotFinite { .. })
         ));
         assert_eq!(planner.completion(), &[0.0; 30][..], "nothing taken");
         assert!(matches!(
-            planner.observe_with(&image, Some(&std[..29])),
+            planner.observe(&Estimate::with_std(image.clone(), std[..29].to_vec())),
             Err(PlannerError::CompletionLength { .. })
         ));
     }
@@ -931,14 +989,14 @@ mod tests {
         let mut planner = Planner::new(p, 0.0).unwrap();
         let angle = planner.circle().angle(4);
         let mut image = vec![0.2; 30];
-        planner.observe(&image).unwrap();
+        planner.observe(&Estimate::new(image.clone())).unwrap();
         planner.broke_through(angle);
         assert!(
             !planner.method_state().unwrap().is_held(4),
             "c = 0.2: not believed"
         );
         image[4] = 0.6;
-        planner.observe(&image).unwrap();
+        planner.observe(&Estimate::new(image.clone())).unwrap();
         let before = planner.depths()[4];
         planner.broke_through(angle);
         assert!(planner.method_state().unwrap().is_held(4));
@@ -967,7 +1025,7 @@ mod tests {
         let before = planner.depths()[4];
         let mut image = vec![0.5; 30];
         image[4] = 0.95;
-        planner.observe(&image).unwrap();
+        planner.observe(&Estimate::new(image.clone())).unwrap();
         assert!(planner.method_state().unwrap().is_held(4));
         let lifted = planner.depths()[4] - before;
         assert!(
@@ -983,7 +1041,7 @@ mod tests {
         let mut planner = Planner::new(p, 0.0).unwrap();
         let mut image = vec![0.5; 30];
         image[4] = 0.95;
-        planner.observe(&image).unwrap();
+        planner.observe(&Estimate::new(image.clone())).unwrap();
         let kept = planner.depths()[4];
         // The peak force over point 4, lap by lap: shell cut away under a still command
         // (60, 30 mN), then what does not give way (28 mN).
@@ -1000,7 +1058,7 @@ mod tests {
                 in_contact: true,
             };
             planner.sense(target.angle_rad, target.position_m.z, target.lap, &reading);
-            planner.observe(&image).unwrap();
+            planner.observe(&Estimate::new(image.clone())).unwrap();
             let state = planner.method_state().unwrap();
             if held_in_lap.is_none() && state.is_held(4) {
                 held_in_lap = Some(target.lap);
@@ -1050,7 +1108,7 @@ mod tests {
                     .iter()
                     .map(|d| (d / UNDER_READ_SHELL_M).clamp(0.0, 0.8))
                     .collect();
-                planner.observe(&image).unwrap();
+                planner.observe(&Estimate::new(image.clone())).unwrap();
             }
             if planner.is_done() {
                 break;

@@ -16,7 +16,7 @@ use nalgebra::Vector3;
 use trepan_core::force::Wrench;
 use trepan_core::scenario::Scenario;
 use trepan_core::session::{
-    AsyncEstimator, CompletionEstimator, DrillingSession, EstimatorError, Observation,
+    AsyncEstimator, CompletionEstimator, DrillingSession, Estimate, EstimatorError, Observation,
     PlatformError, SessionEnd, SessionError,
 };
 use trepan_hw::cobotta::{CobottaArm, SHUTDOWN_CALLS};
@@ -38,7 +38,7 @@ struct SlowEstimator {
 }
 
 impl CompletionEstimator for SlowEstimator {
-    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
+    fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
         assert!(observation.frame.is_some(), "the worker reads the camera");
         while self.stalled.load(Ordering::SeqCst) {
             std::thread::sleep(Duration::from_millis(5));
@@ -46,7 +46,7 @@ impl CompletionEstimator for SlowEstimator {
         std::thread::sleep(self.delay);
         let started = *self.started.get_or_insert_with(Instant::now);
         let c = (started.elapsed().as_secs_f64() / self.rise.as_secs_f64()).min(1.0);
-        Ok(vec![c; self.points])
+        Ok(Estimate::new(vec![c; self.points]))
     }
 }
 

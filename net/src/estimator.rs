@@ -8,7 +8,9 @@ use std::path::Path;
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use trepan_core::calibration::{Calibration, ReadingSpread};
 use trepan_core::camera::Frame;
-use trepan_core::session::{CompletionEstimator, EstimatorError, Inspection, Observation};
+use trepan_core::session::{
+    CompletionEstimator, Estimate, EstimatorError, Inspection, Observation,
+};
 
 use crate::boxes::NormBox;
 use crate::predict::Predictor;
@@ -69,7 +71,7 @@ impl NetworkEstimator {
     }
 
     /// States each calibrated value's uncertainty by `spread` (its bin's truth spread over the
-    /// calibration's pairs, [`CompletionEstimator::uncertainty`]); needs a calibration.
+    /// calibration's pairs, [`Estimate::std`]); needs a calibration.
     pub fn with_spread(mut self, spread: ReadingSpread) -> Self {
         self.spread = Some(spread);
         self
@@ -258,7 +260,7 @@ fn band_bar(
 }
 
 impl CompletionEstimator for NetworkEstimator {
-    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
+    fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
         let frame = observation
             .frame
             .as_ref()
@@ -281,18 +283,19 @@ impl CompletionEstimator for NetworkEstimator {
             }
             _ => self.frames_without_area += 1,
         }
-        Ok(self.last.clone())
+        // The calibrated values' uncertainty, when the calibration has a spread.
+        let std =
+            (self.calibration.is_some() && self.spread.is_some()).then(|| self.last_std.clone());
+        Ok(Estimate {
+            completion: self.last.clone(),
+            std,
+        })
     }
 
     /// What the network saw in the last frame it read: its best box, kept or not (`None`
     /// when it found none, or the circle was out of view).
     fn inspection(&self) -> Option<&Inspection> {
         self.inspection.as_ref()
-    }
-
-    /// The calibrated values' uncertainty, when the calibration has a spread.
-    fn uncertainty(&self) -> Option<&[f64]> {
-        (self.calibration.is_some() && self.spread.is_some()).then_some(self.last_std.as_slice())
     }
 }
 
@@ -562,7 +565,7 @@ mod tests {
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
         let mut means = Vec::new();
         for (frame, truth) in replay() {
-            let c = net.estimate(&observation(Some(frame))).unwrap();
+            let c = net.estimate(&observation(Some(frame))).unwrap().completion;
             let seen = net.inspection().filter(|i| i.accepted);
             if truth.iter().all(|&t| t == 0.0) {
                 // Nothing cut yet: nothing read, or nothing read as cut.

@@ -14,7 +14,7 @@ use std::time::Duration;
 use nalgebra::Isometry3;
 
 use crate::camera::Camera;
-use crate::session::{CompletionEstimator, EstimatorError, Inspection, Observation};
+use crate::session::{CompletionEstimator, Estimate, EstimatorError, Inspection, Observation};
 
 /// The platform's clock, shared with the worker: seconds of platform time now.
 pub type PlatformClock = Arc<dyn Fn() -> f64 + Send + Sync>;
@@ -26,8 +26,7 @@ const RETRY_AFTER: Duration = Duration::from_millis(20);
 /// One published estimate.
 #[derive(Debug, Clone)]
 struct Reading {
-    completion: Vec<f64>,
-    std: Option<Vec<f64>>,
+    estimate: Estimate,
     inspection: Option<Inspection>,
     /// Platform time of the frame it was read from.
     frame_time_s: f64,
@@ -105,12 +104,11 @@ impl AsyncEstimator {
                                 drilling_frame,
                                 force: Vec::new(),
                             };
-                            let completion = inner
+                            let estimate = inner
                                 .estimate(&observation)
                                 .map_err(|e| format!("estimator: {e}"))?;
                             Ok(Reading {
-                                completion,
-                                std: inner.uncertainty().map(<[f64]>::to_vec),
+                                estimate,
                                 inspection: inner.inspection().cloned(),
                                 frame_time_s: time_s,
                             })
@@ -172,7 +170,7 @@ impl AsyncEstimator {
 }
 
 impl CompletionEstimator for AsyncEstimator {
-    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
+    fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
         let slot = self.shared.lock();
         if slot.published != self.current_published {
             self.current = slot.reading.clone();
@@ -195,15 +193,11 @@ impl CompletionEstimator for AsyncEstimator {
                 cause: error,
             });
         }
-        Ok(current.completion.clone())
+        Ok(current.estimate.clone())
     }
 
     fn inspection(&self) -> Option<&Inspection> {
         self.current.as_ref()?.inspection.as_ref()
-    }
-
-    fn uncertainty(&self) -> Option<&[f64]> {
-        self.current.as_ref()?.std.as_deref()
     }
 }
 
@@ -254,13 +248,13 @@ mod tests {
     }
 
     impl CompletionEstimator for SlowEstimator {
-        fn estimate(&mut self, o: &Observation) -> Result<Vec<f64>, EstimatorError> {
+        fn estimate(&mut self, o: &Observation) -> Result<Estimate, EstimatorError> {
             while !self.gate.load(Ordering::SeqCst) {
                 std::thread::sleep(Duration::from_millis(1));
             }
             std::thread::sleep(self.delay);
             let frame = o.frame.as_ref().ok_or(EstimatorError::Missing("a frame"))?;
-            Ok(vec![f64::from(frame.rgb[0]) / 255.0; 3])
+            Ok(Estimate::new(vec![f64::from(frame.rgb[0]) / 255.0; 3]))
         }
     }
 
@@ -313,7 +307,7 @@ mod tests {
         let t = Instant::now();
         let mut seen = Vec::new();
         for _ in 0..200 {
-            let c = e.estimate(&at(clock())).unwrap();
+            let c = e.estimate(&at(clock())).unwrap().completion;
             seen.push(c[0]);
         }
         let per_call = t.elapsed() / 200;
@@ -322,7 +316,7 @@ mod tests {
         let r = e.current.as_ref().unwrap();
         assert!(r.frame_time_s < start.elapsed().as_secs_f64());
         std::thread::sleep(Duration::from_millis(120));
-        let later = e.estimate(&at(clock())).unwrap()[0];
+        let later = e.estimate(&at(clock())).unwrap().completion[0];
         assert!(
             later > seen[0],
             "a newer frame was read: {later} vs {}",

@@ -49,54 +49,43 @@ pub struct Inspection {
     pub accepted: bool,
 }
 
+pub use crate::estimate::Estimate;
+
 /// Turns an observation into a completion estimate c_i ∈ [0, 1], one per planner point.
 ///
 /// # Implementation
-/// - Return exactly one value per point of the circle it was built for, each in [0, 1];
-///   values may go down between calls (the planner keeps the running maximum).
+/// - Return exactly one value per point of the circle it was built for, each in [0, 1], with
+///   their standard deviations where the estimator knows them; values may go down between
+///   calls (the planner keeps the running maximum).
 /// - `inspection` is for viewers only: what the last `estimate` looked at, if the estimator
 ///   reads images. A decorator passes its inner estimator's through.
 pub trait CompletionEstimator {
     /// The estimate for this observation.
-    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError>;
+    fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError>;
 
     /// What the last [`estimate`](Self::estimate) saw, if the estimator reads images.
     fn inspection(&self) -> Option<&Inspection> {
         None
     }
-
-    /// The standard deviation of each value of the last estimate, if the estimator knows
-    /// it (one per point, each finite and ≥ 0).
-    fn uncertainty(&self) -> Option<&[f64]> {
-        None
-    }
 }
 
 impl<E: CompletionEstimator + ?Sized> CompletionEstimator for &mut E {
-    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
+    fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
         (**self).estimate(observation)
     }
 
     fn inspection(&self) -> Option<&Inspection> {
         (**self).inspection()
-    }
-
-    fn uncertainty(&self) -> Option<&[f64]> {
-        (**self).uncertainty()
     }
 }
 
 impl<E: CompletionEstimator + ?Sized> CompletionEstimator for Box<E> {
-    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
+    fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
         (**self).estimate(observation)
     }
 
     fn inspection(&self) -> Option<&Inspection> {
         (**self).inspection()
-    }
-
-    fn uncertainty(&self) -> Option<&[f64]> {
-        (**self).uncertainty()
     }
 }
 
@@ -120,10 +109,11 @@ pub trait ForceEstimator {
 pub struct OracleEstimator;
 
 impl CompletionEstimator for OracleEstimator {
-    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
+    fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
         observation
             .true_completion
             .clone()
+            .map(Estimate::new)
             .ok_or(EstimatorError::Missing("the simulator's ground truth"))
     }
 }
@@ -159,12 +149,13 @@ impl<E: CompletionEstimator> Agreement<E> {
 }
 
 impl<E: CompletionEstimator> CompletionEstimator for Agreement<E> {
-    fn estimate(&mut self, observation: &Observation) -> Result<Vec<f64>, EstimatorError> {
-        let c = self.inner.estimate(observation)?;
+    fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
+        let estimate = self.inner.estimate(observation)?;
+        let c = &estimate.completion;
         if self.running.len() != c.len() {
             self.running = vec![0.0; c.len()];
         }
-        for (r, v) in self.running.iter_mut().zip(&c) {
+        for (r, v) in self.running.iter_mut().zip(c) {
             *r = r.max(*v);
         }
         if let Some(truth) = &observation.true_completion {
@@ -174,15 +165,11 @@ impl<E: CompletionEstimator> CompletionEstimator for Agreement<E> {
             }
             self.observations += 1;
         }
-        Ok(c)
+        Ok(estimate)
     }
 
     fn inspection(&self) -> Option<&Inspection> {
         self.inner.inspection()
-    }
-
-    fn uncertainty(&self) -> Option<&[f64]> {
-        self.inner.uncertainty()
     }
 }
 
@@ -212,8 +199,8 @@ mod tests {
     struct Scripted(Vec<Vec<f64>>);
 
     impl CompletionEstimator for Scripted {
-        fn estimate(&mut self, _: &Observation) -> Result<Vec<f64>, EstimatorError> {
-            Ok(self.0.remove(0))
+        fn estimate(&mut self, _: &Observation) -> Result<Estimate, EstimatorError> {
+            Ok(Estimate::with_std(self.0.remove(0), vec![0.1, 0.2]))
         }
     }
 
@@ -222,9 +209,13 @@ mod tests {
         let mut a = Agreement::new(Scripted(vec![vec![0.5, 0.2], vec![0.1, 0.4]]));
         assert_eq!(a.mean_abs_error(), None);
         let truth = Some(vec![0.5, 0.5]);
-        assert_eq!(a.estimate(&observation(truth.clone())).unwrap(), [0.5, 0.2]);
+        let first = a.estimate(&observation(truth.clone())).unwrap();
+        assert_eq!(first, Estimate::with_std(vec![0.5, 0.2], vec![0.1, 0.2]));
         // The second estimate goes down at point 0: the planner keeps 0.5 there.
-        assert_eq!(a.estimate(&observation(truth)).unwrap(), [0.1, 0.4]);
+        assert_eq!(
+            a.estimate(&observation(truth)).unwrap().completion,
+            [0.1, 0.4]
+        );
         // |0.5 − 0.5| + |0.2 − 0.5| + |0.5 − 0.5| + |0.4 − 0.5| over 4 values.
         let (mean, observations) = a.mean_abs_error().unwrap();
         assert!((mean - 0.1).abs() < 1e-12, "{mean}");
@@ -239,7 +230,7 @@ mod tests {
         let truth = Some(vec![0.25, 1.0, 0.0]);
         assert_eq!(
             chain.estimate(&observation(truth)).unwrap(),
-            [0.25, 1.0, 0.0]
+            Estimate::new(vec![0.25, 1.0, 0.0])
         );
         assert_eq!(chain.mean_abs_error(), Some((0.0, 1)));
         assert!(chain.inspection().is_none());

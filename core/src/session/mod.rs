@@ -15,8 +15,8 @@ mod setup;
 pub use asynchronous::{AsyncEstimator, PlatformClock};
 
 pub use estimator::{
-    Agreement, CompletionEstimator, EstimatorError, ForceEstimate, ForceEstimator, Inspection,
-    OracleEstimator,
+    Agreement, CompletionEstimator, Estimate, EstimatorError, ForceEstimate, ForceEstimator,
+    Inspection, OracleEstimator,
 };
 pub use platform::{Observation, Platform, PlatformError};
 pub use setup::{LoopParts, LoopSetupError};
@@ -30,7 +30,7 @@ use crate::breakthrough::{BreakthroughDetector, BreakthroughParams};
 use crate::contact::ThrustMonitor;
 use crate::control::{ControlError, ControlOutput, Controller, ToolGoal};
 use crate::force_window::{PassWindow, PassWindows};
-use crate::planner::{Planner, PlannerError};
+use crate::planner::{Planner, PlannerError, PlannerInput};
 
 /// A read-only record of one control tick.
 #[derive(Debug)]
@@ -166,8 +166,7 @@ pub struct DrillingSession<'a> {
 #[derive(Debug, Clone)]
 struct PendingEstimate {
     due_s: f64,
-    completion: Vec<f64>,
-    std: Option<Vec<f64>>,
+    estimate: Estimate,
 }
 
 /// Where the path and the tool were at one tick, for the force samples taken during it.
@@ -274,7 +273,7 @@ impl<'a> DrillingSession<'a> {
     fn estimate<P: Platform + ?Sized>(&mut self, platform: &mut P) -> Result<(), SessionError> {
         let observation = platform.observe().map_err(SessionError::Observe)?;
         self.sense(&observation)?;
-        let c = self
+        let estimate = self
             .estimator
             .estimate(&observation)
             .map_err(SessionError::Estimate)?;
@@ -282,13 +281,12 @@ impl<'a> DrillingSession<'a> {
         if latency <= 0.0 {
             self.parts
                 .planner
-                .observe_with(&c, self.estimator.uncertainty())
+                .take(PlannerInput::Estimate(&estimate))
                 .map_err(SessionError::Plan)?;
         } else {
             self.pending.push_back(PendingEstimate {
                 due_s: observation.time_s + latency,
-                completion: c,
-                std: self.estimator.uncertainty().map(<[f64]>::to_vec),
+                estimate,
             });
         }
         self.note_holds(observation.true_completion.as_deref());
@@ -319,7 +317,7 @@ impl<'a> DrillingSession<'a> {
             let p = self.pending.pop_front().expect("checked");
             self.parts
                 .planner
-                .observe_with(&p.completion, p.std.as_deref())
+                .take(PlannerInput::Estimate(&p.estimate))
                 .map_err(SessionError::Plan)?;
         }
         Ok(())
@@ -353,15 +351,20 @@ impl<'a> DrillingSession<'a> {
             let Some(reading) = monitor.push(sample, &tool) else {
                 continue;
             };
-            self.parts.planner.sense(angle, z, lap, &reading);
+            let planner = &mut self.parts.planner;
+            let thrust = PlannerInput::Thrust {
+                angle_rad: angle,
+                z_m: z,
+                lap,
+                reading: &reading,
+            };
+            planner.take(thrust).map_err(SessionError::Plan)?;
             if let Some(found) = self.breakthrough.push(&reading) {
                 self.breakthroughs_s.push(found.time_s);
-                self.parts.planner.broke_through(angle);
+                let breakthrough = PlannerInput::Breakthrough { angle_rad: angle };
+                planner.take(breakthrough).map_err(SessionError::Plan)?;
             }
-            let depth = self.parts.planner.method_state().and_then(|state| {
-                let tracker = state.tracker();
-                tracker.surface_at(tracker.zone(angle)).map(|s| s - z)
-            });
+            let depth = planner.depth_under_surface(angle, z);
             if let Some(mut window) = self.windows.push(&reading, angle, depth) {
                 window.truth = observation
                     .true_completion
@@ -371,10 +374,11 @@ impl<'a> DrillingSession<'a> {
                     let read = estimator
                         .estimate(&window)
                         .map_err(SessionError::Estimate)?;
-                    self.parts
-                        .planner
-                        .observe_force(window.point, read)
-                        .map_err(SessionError::Plan)?;
+                    let read = PlannerInput::ForceReading {
+                        point: window.point,
+                        read,
+                    };
+                    planner.take(read).map_err(SessionError::Plan)?;
                 }
                 self.pass_windows.push(window);
             }
@@ -638,8 +642,8 @@ mod tests {
     struct TooShort;
 
     impl CompletionEstimator for TooShort {
-        fn estimate(&mut self, _: &Observation) -> Result<Vec<f64>, EstimatorError> {
-            Ok(vec![0.5; 3])
+        fn estimate(&mut self, _: &Observation) -> Result<Estimate, EstimatorError> {
+            Ok(Estimate::new(vec![0.5; 3]))
         }
     }
 
