@@ -16,8 +16,7 @@ use crate::contact::ThrustReading;
 pub use crate::control::ToolTarget;
 use crate::estimate::Estimate;
 use crate::force::ForceEstimate;
-pub use crate::method::StopRule;
-use crate::method::{BREAKTHROUGH_PLAUSIBLE_FROM, MethodRules, MethodState, RuleError};
+use crate::method::{BREAKTHROUGH_PLAUSIBLE_FROM, MethodRules, MethodState};
 use crate::spline::{ClosedSpline, SplineError, SplineKind};
 
 /// Why the planner refused its input.
@@ -33,14 +32,6 @@ pub enum PlannerError {
     /// A parameter that must be a finite positive number is not.
     #[error("{name} must be finite and > 0, got {value}")]
     NotPositive {
-        /// Which parameter.
-        name: &'static str,
-        /// Its value.
-        value: f64,
-    },
-    /// A fraction that must lie in (0, 1] does not.
-    #[error("{name} must lie in (0, 1], got {value}")]
-    NotAFraction {
         /// Which parameter.
         name: &'static str,
         /// Its value.
@@ -74,14 +65,6 @@ pub enum PlannerError {
     /// The spline could not be built.
     #[error(transparent)]
     Spline(#[from] SplineError),
-}
-
-impl From<RuleError> for PlannerError {
-    fn from(e: RuleError) -> Self {
-        match e {
-            RuleError::NotAFraction { name, value } => PlannerError::NotAFraction { name, value },
-        }
-    }
 }
 
 impl From<CircleError> for PlannerError {
@@ -807,40 +790,6 @@ mod tests {
     }
 
     #[test]
-    fn stop_rule_is_inclusive_at_eighty_percent() {
-        let rule = StopRule::new(0.8, 0.85).unwrap();
-        let levels = |done: usize| -> Vec<f64> {
-            (0..30)
-                .map(|i| if i < done { 0.85 } else { 0.849_999 })
-                .collect()
-        };
-        assert!(rule.is_met(&levels(24)), "24/30 = 80 % exactly must stop");
-        assert!(rule.is_met(&levels(30)));
-        assert!(!rule.is_met(&levels(23)), "23/30 must not stop");
-        // Other n where the fraction is exact in decimal but not in binary.
-        let rule = StopRule::new(0.7, 0.9).unwrap();
-        let ten = |done: usize| -> Vec<f64> { (0..10).map(|i| (i < done) as u8 as f64).collect() };
-        assert!(rule.is_met(&ten(7)));
-        assert!(!rule.is_met(&ten(6)));
-        assert!(!rule.is_met(&[]));
-    }
-
-    #[test]
-    fn stop_rule_rejects_bad_fractions() {
-        for (fraction, completion, bad) in
-            [(0.0, 0.5, 0.0), (1.5, 0.5, 1.5), (0.5, f64::NAN, f64::NAN)]
-        {
-            match StopRule::new(fraction, completion).map_err(PlannerError::from) {
-                Err(PlannerError::NotAFraction { value, .. }) => {
-                    assert!(value == bad || (value.is_nan() && bad.is_nan()), "{value}")
-                }
-                other => panic!("({fraction}, {completion}): {other:?}"),
-            }
-        }
-        assert!(StopRule::new(1.0, 1.0).is_ok());
-    }
-
-    #[test]
     fn traversal_moves_at_the_tangential_speed_lap_after_lap() {
         let r = 8e-3;
         let speed = 2e-3;
@@ -1152,9 +1101,10 @@ mod tests {
         );
     }
 
-    /// With the hold [`once_force_settles`](crate::method::Hold::once_force_settles), a point at its depth cap is kept there
-    /// and held once its force settles (here no force at all), whatever the image reads: the
-    /// under-reading image no longer keeps the trial going for good.
+    /// With the hold [`once_force_settles`](crate::method::Hold::once_force_settles), a point
+    /// at its depth cap is kept there and held once its force settles (here no force at all),
+    /// whatever the image reads: the under-reading image no longer keeps the trial going for
+    /// good.
     #[test]
     fn with_the_settled_hold_points_at_their_cap_are_held_and_drilling_ends() {
         let mut p = trepan_params();

@@ -122,13 +122,9 @@ impl CalibrationFile {
 mod tests {
     use super::*;
 
-    fn shipped() -> PathBuf {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/models/completion-net-frame")
-    }
-
     #[test]
     fn the_shipped_calibration_reads_the_floor_as_finished() {
-        let file = CalibrationFile::read(&shipped()).unwrap();
+        let file = CalibrationFile::read(&crate::shipped_model()).unwrap();
         let (c, spread) = (&file.calibration, file.spread());
         let spread = spread.expect("the shipped calibration states its spread");
         // Finished points read with a small spread, mid-range ones with a wide one.
@@ -155,7 +151,8 @@ mod tests {
             text.contains("calibration.json") && text.contains("trepan calibrate"),
             "{text}"
         );
-        let shipped = std::fs::read_to_string(shipped().join(CALIBRATION_FILE)).unwrap();
+        let shipped =
+            std::fs::read_to_string(crate::shipped_model().join(CALIBRATION_FILE)).unwrap();
         // Truths that fall as the reading rises.
         let falling = shipped.replacen("\"truths\": [\n", "\"truths\": [\n    0.9,\n", 1);
         assert_ne!(falling, shipped);

@@ -19,3 +19,10 @@ pub mod model_dir;
 pub mod predict;
 pub mod store;
 pub mod train;
+
+/// The shipped egg model's directory, for the tests that open it.
+#[cfg(test)]
+pub(crate) fn shipped_model() -> std::path::PathBuf {
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../assets/models/completion-net-frame")
+}

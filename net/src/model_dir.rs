@@ -88,16 +88,12 @@ impl ModelDir {
 mod tests {
     use super::*;
 
-    fn shipped() -> PathBuf {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/models/completion-net-frame")
-    }
-
     #[test]
     fn a_calibrated_network_needs_its_calibration_and_a_raw_one_does_not() {
         // The shipped weights without their calibration: raw opens, calibrated is refused
         // with the directory and the file named.
         let dir = tempfile::tempdir().unwrap();
-        for entry in std::fs::read_dir(shipped()).unwrap() {
+        for entry in std::fs::read_dir(crate::shipped_model()).unwrap() {
             let entry = entry.unwrap();
             if entry.file_name() != "calibration.json" && entry.path().is_file() {
                 std::fs::copy(entry.path(), dir.path().join(entry.file_name())).unwrap();
@@ -110,7 +106,9 @@ mod tests {
         let chain = format!("{e}: {}", std::error::Error::source(&e).unwrap());
         assert!(chain.contains("calibration.json"), "{chain}");
         // With it, the calibrated network states each reading's spread.
-        ModelDir::new(shipped()).network(8e-3, 24, true).unwrap();
+        ModelDir::new(crate::shipped_model())
+            .network(8e-3, 24, true)
+            .unwrap();
         let missing = ModelDir::new(dir.path().join("nothing"));
         assert!(matches!(
             missing.network(8e-3, 24, false),

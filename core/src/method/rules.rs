@@ -314,13 +314,39 @@ mod tests {
     }
 
     #[test]
-    fn the_stop_rule_refuses_bad_fractions() {
-        assert!(StopRule::new(0.8, 0.85).is_ok());
-        for (f, c) in [(0.0, 0.85), (1.5, 0.85), (0.8, f64::NAN), (0.8, -0.1)] {
-            assert!(
-                matches!(StopRule::new(f, c), Err(RuleError::NotAFraction { .. })),
-                "{f} {c}"
-            );
+    fn stop_rule_is_inclusive_at_eighty_percent() {
+        let rule = StopRule::new(0.8, 0.85).unwrap();
+        let levels = |done: usize| -> Vec<f64> {
+            (0..30)
+                .map(|i| if i < done { 0.85 } else { 0.849_999 })
+                .collect()
+        };
+        assert!(rule.is_met(&levels(24)), "24/30 = 80 % exactly must stop");
+        assert!(rule.is_met(&levels(30)));
+        assert!(!rule.is_met(&levels(23)), "23/30 must not stop");
+        // Other n where the fraction is exact in decimal but not in binary.
+        let rule = StopRule::new(0.7, 0.9).unwrap();
+        let ten = |done: usize| -> Vec<f64> { (0..10).map(|i| (i < done) as u8 as f64).collect() };
+        assert!(rule.is_met(&ten(7)));
+        assert!(!rule.is_met(&ten(6)));
+        assert!(!rule.is_met(&[]));
+    }
+
+    #[test]
+    fn the_stop_rule_refuses_bad_fractions_naming_the_value() {
+        assert!(StopRule::new(0.8, 0.85).is_ok() && StopRule::new(1.0, 1.0).is_ok());
+        for (f, c, bad) in [
+            (0.0, 0.85, 0.0),
+            (1.5, 0.85, 1.5),
+            (0.8, f64::NAN, f64::NAN),
+            (0.8, -0.1, -0.1),
+        ] {
+            match StopRule::new(f, c) {
+                Err(RuleError::NotAFraction { value, .. }) => {
+                    assert!(value == bad || (value.is_nan() && bad.is_nan()), "{value}")
+                }
+                other => panic!("({f}, {c}): {other:?}"),
+            }
         }
     }
 }

@@ -17,6 +17,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::method::{DepthFloor, FeedLimit, FinishingLimit, Hold, MethodRules, PRESETS, StopRule};
+use crate::scenario::validate::Validator;
 
 /// The longest median window, in readings: at the shipped scenarios' 5 Hz, 20 s, under a lap
 /// (25 s); a longer one would have a point's completion trail its last pass by a lap.
@@ -212,8 +213,8 @@ impl MethodConfig {
     }
 
     /// The composition this section describes: the preset, less the rules named in
-    /// `without`, with each table's settings over the preset's. Every range check is
-    /// [`problems`](Self::problems)'; this refuses what cannot be composed at all.
+    /// `without`, with each table's settings over the preset's. The range checks are the
+    /// scenario's (on load); this refuses what cannot be composed at all.
     pub fn rules(&self) -> Result<MethodRules, MethodConfigError> {
         let mut rules = MethodRules::preset(&self.preset).ok_or_else(|| {
             refused(
@@ -343,86 +344,63 @@ impl MethodConfig {
         Ok(rules)
     }
 
-    /// The range checks of the settings this section sets, each with its dotted field.
-    pub fn problems(&self) -> Vec<MethodConfigError> {
-        let mut out = Vec::new();
-        let mut check = |field: &str, x: Option<f64>, ok: fn(f64) -> bool, what: &str| {
-            if let Some(x) = x
-                && !ok(x)
-            {
-                out.push(refused(
-                    format!("method.{field}"),
-                    format!("must {what}, got {x}"),
-                ));
-            }
-        };
-        let fraction = |x: f64| x > 0.0 && x <= 1.0;
-        let non_negative = |x: f64| x.is_finite() && x >= 0.0;
-        let positive = |x: f64| x.is_finite() && x > 0.0;
-        let in_01 = "lie in (0, 1]";
+    /// Checks the settings this section sets, each problem with its dotted field, and
+    /// composes it; the composition when it composes.
+    pub(super) fn validate(&self, v: &mut Validator) -> Option<MethodRules> {
+        let before = v.problems.len();
+        let field = |name: &str| format!("method.{name}");
         if let Some(t) = &self.stop {
-            check("stop.point_fraction", t.point_fraction, fraction, in_01);
-            check("stop.completion", t.completion, fraction, in_01);
+            if let Some(x) = t.point_fraction {
+                v.fraction(&field("stop.point_fraction"), x);
+            }
+            if let Some(x) = t.completion {
+                v.fraction(&field("stop.completion"), x);
+            }
         }
-        if let Some(t) = &self.surface {
-            check(
-                "surface.clearance_um",
-                t.clearance_um,
-                non_negative,
-                "be ≥ 0",
-            );
+        if let Some(x) = self.surface.and_then(|t| t.clearance_um) {
+            v.at_least(&field("surface.clearance_um"), x, 0.0);
         }
         if let Some(t) = &self.feed_limit {
-            check(
-                "feed_limit.thrust_limit_mn",
-                t.thrust_limit_mn,
-                positive,
-                "be > 0",
-            );
+            if let Some(x) = t.thrust_limit_mn {
+                v.positive(&field("feed_limit.thrust_limit_mn"), x);
+            }
             if let Some(f) = t.finish {
-                let from = Some(f.from_completion);
-                check("feed_limit.finish.from_completion", from, fraction, in_01);
-                let limit = Some(f.thrust_limit_mn);
-                check(
-                    "feed_limit.finish.thrust_limit_mn",
-                    limit,
-                    positive,
-                    "be > 0",
+                v.fraction(
+                    &field("feed_limit.finish.from_completion"),
+                    f.from_completion,
+                );
+                v.positive(
+                    &field("feed_limit.finish.thrust_limit_mn"),
+                    f.thrust_limit_mn,
                 );
             }
         }
         if let Some(t) = &self.hold {
-            check("hold.completion", t.completion, fraction, in_01);
-            check("hold.lift_um", t.lift_um, non_negative, "be ≥ 0");
-            check(
-                "hold.compliance_um_per_mn",
-                t.compliance_um_per_mn,
-                non_negative,
-                "be ≥ 0",
-            );
+            if let Some(x) = t.completion {
+                v.fraction(&field("hold.completion"), x);
+            }
+            if let Some(x) = t.lift_um {
+                v.at_least(&field("hold.lift_um"), x, 0.0);
+            }
+            if let Some(x) = t.compliance_um_per_mn {
+                v.at_least(&field("hold.compliance_um_per_mn"), x, 0.0);
+            }
         }
-        if let Some(t) = &self.depth_floor {
-            check(
-                "depth_floor.release_um",
-                t.release_um,
-                non_negative,
-                "be ≥ 0",
-            );
+        if let Some(x) = self.depth_floor.and_then(|t| t.release_um) {
+            v.at_least(&field("depth_floor.release_um"), x, 0.0);
         }
         if let Some(n) = self.reading.and_then(|t| t.median_of)
             && !(2..=MAX_MEDIAN_OF).contains(&n)
         {
-            out.push(refused(
-                "method.reading.median_of",
+            v.fail(
+                &field("reading.median_of"),
                 format!("must lie in 2..={MAX_MEDIAN_OF} readings, got {n}"),
-            ));
+            );
         }
-        if out.is_empty()
-            && let Err(e) = self.rules()
-        {
-            out.push(e);
+        if v.problems.len() > before {
+            return None;
         }
-        out
+        self.rules().map_err(|e| v.fail(&e.field, e.message)).ok()
     }
 
     /// This section with every setting of its composition written out: what
@@ -576,7 +554,9 @@ mod tests {
             "preset = \"trepan\"\n[hold]\ncompletion = 1.5\n[reading]\nmedian_of = 1\n\
              [feed_limit]\nthrust_limit_mn = 0.0\n",
         );
-        let fields: Vec<String> = config.problems().into_iter().map(|p| p.field).collect();
+        let mut v = Validator::default();
+        assert_eq!(config.validate(&mut v), None);
+        let fields: Vec<&str> = v.problems.iter().map(|p| p.field.as_str()).collect();
         assert_eq!(
             fields,
             [

@@ -1,11 +1,12 @@
 //! Every value and relation check of a parsed scenario: each problem names its dotted field;
 //! [`super::error`] then finds it in the file.
 
+use crate::method::MethodRules;
 use crate::scenario::error::FieldProblem;
 use crate::scenario::{Backend, Dist, PerceptionKind, RealCameraConfig, Scenario, SpecimenKind};
 
 impl Scenario {
-    fn validate_backend(&self, v: &mut Validator) {
+    fn validate_backend(&self, v: &mut Validator, method: Option<&MethodRules>) {
         let Backend::Real(r) = &self.backend else {
             return;
         };
@@ -91,7 +92,7 @@ impl Scenario {
                 v.positive(&g("counts_per_n_m"), fs.counts_per_n_m);
                 v.positive(&g("stale_after_ms"), fs.stale_after_ms);
             }
-            None if self.method.rules().is_ok_and(|m| m.needs_force()) => v.fail(
+            None if method.is_some_and(MethodRules::needs_force) => v.fail(
                 &f("force_sensor"),
                 format!(
                     "method \"{}\" reads a force sensor: add [backend.real.force_sensor]",
@@ -259,7 +260,10 @@ impl Scenario {
     /// Every value and relation check; returns the problems found (empty when valid).
     pub(super) fn validate(&self) -> Vec<FieldProblem> {
         let mut v = Validator::default();
-        self.validate_backend(&mut v);
+        // Composed once: the method's own checks, the backend's sensor and the force model
+        // all ask what it is.
+        let method = self.method.validate(&mut v);
+        self.validate_backend(&mut v, method.as_ref());
         let p = &self.planner;
         if p.n_points < 3 {
             v.fail(
@@ -280,14 +284,8 @@ impl Scenario {
             p.tangential_speed_mm_per_s,
         );
         v.at_least("planner.start_height_mm", p.start_height_mm, 0.0);
-        for problem in self.method.problems() {
-            v.fail(&problem.field, problem.message);
-        }
         if self.perception.force_model.is_some()
-            && self
-                .method
-                .rules()
-                .is_ok_and(|m| !m.reading.weigh_force_model)
+            && method.is_some_and(|m| !m.reading.weigh_force_model)
         {
             v.fail(
                 "perception.force_model",
@@ -657,13 +655,15 @@ impl Range {
     }
 }
 
+/// Collects the problems of a scenario's checks, each with its dotted field; every section's
+/// checks use the same wording through it.
 #[derive(Default)]
-struct Validator {
-    problems: Vec<FieldProblem>,
+pub(super) struct Validator {
+    pub(super) problems: Vec<FieldProblem>,
 }
 
 impl Validator {
-    fn fail(&mut self, field: &str, message: String) {
+    pub(super) fn fail(&mut self, field: &str, message: String) {
         self.problems.push(FieldProblem {
             field: field.to_owned(),
             message,
@@ -672,22 +672,28 @@ impl Validator {
         });
     }
 
-    fn finite(&mut self, field: &str, x: f64) -> bool {
+    pub(super) fn finite(&mut self, field: &str, x: f64) -> bool {
         if !x.is_finite() {
             self.fail(field, format!("must be a finite number, got {x}"));
         }
         x.is_finite()
     }
 
-    fn positive(&mut self, field: &str, x: f64) {
+    pub(super) fn positive(&mut self, field: &str, x: f64) {
         if self.finite(field, x) && x <= 0.0 {
             self.fail(field, format!("must be > 0, got {x}"));
         }
     }
 
-    fn at_least(&mut self, field: &str, x: f64, min: f64) {
+    pub(super) fn at_least(&mut self, field: &str, x: f64, min: f64) {
         if self.finite(field, x) && x < min {
             self.fail(field, format!("must be ≥ {min}, got {x}"));
+        }
+    }
+
+    pub(super) fn fraction(&mut self, field: &str, x: f64) {
+        if self.finite(field, x) && !(x > 0.0 && x <= 1.0) {
+            self.fail(field, format!("must lie in (0, 1], got {x}"));
         }
     }
 
