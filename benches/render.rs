@@ -6,7 +6,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use trepan_core::scenario::Scenario;
+use trepan::scenario::Scenario;
 use trepan_core::session::{DrillingSession, OracleEstimator, Platform};
 use trepan_sim::render::or_skip_without_adapter;
 use trepan_sim::trial::Trial;
@@ -17,7 +17,7 @@ fn bench(c: &mut Criterion) {
         "/scenarios/paper-egg.toml"
     ))
     .unwrap();
-    let mut trial = Trial::new(&scenario, 1).unwrap();
+    let mut trial = Trial::new(&scenario.sim_scenario(), 1).unwrap();
     if or_skip_without_adapter(trial.attach_camera()).is_none() {
         return;
     }

@@ -12,7 +12,7 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use trepan_core::scenario::Scenario;
+use trepan::scenario::Scenario;
 use trepan_core::session::{DrillingSession, OracleEstimator, Platform};
 use trepan_sim::egg::EggParams;
 use trepan_sim::platform::SimPlatform;
@@ -33,7 +33,7 @@ fn paper() -> Scenario {
 
 /// The nominal egg in the paper scenario, drilled with the oracle for [`LEAD_IN_S`].
 fn drilling(scenario: &Scenario) -> (DrillingSession<'static>, SimPlatform) {
-    let (parts, mut platform) = Trial::with_egg(scenario, 1, EggParams::nominal())
+    let (parts, mut platform) = Trial::with_egg(&scenario.sim_scenario(), 1, EggParams::nominal())
         .unwrap()
         .into_parts();
     let oracle: &'static mut OracleEstimator = Box::leak(Box::new(OracleEstimator));
@@ -90,7 +90,7 @@ fn bench(c: &mut Criterion) {
     group.bench_function("paper_oracle_seed1", |b| {
         b.iter(|| {
             let started = Instant::now();
-            let trial = Trial::new(&scenario, 1).unwrap();
+            let trial = Trial::new(&scenario.sim_scenario(), 1).unwrap();
             let report = trial.run("oracle", &mut OracleEstimator, Vec::new()).0;
             factors.push(report.drilling_time_s / started.elapsed().as_secs_f64());
             report

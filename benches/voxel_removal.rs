@@ -26,7 +26,7 @@ fn band() -> Band {
             removal_m2_per_n: 1.0,
             suture_removal_m2_per_n: 1.0,
             contact_stiffness_n_per_m3: 5e10,
-            membrane: MembraneLaw::of(&trepan_core::scenario::SimConfig::default()),
+            membrane: MembraneLaw::of(&trepan_sim::settings::SimConfig::default()),
         },
         |_, _| {
             Some(ColumnGeometry {

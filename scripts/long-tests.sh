@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 
 scripts/setup.sh
 export TREPAN_REQUIRE_ADAPTER="${TREPAN_REQUIRE_ADAPTER:-1}"
-cargo test --release --locked --test tests -- --ignored --test-threads 1 "$@"
+cargo test --release --locked --test tests -- --ignored --test-threads 1 --skip real_loop:: "$@"
 # The real loop against the fake controller and the fake force sensor for 30 min of loop time
-# with random faults on both links (hw/tests/real_loop.rs; TREPAN_SOAK_S shortens it).
-cargo test --release --locked -p trepan-hw --test real_loop -- --ignored --nocapture
+# with random faults on both links (tests/real_loop.rs; TREPAN_SOAK_S shortens it).
+cargo test --release --locked --test tests real_loop:: -- --ignored --nocapture

@@ -9,10 +9,10 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, bail, ensure};
+use trepan::scenario::Scenario;
 use trepan_core::calibration::{
     Calibration, ReliabilityBin, expected_calibration_error, reliability,
 };
-use trepan_core::scenario::Scenario;
 use trepan_core::session::{
     CompletionEstimator, Estimate, EstimatorError, Observation, OracleEstimator,
 };
@@ -99,8 +99,8 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     let last = args.first_trial + args.trials;
     for k in args.first_trial..last {
         let seed = trial_seed(scenario.trials.seed, k);
-        let mut trial =
-            Trial::new(&scenario, seed).with_context(|| format!("cannot set up trial {k}"))?;
+        let mut trial = Trial::new(&scenario.sim_scenario(), seed)
+            .with_context(|| format!("cannot set up trial {k}"))?;
         trial
             .attach_camera()
             .context("the network needs the camera")?;

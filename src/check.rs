@@ -2,7 +2,8 @@
 
 use std::process::ExitCode;
 
-use trepan_core::scenario::{DEFAULT_SCENARIO_TOML, Scenario};
+use trepan::scenario::Scenario;
+use trepan_core::scenario::DEFAULT_SCENARIO_TOML;
 
 use crate::cli::CheckArgs;
 

@@ -161,7 +161,7 @@ impl PerceptionChoice {
     /// The estimator a run uses: the one chosen on the command line, else the scenario's.
     pub fn resolve(
         choice: Option<Self>,
-        scenario: &trepan_core::scenario::Scenario,
+        scenario: &trepan::scenario::Scenario,
     ) -> trepan_core::scenario::PerceptionKind {
         choice.map_or(scenario.perception.kind, Self::kind)
     }

@@ -7,8 +7,8 @@ use std::rc::Rc;
 
 use anyhow::{Context, ensure};
 use image::{ImageBuffer, Luma, RgbImage};
+use trepan::scenario::Scenario;
 use trepan_core::perception::Target;
-use trepan_core::scenario::Scenario;
 use trepan_core::session::OracleEstimator;
 use trepan_sim::render::Rendered;
 use trepan_sim::trial::{Trial, trial_seed};
@@ -124,7 +124,7 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
     let mut adapter = String::new();
     while collected.borrow().images.len() < args.frames as usize {
         let seed = trial_seed(scenario.trials.seed, trial_index);
-        let mut trial = Trial::new(&scenario, seed)
+        let mut trial = Trial::new(&scenario.sim_scenario(), seed)
             .with_context(|| format!("cannot set up trial {trial_index}"))?;
         trial.attach_camera().context("cannot start the camera")?;
         if adapter.is_empty() {

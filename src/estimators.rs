@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use anyhow::Context;
-use trepan_core::scenario::Scenario;
+use trepan::scenario::Scenario;
 use trepan_net::estimator::NetworkEstimator;
 use trepan_net::model_dir::ModelDir;
 

@@ -5,7 +5,7 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use anyhow::Context;
-use trepan_core::scenario::Scenario;
+use trepan::scenario::Scenario;
 use trepan_hw::fake::{FakeConfig, FakeController};
 use trepan_hw::netft::fake::{FakeNetFt, FakeNetFtConfig, FakeNetFtFaults};
 use trepan_hw::real::RealSetup;
@@ -26,7 +26,7 @@ pub fn run(args: &FakeControllerArgs) -> anyhow::Result<()> {
     };
     if let Some(path) = &args.scenario {
         let scenario = Scenario::load(path)?;
-        let q = RealSetup::new(&scenario)
+        let q = RealSetup::new(&scenario.drilling(), scenario.real()?)
             .and_then(|setup| setup.start_pose())
             .with_context(|| format!("no start pose for {}", path.display()))?;
         config.q0_deg = q.map(f64::to_degrees);

@@ -11,7 +11,7 @@ use anyhow::{Context, ensure};
 use plotters::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use trepan_core::scenario::Scenario;
+use trepan::scenario::Scenario;
 use trepan_sim::egg::{Egg, EggParams};
 use trepan_sim::specimen::Placement;
 use trepan_sim::trial::trial_seed;

@@ -8,15 +8,17 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use serde::Serialize;
+use trepan::scenario::Scenario;
 use trepan_core::error::chain;
 use trepan_core::method::REPORTED_COMPLETION;
-use trepan_core::scenario::{PerceptionKind, RealConfig, Scenario};
+use trepan_core::scenario::PerceptionKind;
 use trepan_core::session::{
     AsyncEstimator, CompletionEstimator, DrillingSession, Observation, SessionEnd,
 };
 use trepan_hw::cobotta::{CobottaArm, CobottaLink, ShutdownReport};
 use trepan_hw::real::{RealPlatform, RealSetup};
 use trepan_hw::schedule::PeriodStats;
+use trepan_hw::settings::RealConfig;
 
 use crate::cli::{PerceptionChoice, TrialArgs};
 use crate::estimators::open_network;
@@ -160,7 +162,7 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
     if args.save.is_some() || args.spawn {
         bail!("--save and --spawn record simulated trials; a real run reports with --json");
     }
-    let setup = RealSetup::new(scenario)?;
+    let setup = RealSetup::new(&scenario.drilling(), scenario.real()?)?;
     let real = setup.config();
     if PerceptionChoice::resolve(args.perception, scenario) != PerceptionKind::Network {
         bail!(

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail, ensure};
 use image::{GrayImage, ImageBuffer, Luma, RgbImage};
-use trepan_core::scenario::Scenario;
+use trepan::scenario::Scenario;
 use trepan_core::session::OracleEstimator;
 use trepan_sim::render::Rendered;
 use trepan_sim::trial::Trial;
@@ -94,7 +94,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     crate::trial::require_sim(&scenario, "trepan render")?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let mut trial = Trial::new(&scenario, args.seed)
+    let mut trial = Trial::new(&scenario.sim_scenario(), args.seed)
         .with_context(|| format!("cannot set up trial {}", args.seed))?;
     trial.attach_camera().context("cannot start the camera")?;
     let adapter = trial

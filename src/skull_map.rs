@@ -9,7 +9,8 @@ use anyhow::{Context, ensure};
 use plotters::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use trepan_core::scenario::{Scenario, SpecimenKind};
+use trepan::scenario::Scenario;
+use trepan_sim::settings::SpecimenKind;
 use trepan_sim::skull::{BEHIND_LAMBDA_M, FRONT_M, HALF_WIDTH_M, Skull, SkullTissue};
 use trepan_sim::specimen::SpecimenParams;
 
@@ -29,9 +30,10 @@ pub fn run(args: &SkullMapArgs) -> anyhow::Result<()> {
         scenario.specimen.kind.name()
     );
     // The trial's own draw (Trial::new draws the specimen first from the trial seed).
-    let SpecimenParams::Skull(params) =
-        SpecimenParams::draw(&scenario, &mut ChaCha8Rng::seed_from_u64(args.seed))
-    else {
+    let SpecimenParams::Skull(params) = SpecimenParams::draw(
+        &scenario.sim_scenario(),
+        &mut ChaCha8Rng::seed_from_u64(args.seed),
+    ) else {
         unreachable!("a mouse_skull scenario draws a skull");
     };
     let skull = Skull::new(params);

@@ -16,8 +16,9 @@ use std::path::Path;
 
 use anyhow::{Context, bail, ensure};
 use serde::Serialize;
+use trepan::scenario::Scenario;
 use trepan_core::force_window::PassWindow;
-use trepan_core::scenario::{PerceptionKind, Scenario};
+use trepan_core::scenario::PerceptionKind;
 use trepan_net::force_net::ForceNetConfig;
 use trepan_net::force_train::{ForceMetrics, ForceTrainConfig, evaluate, train};
 use trepan_sim::trial::trial_seed;

@@ -6,10 +6,11 @@
 use std::path::Path;
 
 use anyhow::{Context, bail};
+use trepan::scenario::{Backend, Scenario};
 use trepan_core::batch::NetworkReading;
 use trepan_core::kinematics::{CVR038_URDF, SerialChain};
 use trepan_core::outcome::{Outcome, TrialReport};
-use trepan_core::scenario::{Backend, PerceptionKind, Scenario};
+use trepan_core::scenario::PerceptionKind;
 use trepan_core::session::{Agreement, CompletionEstimator, Observer, OracleEstimator, Platform};
 use trepan_net::force_net::ForceNetEstimator;
 use trepan_sim::platform::SimPlatform;
@@ -41,8 +42,8 @@ pub fn run_trial(
     recording: Option<&Recording>,
 ) -> anyhow::Result<(TrialReport, Option<NetworkReading>)> {
     require_sim(scenario, "trepan trial")?;
-    let mut trial =
-        Trial::new(scenario, seed).with_context(|| format!("cannot set up trial {seed}"))?;
+    let mut trial = Trial::new(&scenario.sim_scenario(), seed)
+        .with_context(|| format!("cannot set up trial {seed}"))?;
     if let Some(dir) = &scenario.perception.force_model {
         let force = ForceNetEstimator::open(dir)
             .with_context(|| format!("cannot open the force model in {}", dir.display()))?;

@@ -1,9 +1,9 @@
 //! The safety envelope over the simulated arm: the same guard as the real arm's, so a command
 //! that would take the burr out of the box around the circle is stopped in a simulated trial.
 
+use trepan::scenario::Scenario;
 use trepan_core::arm::ArmError;
 use trepan_core::envelope::{DEFAULT_WORKSPACE_MARGIN_M, SafetyViolation};
-use trepan_core::scenario::Scenario;
 use trepan_core::session::Platform;
 use trepan_sim::trial::Trial;
 
@@ -14,7 +14,7 @@ fn a_sideways_excursion_in_the_simulator_is_stopped_by_the_envelope() {
     let scenario = Scenario::load(root().join("scenarios/paper-egg.toml")).unwrap();
     let period_s = 1.0 / scenario.planner.control_hz;
     let half_m = scenario.planner.radius_mm * 1e-3 + DEFAULT_WORKSPACE_MARGIN_M;
-    let mut trial = Trial::new(&scenario, 1).unwrap();
+    let mut trial = Trial::new(&scenario.sim_scenario(), 1).unwrap();
     let platform = trial.platform_mut();
     let dof = platform.arm().dof();
     // The base joint at a tenth of its speed limit swings the burr sideways, a millimetre or

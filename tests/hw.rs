@@ -8,7 +8,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use trepan_core::scenario::Scenario;
+use trepan::scenario::Scenario;
 use trepan_hw::cobotta::SHUTDOWN_CALLS;
 use trepan_hw::fake::{FakeConfig, FakeController, FakeStats};
 
@@ -28,7 +28,7 @@ fn fake(at_start: bool) -> FakeController {
     };
     if at_start {
         let s = Scenario::load(root().join("scenarios/real-cobotta.toml")).unwrap();
-        config.q0_deg = trepan_hw::real::RealSetup::new(&s)
+        config.q0_deg = trepan_hw::real::RealSetup::new(&s.drilling(), s.real().unwrap())
             .unwrap()
             .start_pose()
             .unwrap()

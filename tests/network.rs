@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use rand::SeedableRng;
-use trepan_core::scenario::Scenario;
+use trepan::scenario::Scenario;
 use trepan_core::session::{CompletionEstimator, Estimate, EstimatorError, Observation};
 use trepan_net::estimator::NetworkEstimator;
 use trepan_sim::egg::EggParams;
@@ -430,7 +430,7 @@ fn the_network_reads_the_cut_where_there_is_one() {
         egg.offset_x_m,
         egg.offset_y_m,
     ) = (0.0, 0.0, 0.0, 0.0);
-    let mut trial = Trial::with_egg(&scenario, 1, egg).unwrap();
+    let mut trial = Trial::with_egg(&scenario.sim_scenario(), 1, egg).unwrap();
     if or_skip_without_adapter(trial.attach_camera()).is_none() {
         return;
     }

@@ -1,8 +1,8 @@
 //! The mouse skull end to end: a trial of `scenarios/mouse-skull.toml` on the skull it draws,
 //! its report, and `trepan skull-map`.
 
+use trepan::scenario::Scenario;
 use trepan_core::outcome::Outcome;
-use trepan_core::scenario::Scenario;
 use trepan_core::session::OracleEstimator;
 use trepan_sim::skull::Skull;
 use trepan_sim::specimen::{Specimen, SpecimenParams};
@@ -17,7 +17,7 @@ fn mouse_skull() -> Scenario {
 #[test]
 fn a_skull_trial_drills_the_skull_it_draws_and_reports_it() {
     let scenario = mouse_skull();
-    let trial = Trial::new(&scenario, 1).unwrap();
+    let trial = Trial::new(&scenario.sim_scenario(), 1).unwrap();
     let SpecimenParams::Skull(p) = *trial.specimen() else {
         panic!("a mouse_skull scenario draws a skull");
     };

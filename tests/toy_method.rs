@@ -1,8 +1,8 @@
 //! A method no preset names, written here and nowhere else: the composition of rules is the
 //! whole of what a new method needs (docs/design.md, "Adding a method").
 
+use trepan::scenario::Scenario;
 use trepan_core::method::{Hold, MethodRules};
-use trepan_core::scenario::Scenario;
 use trepan_core::session::OracleEstimator;
 use trepan_sim::egg::EggParams;
 use trepan_sim::trial::Trial;
@@ -30,7 +30,7 @@ fn a_toy_method_from_this_file_alone_drills_a_trial_by_its_rules() {
     let scenario = Scenario::load(root().join("scenarios/paper-egg.toml")).unwrap();
     let toy = hold_at_four_fifths();
     assert!(!toy.needs_force() && toy.can_end());
-    let trial = Trial::with_egg(&scenario, 1, EggParams::nominal())
+    let trial = Trial::with_egg(&scenario.sim_scenario(), 1, EggParams::nominal())
         .unwrap()
         .with_method(toy)
         .unwrap();

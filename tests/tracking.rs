@@ -2,12 +2,12 @@
 //! follows the constrained spline of the paper scenario (R = 8 mm, 30 Hz).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use trepan::scenario::Scenario;
 use trepan_core::arm::{Arm, VelocityArm};
 use trepan_core::control::{Controller, ToolGoal};
 use trepan_core::estimate::Estimate;
 use trepan_core::kinematics::{SerialChain, poses};
 use trepan_core::planner::{Planner, PlannerInput};
-use trepan_core::scenario::Scenario;
 
 use crate::root;
 

@@ -2,9 +2,9 @@
 //! determinism.
 
 use serde_json::Value;
+use trepan::scenario::Scenario;
 use trepan_core::force_window::PassWindow;
 use trepan_core::outcome::{Cause, Outcome, RuptureKind, TrialReport};
-use trepan_core::scenario::Scenario;
 use trepan_core::session::{
     Agreement, CompletionEstimator, Estimate, EstimatorError, ForceEstimate, ForceEstimator,
     Observation, Observer, OracleEstimator, TickRecord,
@@ -31,7 +31,7 @@ fn run(
     egg: EggParams,
     estimator: &mut dyn CompletionEstimator,
 ) -> TrialReport {
-    let trial = Trial::with_egg(scenario, 1, egg).unwrap();
+    let trial = Trial::with_egg(&scenario.sim_scenario(), 1, egg).unwrap();
     trial.run("test", estimator, Vec::new()).0
 }
 
@@ -242,7 +242,7 @@ impl Observer for Counting {
 fn observers_and_decorators_leave_the_trial_as_it_is() {
     let scenario = paper();
     let plain = {
-        let mut r = Trial::new(&scenario, 5)
+        let mut r = Trial::new(&scenario.sim_scenario(), 5)
             .unwrap()
             .run("oracle", &mut OracleEstimator, Vec::new())
             .0;
@@ -251,12 +251,9 @@ fn observers_and_decorators_leave_the_trial_as_it_is() {
     };
     let mut counting = Counting::default();
     let mut measured = Agreement::new(Agreement::new(OracleEstimator));
-    let (mut watched, _) = Trial::new(&scenario, 5).unwrap().run_watching(
-        "oracle",
-        &mut measured,
-        vec![&mut counting],
-        |_| {},
-    );
+    let (mut watched, _) = Trial::new(&scenario.sim_scenario(), 5)
+        .unwrap()
+        .run_watching("oracle", &mut measured, vec![&mut counting], |_| {});
     watched.wall_time_s = 0.0;
     assert_eq!(watched, plain);
     // The observer saw every tick, in order, the last one just before the stop rule held.
@@ -337,7 +334,7 @@ fn a_trepan_trial_gives_each_pass_to_the_force_estimator_and_the_oracle_outweigh
     let scenario = Scenario::load(root().join("scenarios/paper-egg-trepan.toml")).unwrap();
     let plain = run(&scenario, nominal_egg(2.0), &mut OracleEstimator);
     let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-    let trial = Trial::with_egg(&scenario, 1, nominal_egg(2.0))
+    let trial = Trial::with_egg(&scenario.sim_scenario(), 1, nominal_egg(2.0))
         .unwrap()
         .with_force_estimator(Box::new(CountingForce(seen.clone())));
     let with_force = trial.run("test", &mut OracleEstimator, Vec::new()).0;

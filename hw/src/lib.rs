@@ -1,5 +1,6 @@
 //! The real platform: the b-CAP protocol, the COBOTTA slave-mode driver, cameras, the set-up
-//! of a real run from its scenario, and a fake b-CAP controller for tests and dry runs
+//! of a real run from its scenario, its settings (`[backend.real]`, [`settings`]), and a fake
+//! b-CAP controller for tests and dry runs
 //! (docs/hardware.md). The safety envelope the driver checks is trepan-core's.
 
 pub mod bcap;
@@ -10,3 +11,4 @@ pub mod netft;
 pub mod real;
 pub mod realtime;
 pub mod schedule;
+pub mod settings;

@@ -13,22 +13,20 @@ use trepan_core::camera::{Camera, CameraError, CameraModel};
 use trepan_core::error::chain;
 use trepan_core::force::ForceSource;
 use trepan_core::kinematics::KinematicsError;
-use trepan_core::scenario::{RealCameraConfig, RealConfig, Scenario, TransportKind};
+use trepan_core::scenario::Drilling;
 use trepan_core::session::{LoopParts, LoopSetupError, Observation, Platform, PlatformError};
 
 use crate::bcap::{Client, ClientConfig, Protocol};
 use crate::camera::FolderCamera;
 use crate::cobotta::{CobottaArm, CobottaLink, CycleConfig, DriverError, LinkConfig};
 use crate::schedule::{PeriodStats, TickSchedule};
+use crate::settings::{RealCameraConfig, RealConfig, TransportKind};
 use trepan_core::envelope::Envelope;
 
 /// Why the real platform could not be set up.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum SetupError {
-    /// The scenario's backend is not the real one.
-    #[error("the scenario's backend is \"{0}\", not \"real\"")]
-    NotReal(&'static str),
     /// The loop's parts (planner, controller, the start of the path).
     #[error(transparent)]
     Loop(#[from] LoopSetupError),
@@ -69,17 +67,13 @@ pub struct RealSetup {
 }
 
 impl RealSetup {
-    /// The set-up of a scenario whose backend is `"real"`: the loop's parts over the
-    /// configured drilling frame, the box and depth limit around the circle, and the
-    /// camera's model (from `[camera]`) in the arm's base frame.
-    pub fn new(scenario: &Scenario) -> Result<Self, SetupError> {
-        let real = scenario
-            .backend
-            .real()
-            .ok_or(SetupError::NotReal(scenario.backend.name()))?
-            .clone();
+    /// The set-up of a scenario's drilling sections on the real arm of `real`: the loop's
+    /// parts over the configured drilling frame, the box and depth limit around the circle,
+    /// and the camera's model (from `[camera]`) in the arm's base frame.
+    pub fn new(scenario: &Drilling, real: &RealConfig) -> Result<Self, SetupError> {
+        let real = real.clone();
         let frame = real.drilling_frame();
-        let parts = LoopParts::from_scenario(scenario, frame)?;
+        let parts = LoopParts::new(scenario, frame)?;
         let envelope = Envelope::new(
             parts.chain().clone(),
             frame,

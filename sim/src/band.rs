@@ -173,7 +173,7 @@ pub struct MembraneLaw {
 
 impl MembraneLaw {
     /// The egg membrane's law a scenario's `[sim]` gives, in SI.
-    pub fn of(sim: &trepan_core::scenario::SimConfig) -> Self {
+    pub fn of(sim: &crate::settings::SimConfig) -> Self {
         Self {
             modulus_pa: sim.membrane_modulus_mpa * 1e6,
             // µm/(MPa·m) → m/(Pa·m).
@@ -184,10 +184,7 @@ impl MembraneLaw {
 
     /// The dura's law from `[skull]`, touched from `[sim]`'s contact gap (the burr's run-out
     /// and the servo error are the arm's, not the tissue's).
-    pub fn dura(
-        sim: &trepan_core::scenario::SimConfig,
-        skull: &trepan_core::scenario::SkullConfig,
-    ) -> Self {
+    pub fn dura(sim: &crate::settings::SimConfig, skull: &crate::settings::SkullConfig) -> Self {
         Self {
             modulus_pa: skull.dura_modulus_mpa * 1e6,
             wear_per_pa: skull.dura_wear_um_per_mpa_m * 1e-12,

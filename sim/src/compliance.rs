@@ -185,7 +185,7 @@ mod tests {
                 removal_m2_per_n: k_w,
                 suture_removal_m2_per_n: k_w,
                 contact_stiffness_n_per_m3: k_c,
-                membrane: MembraneLaw::of(&trepan_core::scenario::SimConfig::default()),
+                membrane: MembraneLaw::of(&crate::settings::SimConfig::default()),
             },
             |_, _| {
                 Some(ColumnGeometry {

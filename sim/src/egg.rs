@@ -19,7 +19,9 @@ use rand::{Rng, RngExt};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
-use trepan_core::scenario::{Dist, EggConfig};
+use trepan_core::scenario::Dist;
+
+use crate::settings::EggConfig;
 
 use crate::field::RandomField;
 
@@ -494,8 +496,7 @@ mod tests {
 
     #[test]
     fn draws_are_reproducible_and_in_bounds() {
-        let config =
-            trepan_core::scenario::Scenario::default_with_base(std::path::Path::new("")).egg;
+        let config = EggConfig::default();
         let a = EggParams::draw(&config, &mut ChaCha8Rng::seed_from_u64(5));
         let b = EggParams::draw(&config, &mut ChaCha8Rng::seed_from_u64(5));
         assert_eq!(a, b);

@@ -39,7 +39,7 @@ pub struct SensorSpec {
 
 impl SensorSpec {
     /// The specification a scenario's `[sim.force_sensor]` gives, in SI.
-    pub fn of(fs: &trepan_core::scenario::ForceSensorConfig) -> Self {
+    pub fn of(fs: &crate::settings::ForceSensorConfig) -> Self {
         Self {
             force_noise_n: fs.force_noise_mn * 1e-3,
             torque_noise_n_m: fs.torque_noise_n_mm * 1e-3,

@@ -15,6 +15,7 @@ pub mod judge;
 pub mod platform;
 pub mod render;
 pub mod scene;
+pub mod settings;
 pub mod skull;
 pub mod specimen;
 pub mod trial;

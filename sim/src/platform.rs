@@ -3,13 +3,13 @@
 
 use std::f64::consts::TAU;
 
+use crate::settings::STANDARD_GRAVITY;
 use nalgebra::{Isometry3, Vector3};
 use trepan_core::arm::{Arm, Guarded, VelocityArm};
 use trepan_core::envelope::Envelope;
 use trepan_core::force::{ForceSummary, Wrench};
 use trepan_core::kinematics::SerialChain;
 use trepan_core::outcome::{Rupture, RuptureCause, RuptureKind};
-use trepan_core::scenario::STANDARD_GRAVITY;
 use trepan_core::session::{Observation, Platform, PlatformError};
 
 use rand::SeedableRng;

@@ -8,9 +8,9 @@
 
 use std::path::Path;
 
+use crate::settings::STANDARD_GRAVITY;
 use rapier3d::prelude::*;
 use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
-use trepan_core::scenario::STANDARD_GRAVITY;
 
 /// Why the scene could not be built.
 #[derive(Debug, thiserror::Error)]

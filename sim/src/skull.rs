@@ -18,11 +18,11 @@
 //! centre plus the drawn placement error; the head is rolled (about AP) and pitched (about ML)
 //! by the levelling's error about the surface point there. Drilling x runs along ML, y along AP.
 
+use crate::settings::SkullConfig;
 use nalgebra::{Rotation3, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use trepan_core::scenario::SkullConfig;
 
 use crate::egg::{ColumnGeometry, sample};
 use crate::field::RandomField;
@@ -39,7 +39,7 @@ pub const CORONAL_CURVATURE_PER_M: f64 = 100.0;
 /// The lambdoid suture's curve a = −L + κ·m² from lambda, 1/m (assumed likewise).
 pub const LAMBDOID_CURVATURE_PER_M: f64 = 80.0;
 /// The modelled skull: this far either side of the midline, metres.
-pub const HALF_WIDTH_M: f64 = trepan_core::scenario::specimen::SKULL_HALF_WIDTH_MM * 1e-3;
+pub const HALF_WIDTH_M: f64 = crate::settings::SKULL_HALF_WIDTH_MM * 1e-3;
 /// In front of bregma, metres.
 pub const FRONT_M: f64 = 3.5e-3;
 /// Behind lambda, metres.

@@ -6,10 +6,10 @@
 //! circle's centre) with heights of its own until the trial lifts it so that the drilling
 //! frame sits one burr radius above the highest point of its surface along the circle.
 
+use crate::settings::{SimScenario, SpecimenKind};
 use nalgebra::Vector3;
 use rand_chacha::ChaCha8Rng;
 use trepan_core::outcome::{EggReport, SkullReport};
-use trepan_core::scenario::{Scenario, SpecimenKind};
 
 use crate::egg::{ColumnGeometry, Egg, EggParams};
 use crate::skull::{Skull, SkullParams};
@@ -151,7 +151,7 @@ pub enum SpecimenParams {
 impl SpecimenParams {
     /// Draws the scenario's specimen with a trial's random stream (an egg scenario draws
     /// exactly what it drew before skulls existed).
-    pub fn draw(scenario: &Scenario, rng: &mut ChaCha8Rng) -> Self {
+    pub fn draw(scenario: &SimScenario, rng: &mut ChaCha8Rng) -> Self {
         match scenario.specimen.kind {
             SpecimenKind::Egg => SpecimenParams::Egg(EggParams::draw(&scenario.egg, rng)),
             SpecimenKind::MouseSkull => {
@@ -264,7 +264,7 @@ mod tests {
 
     #[test]
     fn an_egg_scenario_draws_the_egg_it_drew_before() {
-        let scenario = Scenario::default_with_base(std::path::Path::new(""));
+        let scenario = SimScenario::paper();
         for seed in 0..20 {
             let mut a = ChaCha8Rng::seed_from_u64(seed);
             let mut b = ChaCha8Rng::seed_from_u64(seed);

@@ -14,7 +14,7 @@ use trepan_core::force::ForceSummary;
 use trepan_core::kinematics::CVR038_URDF;
 use trepan_core::method::{MethodRules, REPORTED_COMPLETION};
 use trepan_core::outcome::{HeldTruth, TrialReport};
-use trepan_core::scenario::{CameraConfig, Scenario};
+use trepan_core::scenario::CameraConfig;
 use trepan_core::session::{
     CompletionEstimator, DrillingSession, ForceEstimator, LoopParts, LoopSetupError, Observer,
 };
@@ -27,6 +27,7 @@ use crate::judge::Judge;
 use crate::platform::{DrillParams, MembraneLimits, SimCamera, SimPlatform};
 use crate::render::{DrillShape, Look, RenderError, Renderer};
 use crate::scene::{Fixtures, Scene, SceneError, ServoParams};
+use crate::settings::SimScenario;
 use crate::specimen::{Placement, Specimen, SpecimenParams};
 
 /// The seed of trial `k` of a batch whose scenario seed is `scenario_seed` (SplitMix64 of the
@@ -111,7 +112,7 @@ pub struct HardLayerLaw {
 impl HardLayerLaw {
     /// The egg's shell as `[sim]` gives it, or the skull's bone from `[skull]`, its removal
     /// relative to the shell's (docs/specimens.md).
-    pub fn of(scenario: &Scenario, specimen: &SpecimenParams) -> Self {
+    pub fn of(scenario: &SimScenario, specimen: &SpecimenParams) -> Self {
         let sim = &scenario.sim;
         // mm³/(N·m) → m³/(N·m).
         let shell_removal = sim.removal_mm3_per_n_m * 1e-9;
@@ -148,7 +149,7 @@ pub struct SoftLayerLaw {
 
 impl SoftLayerLaw {
     /// The egg membrane's from `[sim]`, or the dura's from `[skull]` (docs/specimens.md).
-    pub fn of(scenario: &Scenario, specimen: &SpecimenParams) -> Self {
+    pub fn of(scenario: &SimScenario, specimen: &SpecimenParams) -> Self {
         let sim = &scenario.sim;
         match specimen {
             SpecimenParams::Egg(_) => Self {
@@ -207,7 +208,7 @@ impl Trial {
     }
 
     /// Draws the specimen of `seed` and builds the scene, the band and the loop.
-    pub fn new(scenario: &Scenario, seed: u64) -> Result<Self, TrialError> {
+    pub fn new(scenario: &SimScenario, seed: u64) -> Result<Self, TrialError> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let specimen = SpecimenParams::draw(scenario, &mut rng);
         Self::with_specimen(scenario, seed, specimen)
@@ -215,7 +216,7 @@ impl Trial {
 
     /// Builds a trial around a given egg.
     pub fn with_egg(
-        scenario: &Scenario,
+        scenario: &SimScenario,
         seed: u64,
         egg_params: EggParams,
     ) -> Result<Self, TrialError> {
@@ -224,12 +225,12 @@ impl Trial {
 
     /// Builds a trial around a given specimen.
     pub fn with_specimen(
-        scenario: &Scenario,
+        scenario: &SimScenario,
         seed: u64,
         params: SpecimenParams,
     ) -> Result<Self, TrialError> {
         let sim = &scenario.sim;
-        let radius = scenario.planner.radius_mm * 1e-3;
+        let radius = scenario.drilling.planner.radius_mm * 1e-3;
 
         // The specimen under the circle (an egg: the origin on the clamp axis at the egg
         // centre's height).
@@ -250,7 +251,7 @@ impl Trial {
             Translation3::new(CLAMP_XY_M[0], CLAMP_XY_M[1], EGG_CENTRE_Z_M + top),
             UnitQuaternion::identity(),
         );
-        let parts = LoopParts::from_scenario(scenario, frame)?;
+        let parts = LoopParts::new(&scenario.drilling, frame)?;
 
         let hard = HardLayerLaw::of(scenario, &params);
         let soft = SoftLayerLaw::of(scenario, &params);
@@ -279,7 +280,7 @@ impl Trial {
         // Bring the burr to the start of the path (the paper's operator did this by hand).
         let q0 = parts.start_pose()?;
         let period_s = parts.planner.params().period_s;
-        let substeps = (sim.substep_hz / scenario.planner.control_hz)
+        let substeps = (sim.substep_hz / scenario.drilling.planner.control_hz)
             .round()
             .max(1.0) as u32;
         let chain = parts.chain().clone();
@@ -359,7 +360,7 @@ impl Trial {
             specimen: params,
             placement,
             placed,
-            camera: scenario.camera.clone(),
+            camera: scenario.drilling.camera.clone(),
             platform,
             parts,
             judge: Judge {
@@ -518,7 +519,7 @@ mod tests {
 
     #[test]
     fn the_hard_layer_is_the_shell_of_sim_or_the_bone_of_skull() {
-        let scenario = Scenario::default_with_base(std::path::Path::new(""));
+        let scenario = SimScenario::paper();
         let egg = HardLayerLaw::of(&scenario, &SpecimenParams::Egg(EggParams::nominal()));
         let sim = &scenario.sim;
         assert_eq!(egg.removal_m2_per_n, sim.removal_mm3_per_n_m * 1e-9);
@@ -537,12 +538,12 @@ mod tests {
 
     #[test]
     fn the_soft_layer_is_the_membrane_of_sim_or_the_dura_of_skull() {
-        let mut scenario = Scenario::default_with_base(std::path::Path::new(""));
+        let mut scenario = SimScenario::paper();
         let egg = SpecimenParams::Egg(EggParams::nominal());
         let skull = SpecimenParams::Skull(SkullParams::nominal());
         scenario.sim.membrane_wear_um_per_mpa_m = 50.0;
         scenario.sim.membrane_penetration_limit = 0.2;
-        scenario.skull = Some(trepan_core::scenario::SkullConfig {
+        scenario.skull = Some(crate::settings::SkullConfig {
             dura_modulus_mpa: 4.0,
             dura_wear_um_per_mpa_m: 150.0,
             dura_penetration_limit: 0.6,

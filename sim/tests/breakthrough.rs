@@ -7,11 +7,11 @@ use nalgebra::{UnitQuaternion, Vector3};
 use trepan_core::breakthrough::{Breakthrough, BreakthroughDetector, BreakthroughParams};
 use trepan_core::contact::{ContactParams, ThrustMonitor};
 use trepan_core::force::Wrench;
-use trepan_core::scenario::{ForceSensorConfig, SimConfig};
 use trepan_sim::band::{Band, BandParams, BurrContact, MembraneLaw};
 use trepan_sim::compliance::{Compliance, ShellFlex};
 use trepan_sim::egg::ColumnGeometry;
 use trepan_sim::force_sensor::{ForceSensor, SensorSpec};
+use trepan_sim::settings::{ForceSensorConfig, SimConfig};
 
 const DT: f64 = 1.0 / 240.0;
 const BURR: f64 = 0.25e-3;

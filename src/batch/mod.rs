@@ -9,10 +9,11 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use anyhow::{Context, anyhow, bail, ensure};
+use trepan::scenario::Scenario;
 use trepan_core::batch::{BatchLine, Shard, Summary};
 use trepan_core::outcome::Outcome;
 use trepan_core::scenario::PerceptionKind;
-use trepan_core::scenario::{Scenario, ScenarioFiles};
+use trepan_core::scenario::ScenarioFiles;
 
 use crate::cli::{BatchArgs, MergeArgs, PerceptionChoice};
 use crate::report;

@@ -10,9 +10,10 @@ use std::time::Instant;
 
 use anyhow::Context;
 use rayon::prelude::*;
+use trepan::scenario::Scenario;
 use trepan_core::batch::{BatchLine, NotRun, TrialResult};
 use trepan_core::outcome::Outcome;
-use trepan_core::scenario::{PerceptionKind, Scenario};
+use trepan_core::scenario::PerceptionKind;
 use trepan_sim::trial::trial_seed;
 
 use super::store::Appender;

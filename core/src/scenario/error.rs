@@ -138,3 +138,14 @@ pub(super) fn join(path: &str, name: &str) -> String {
         format!("{path}.{name}")
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn locations_count_characters_from_one() {
+        assert_eq!(location_of("a\nbc", 3), Location { line: 2, column: 2 });
+        assert_eq!(location_of("é = 1", 3), Location { line: 1, column: 3 });
+    }
+}

@@ -346,8 +346,8 @@ impl MethodConfig {
 
     /// Checks the settings this section sets, each problem with its dotted field, and
     /// composes it; the composition when it composes.
-    pub(super) fn validate(&self, v: &mut Validator) -> Option<MethodRules> {
-        let before = v.problems.len();
+    pub fn validate(&self, v: &mut Validator) -> Option<MethodRules> {
+        let before = v.problems().len();
         let field = |name: &str| format!("method.{name}");
         if let Some(t) = &self.stop {
             if let Some(x) = t.point_fraction {
@@ -397,7 +397,7 @@ impl MethodConfig {
                 format!("must lie in 2..={MAX_MEDIAN_OF} readings, got {n}"),
             );
         }
-        if v.problems.len() > before {
+        if v.problems().len() > before {
             return None;
         }
         self.rules().map_err(|e| v.fail(&e.field, e.message)).ok()
@@ -556,7 +556,7 @@ mod tests {
         );
         let mut v = Validator::default();
         assert_eq!(config.validate(&mut v), None);
-        let fields: Vec<&str> = v.problems.iter().map(|p| p.field.as_str()).collect();
+        let fields: Vec<&str> = v.problems().iter().map(|p| p.field.as_str()).collect();
         assert_eq!(
             fields,
             [

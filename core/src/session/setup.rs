@@ -8,7 +8,7 @@ use crate::contact::ContactParams;
 use crate::control::{ControlError, Controller, ToolGoal};
 use crate::kinematics::{KinematicsError, SerialChain, poses};
 use crate::planner::{Planner, PlannerError};
-use crate::scenario::Scenario;
+use crate::scenario::Drilling;
 use crate::session::{SessionTiming, reach};
 
 /// Controller ticks allowed for bringing the burr to the start of the path on an ideal arm
@@ -55,11 +55,12 @@ pub struct LoopParts {
 }
 
 impl LoopParts {
-    /// The parts for `scenario` with the drilling frame at `drilling_frame` (base frame): the
-    /// simulator puts it over the drawn egg, the real backend takes it from
-    /// `[backend.real] circle_centre_mm`. The time limit is the backend's.
-    pub fn from_scenario(
-        scenario: &Scenario,
+    /// The parts for a scenario's drilling sections with the drilling frame at
+    /// `drilling_frame` (base frame): the simulator puts it over the drawn egg, the real
+    /// backend takes it from `[backend.real] circle_centre_mm`. The time limit is the
+    /// backend's.
+    pub fn new(
+        scenario: &Drilling,
         drilling_frame: Isometry3<f64>,
     ) -> Result<Self, LoopSetupError> {
         let params = scenario.planner.params(scenario.method.rules()?)?;
@@ -75,11 +76,11 @@ impl LoopParts {
             timing: SessionTiming {
                 perception_hz: scenario.perception.perception_hz,
                 latency_s: scenario.perception.latency_ms * 1e-3,
-                max_time_s: scenario.max_time_s(),
+                max_time_s: scenario.max_time_s,
             },
             drilling_frame,
             contact: ContactParams {
-                tool_weight_n: scenario.tool_weight_n(),
+                tool_weight_n: scenario.tool_weight_n,
                 ..ContactParams::default()
             },
         })
@@ -126,7 +127,6 @@ impl LoopParts {
 mod tests {
     use super::*;
     use nalgebra::Translation3;
-    use std::path::Path;
 
     fn over_home() -> Isometry3<f64> {
         let home = SerialChain::cvr038()
@@ -141,10 +141,11 @@ mod tests {
 
     #[test]
     fn the_start_pose_puts_the_burr_on_the_start_of_the_path() {
-        let scenario = Scenario::default_with_base(Path::new(""));
-        let parts = LoopParts::from_scenario(&scenario, over_home()).unwrap();
+        let scenario = Drilling::paper(1234.0, Some(1.2));
+        let parts = LoopParts::new(&scenario, over_home()).unwrap();
         assert_eq!(parts.planner.ticks(), 0);
-        assert_eq!(parts.timing.max_time_s, scenario.sim.max_time_min * 60.0);
+        assert_eq!(parts.timing.max_time_s, 1234.0);
+        assert_eq!(parts.contact.tool_weight_n, Some(1.2));
         let q = parts.start_pose().unwrap();
         assert!(parts.distance_from_start(&q).unwrap() < 1e-6);
         let home = poses::radians(poses::HOME_DEG);
@@ -153,9 +154,9 @@ mod tests {
 
     #[test]
     fn a_start_out_of_reach_is_named() {
-        let scenario = Scenario::default_with_base(Path::new(""));
+        let scenario = Drilling::paper(3600.0, None);
         let far = Isometry3::translation(2.0, 0.0, 0.0);
-        let parts = LoopParts::from_scenario(&scenario, far).unwrap();
+        let parts = LoopParts::new(&scenario, far).unwrap();
         let e = parts.start_pose().unwrap_err();
         assert!(
             matches!(e, LoopSetupError::Unreachable { error_um } if error_um > 1e5),
@@ -165,9 +166,9 @@ mod tests {
 
     #[test]
     fn bad_parameters_keep_their_type_and_cause() {
-        let mut scenario = Scenario::default_with_base(Path::new(""));
+        let mut scenario = Drilling::paper(3600.0, None);
         scenario.planner.n_points = 2;
-        let e = LoopParts::from_scenario(&scenario, over_home()).unwrap_err();
+        let e = LoopParts::new(&scenario, over_home()).unwrap_err();
         assert!(matches!(e, LoopSetupError::Planner(_)), "{e:?}");
         let cause = std::error::Error::source(&e).unwrap().to_string();
         assert!(cause.contains("at least 3 points"), "{cause}");
@@ -175,7 +176,7 @@ mod tests {
         // A method that does not compose keeps its field.
         scenario.planner.n_points = 30;
         scenario.method.preset = "stereo".into();
-        let e = LoopParts::from_scenario(&scenario, over_home()).unwrap_err();
+        let e = LoopParts::new(&scenario, over_home()).unwrap_err();
         assert!(
             matches!(&e, LoopSetupError::Method(m) if m.field == "method.preset"),
             "{e:?}"

@@ -671,7 +671,7 @@ mod tests {
                 removal_m2_per_n: 1.0,
                 suture_removal_m2_per_n: 1.0,
                 contact_stiffness_n_per_m3: 5e10,
-                membrane: MembraneLaw::of(&trepan_core::scenario::SimConfig::default()),
+                membrane: MembraneLaw::of(&crate::settings::SimConfig::default()),
             },
             |x, y| egg.column(x, y),
         )

@@ -1,10 +1,12 @@
-//! `[backend.real]`: the COBOTTA over b-CAP, its safety envelope and the camera
-//! (docs/hardware.md), with the defaults of the fields a file may leave out.
+//! `[backend.real]`: the COBOTTA over b-CAP, its safety envelope, the Net F/T sensor and the
+//! camera (docs/hardware.md), with the defaults of the fields a file may leave out, and their
+//! checks.
 
 use std::path::PathBuf;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
+use trepan_core::scenario::Validator;
 
 /// The b-CAP transport.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -181,10 +183,10 @@ fn default_start_tolerance_mm() -> f64 {
     1.0
 }
 fn default_workspace_margin_mm() -> f64 {
-    crate::envelope::DEFAULT_WORKSPACE_MARGIN_M * 1e3
+    trepan_core::envelope::DEFAULT_WORKSPACE_MARGIN_M * 1e3
 }
 fn default_clearance_mm() -> f64 {
-    crate::envelope::DEFAULT_CLEARANCE_M * 1e3
+    trepan_core::envelope::DEFAULT_CLEARANCE_M * 1e3
 }
 fn default_max_buf_full() -> u32 {
     5
@@ -193,7 +195,138 @@ fn default_real_max_time_min() -> f64 {
     30.0
 }
 
+/// What the checks of `[backend.real]` read of the drilling loop's sections.
+#[derive(Debug, Clone, Copy)]
+pub struct RealContext<'a> {
+    /// `perception.perception_hz`: the estimate's staleness limit is at least its period.
+    pub perception_hz: f64,
+    /// `planner.start_height_mm`: the clearance lies above it.
+    pub start_height_mm: f64,
+    /// The preset of a method that reads a force sensor, if it does.
+    pub force_needed_by: Option<&'a str>,
+}
+
 impl RealConfig {
+    /// Every check of `[backend.real]`, with its relations to the drilling loop's sections.
+    pub fn validate(&self, v: &mut Validator, context: &RealContext<'_>) {
+        let r = self;
+        let f = |name: &str| format!("backend.real.{name}");
+        if v.finite(&f("cycle_ms"), r.cycle_ms) && !(4.0..=8.0).contains(&r.cycle_ms) {
+            v.fail(
+                &f("cycle_ms"),
+                format!(
+                    "must lie in [4, 8] (the COBOTTA needs a target every 8 ms), got {}",
+                    r.cycle_ms
+                ),
+            );
+        }
+        v.positive(&f("reply_timeout_ms"), r.reply_timeout_ms);
+        if !(1..=7).contains(&r.retries) {
+            v.fail(
+                &f("retries"),
+                format!("must lie in 1..=7, got {}", r.retries),
+            );
+        }
+        if v.finite(&f("command_deadline_ms"), r.command_deadline_ms)
+            && r.command_deadline_ms < r.cycle_ms
+        {
+            v.fail(
+                &f("command_deadline_ms"),
+                format!(
+                    "must be ≥ cycle_ms ({}), got {}",
+                    r.cycle_ms, r.command_deadline_ms
+                ),
+            );
+        }
+        if r.controller_watchdog_ms < 80 {
+            v.fail(
+                &f("controller_watchdog_ms"),
+                format!(
+                    "must be ≥ 80 (the controller's minimum), got {}",
+                    r.controller_watchdog_ms
+                ),
+            );
+        }
+        if v.finite(&f("ext_speed_percent"), r.ext_speed_percent)
+            && !(r.ext_speed_percent > 0.0 && r.ext_speed_percent <= 100.0)
+        {
+            v.fail(
+                &f("ext_speed_percent"),
+                format!("must lie in (0, 100], got {}", r.ext_speed_percent),
+            );
+        }
+        for (k, x) in r.circle_centre_mm.iter().enumerate() {
+            v.finite(&format!("backend.real.circle_centre_mm[{k}]"), *x);
+        }
+        v.positive(&f("start_tolerance_mm"), r.start_tolerance_mm);
+        v.positive(&f("workspace_margin_mm"), r.workspace_margin_mm);
+        v.positive(&f("clearance_mm"), r.clearance_mm);
+        v.positive(&f("depth_limit_mm"), r.depth_limit_mm);
+        v.positive(&f("max_time_min"), r.max_time_min);
+        let perception_period_ms = 1e3 / context.perception_hz;
+        if v.finite(&f("estimate_staleness_ms"), r.estimate_staleness_ms)
+            && perception_period_ms.is_finite()
+            && r.estimate_staleness_ms < perception_period_ms
+        {
+            v.fail(
+                &f("estimate_staleness_ms"),
+                format!(
+                    "must be ≥ the perception period (1000 / perception.perception_hz = {perception_period_ms:.0} ms), got {}",
+                    r.estimate_staleness_ms
+                ),
+            );
+        }
+        if r.clearance_mm.is_finite() && r.clearance_mm <= context.start_height_mm {
+            v.fail(
+                &f("clearance_mm"),
+                format!(
+                    "must be above planner.start_height_mm ({} mm), got {}",
+                    context.start_height_mm, r.clearance_mm
+                ),
+            );
+        }
+        match &r.force_sensor {
+            Some(fs) => {
+                let g = |name: &str| format!("backend.real.force_sensor.{name}");
+                v.positive(&g("counts_per_n"), fs.counts_per_n);
+                v.positive(&g("counts_per_n_m"), fs.counts_per_n_m);
+                v.positive(&g("stale_after_ms"), fs.stale_after_ms);
+            }
+            None if context.force_needed_by.is_some() => v.fail(
+                &f("force_sensor"),
+                format!(
+                    "method \"{}\" reads a force sensor: add [backend.real.force_sensor]",
+                    context.force_needed_by.unwrap_or_default()
+                ),
+            ),
+            None => {}
+        }
+        match &r.camera {
+            RealCameraConfig::Folder { fps, .. } => v.positive("backend.real.camera.fps", *fps),
+            RealCameraConfig::V4l2 {
+                fourcc,
+                width_px,
+                height_px,
+                ..
+            } => {
+                if fourcc != "YUYV" && fourcc != "MJPG" {
+                    v.fail(
+                        "backend.real.camera.fourcc",
+                        format!("must be \"YUYV\" or \"MJPG\", got {fourcc:?}"),
+                    );
+                }
+                if *width_px == 0 || *height_px == 0 || !width_px.is_multiple_of(2) {
+                    v.fail(
+                        "backend.real.camera.width_px",
+                        format!(
+                            "{width_px}x{height_px} is not a capture size (width even, both > 0)"
+                        ),
+                    );
+                }
+            }
+        }
+    }
+
     /// The drilling frame in the arm's base frame: at [`circle_centre_mm`](Self::circle_centre_mm),
     /// axes along the base frame's.
     pub fn drilling_frame(&self) -> Isometry3<f64> {

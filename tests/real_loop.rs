@@ -4,17 +4,16 @@
 //! period, the arm's watchdog never holds, and an estimator that stalls past the staleness
 //! limit halts the run with the arm held and the full shutdown.
 //!
-//! Its own test binary, its tests one at a time, so no other test competes for the CPUs while
-//! periods are timed.
+//! Its tests sit in `timing`, which scripts/test.sh runs in a step of its own, one test at a
+//! time, so no other test competes for the CPUs while periods are timed.
 
-use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use nalgebra::Vector3;
+use trepan::scenario::Scenario;
 use trepan_core::force::Wrench;
-use trepan_core::scenario::Scenario;
 use trepan_core::session::{
     AsyncEstimator, CompletionEstimator, DrillingSession, Estimate, EstimatorError, Observation,
     PlatformError, SessionEnd, SessionError,
@@ -51,7 +50,7 @@ impl CompletionEstimator for SlowEstimator {
 }
 
 fn scenario(port: u16) -> Scenario {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let root = crate::root();
     // The shipped scenario, pointed at the fake's port.
     let text = format!("extends = \"real-cobotta.toml\"\n[backend.real]\nport = {port}\n");
     let path = root.join("scenarios/real-cobotta-test.toml");
@@ -101,7 +100,7 @@ fn run_with(
 ) -> Run {
     let _alone = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let placeholder = scenario(5007);
-    let setup = RealSetup::new(&placeholder).unwrap();
+    let setup = RealSetup::new(&placeholder.drilling(), placeholder.real().unwrap()).unwrap();
     let fake = FakeController::start(FakeConfig {
         port: 0,
         q0_deg: setup.start_pose().unwrap().map(f64::to_degrees),
@@ -113,7 +112,7 @@ fn run_with(
         fake.inject(rule.clone());
     }
     let scenario = scenario(fake.addr().port());
-    let setup = RealSetup::new(&scenario).unwrap();
+    let setup = RealSetup::new(&scenario.drilling(), scenario.real().unwrap()).unwrap();
     let real = setup.config().clone();
     let stalled = Arc::new(AtomicBool::new(false));
     let epoch = Instant::now();

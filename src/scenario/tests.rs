@@ -1,7 +1,10 @@
 //! The scenario format's tests: parsing, every check, locations, the shipped files.
 
-use super::error::location_of;
 use super::*;
+use trepan_core::method::MethodRules;
+use trepan_core::scenario::PerceptionKind;
+use trepan_hw::settings::TransportKind;
+use trepan_sim::settings::SpecimenKind;
 
 fn parse(text: &str) -> Result<Scenario, ScenarioError> {
     Scenario::from_toml_str(text, Path::new("t.toml"), Path::new("/base"))
@@ -34,7 +37,7 @@ fn default_scenario_is_the_papers_experiment() {
     assert_eq!(s.planner.radius_mm, 8.0);
     assert_eq!(s.planner.control_hz, 30.0);
     let method = s.method.rules().unwrap();
-    assert_eq!(method, crate::method::MethodRules::paper());
+    assert_eq!(method, MethodRules::paper());
     let stop = method.stop.unwrap();
     assert_eq!((stop.point_fraction(), stop.completion()), (0.8, 0.85));
     assert_eq!(s.trials.count, 20);
@@ -187,9 +190,9 @@ fn syntax_errors_have_a_location() {
     }
 }
 
-const REAL: &str = include_str!("../../../scenarios/real-cobotta.toml");
+const REAL: &str = include_str!("../../scenarios/real-cobotta.toml");
 /// The shipped scenarios' folder, which `real-cobotta.toml`'s `extends` is relative to.
-const SCENARIOS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios");
+const SCENARIOS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios");
 
 /// Scenario text read as if it were `scenarios/real-cobotta.toml`.
 fn parse_real(text: &str) -> Result<Scenario, ScenarioError> {
@@ -300,22 +303,6 @@ fn the_backend_table_matches_its_kind() {
     );
 }
 
-#[test]
-fn settings_text_ignores_comments_and_layout() {
-    let plain = Scenario::settings_text(DEFAULT_SCENARIO_TOML).unwrap();
-    let commented = format!("# Another comment.\n\n{DEFAULT_SCENARIO_TOML}");
-    assert_eq!(Scenario::settings_text(&commented).unwrap(), plain);
-    let changed = edited("v0_um_per_s = 6.0", "v0_um_per_s = 6.5");
-    assert_ne!(Scenario::settings_text(&changed).unwrap(), plain);
-    assert!(Scenario::settings_text("[planner").is_none());
-}
-
-#[test]
-fn locations_count_characters_from_one() {
-    assert_eq!(location_of("a\nbc", 3), Location { line: 2, column: 2 });
-    assert_eq!(location_of("é = 1", 3), Location { line: 1, column: 3 });
-}
-
 /// The problem with the reference scenario given `lines` after its `[method]` preset.
 fn method_problem(lines: &str) -> FieldProblem {
     problem(&edited(
@@ -332,10 +319,7 @@ fn a_method_is_read_and_one_that_reads_force_needs_a_sensor() {
         Path::new("."),
     )
     .unwrap();
-    assert_eq!(
-        s.method.rules().unwrap(),
-        crate::method::MethodRules::trepan()
-    );
+    assert_eq!(s.method.rules().unwrap(), MethodRules::trepan());
     let p = problem(&edited("preset = \"paper\"", "preset = \"stereo\""));
     assert_eq!(p.field, "method.preset", "{p:?}");
     assert!(p.message.contains("\"trepan\""), "{p:?}");
