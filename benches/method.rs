@@ -128,7 +128,6 @@ fn bench(c: &mut Criterion) {
         features: (0..BINS)
             .map(|b| [0.6 + 0.02 * b as f32, 0.4, 2.0 + 0.05 * b as f32])
             .collect(),
-        truth: None,
     };
     c.bench_function("force_model/window", |b| {
         b.iter(|| force.estimate(black_box(&window)).unwrap())

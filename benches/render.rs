@@ -27,7 +27,7 @@ fn bench(c: &mut Criterion) {
         platform.camera().map(|c| c.adapter()).unwrap_or("none")
     );
     // Drill for 90 s so the groove is there to see.
-    let mut oracle = OracleEstimator;
+    let mut oracle = OracleEstimator::new();
     let mut session = DrillingSession::new(parts, &mut oracle);
     while platform.time_s() < 90.0 {
         assert!(session.step(&mut platform).is_none());

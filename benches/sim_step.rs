@@ -36,7 +36,7 @@ fn drilling(scenario: &Scenario) -> (DrillingSession<'static>, SimPlatform) {
     let (parts, mut platform) = Trial::with_egg(&scenario.sim_scenario(), 1, EggParams::nominal())
         .unwrap()
         .into_parts();
-    let oracle: &'static mut OracleEstimator = Box::leak(Box::new(OracleEstimator));
+    let oracle: &'static mut OracleEstimator = Box::leak(Box::new(OracleEstimator::new()));
     let mut session = DrillingSession::new(parts, oracle);
     while platform.time_s() < LEAD_IN_S {
         assert!(session.step(&mut platform).is_none());
@@ -91,7 +91,9 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             let started = Instant::now();
             let trial = Trial::new(&scenario.sim_scenario(), 1).unwrap();
-            let report = trial.run("oracle", &mut OracleEstimator, Vec::new()).0;
+            let report = trial
+                .run("oracle", &mut OracleEstimator::new(), Vec::new())
+                .0;
             factors.push(report.drilling_time_s / started.elapsed().as_secs_f64());
             report
         })

@@ -37,12 +37,13 @@ const COUNT_FROM: f64 = 0.05;
 /// The network beside the oracle: returns the truth, keeps (reading, truth) pairs.
 struct Beside {
     network: NetworkEstimator,
+    oracle: OracleEstimator,
     pairs: Vec<(f64, f64)>,
 }
 
 impl CompletionEstimator for Beside {
     fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
-        let truth = OracleEstimator.estimate(observation)?;
+        let truth = self.oracle.estimate(observation)?;
         let frame = observation
             .frame
             .as_ref()
@@ -55,6 +56,10 @@ impl CompletionEstimator for Beside {
             }
         }
         Ok(truth)
+    }
+
+    fn see_truth(&mut self, true_completion: &[f64]) {
+        self.oracle.see_truth(true_completion);
     }
 }
 
@@ -93,6 +98,7 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
         None
     };
     let mut beside = Beside {
+        oracle: OracleEstimator::new(),
         network,
         pairs: Vec::new(),
     };

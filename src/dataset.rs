@@ -152,7 +152,7 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
                 Ok(())
             }),
         );
-        trial.run("oracle", &mut OracleEstimator, Vec::new());
+        trial.run("oracle", &mut OracleEstimator::new(), Vec::new());
         if let Some(e) = collected.borrow_mut().error.take() {
             anyhow::bail!("writing the dataset: {e}");
         }

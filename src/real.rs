@@ -177,7 +177,6 @@ pub fn run(args: &TrialArgs, scenario: &Scenario) -> anyhow::Result<()> {
     let first_reading = network
         .estimate(&Observation {
             time_s: 0.0,
-            true_completion: None,
             frame: Some(frame),
             drilling_frame: setup.drilling_frame(),
             force: Vec::new(),

@@ -465,6 +465,10 @@ impl<E: CompletionEstimator> CompletionEstimator for RecordedEstimator<'_, E> {
         Ok(c)
     }
 
+    fn see_truth(&mut self, true_completion: &[f64]) {
+        self.inner.see_truth(true_completion);
+    }
+
     fn inspection(&self) -> Option<&Inspection> {
         self.inner.inspection()
     }

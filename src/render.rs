@@ -123,7 +123,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
             Ok(())
         }),
     );
-    let (report, mut platform) = trial.run("oracle", &mut OracleEstimator, Vec::new());
+    let (report, mut platform) = trial.run("oracle", &mut OracleEstimator::new(), Vec::new());
     // One more frame as the trial ended: the finished groove, not the last multiple of --every.
     let rendered = platform.render().context("cannot render the final frame")?;
     let points = platform.true_completion();

@@ -17,7 +17,7 @@ use std::path::Path;
 use anyhow::{Context, bail, ensure};
 use serde::Serialize;
 use trepan::scenario::Scenario;
-use trepan_core::force_window::PassWindow;
+use trepan_core::force_window::LabelledWindow;
 use trepan_core::scenario::PerceptionKind;
 use trepan_net::force_net::ForceNetConfig;
 use trepan_net::force_train::{ForceMetrics, ForceTrainConfig, evaluate, train};
@@ -45,7 +45,7 @@ struct MetricsFile<'a> {
 }
 
 /// One thread's trials: each trial's index and windows.
-type TrialWindows = anyhow::Result<Vec<(u64, Vec<PassWindow>)>>;
+type TrialWindows = anyhow::Result<Vec<(u64, Vec<LabelledWindow>)>>;
 
 /// The labelled windows of trials `first..first + count`, `jobs` at a time, driven by
 /// `drive`.
@@ -55,7 +55,7 @@ fn windows(
     first: u64,
     count: u64,
     jobs: usize,
-) -> anyhow::Result<Vec<PassWindow>> {
+) -> anyhow::Result<Vec<LabelledWindow>> {
     let indices: Vec<u64> = (first..first + count).collect();
     let chunks: Vec<Vec<u64>> = (0..jobs)
         .map(|j| indices.iter().copied().skip(j).step_by(jobs).collect())

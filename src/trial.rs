@@ -71,7 +71,7 @@ pub fn run_trial(
         ticks = Some(recording.observer(radius_m, p.interpolation, SerialChain::cvr038()));
     }
 
-    let mut oracle = OracleEstimator;
+    let mut oracle = OracleEstimator::new();
     let base: &mut dyn CompletionEstimator = match network.as_mut() {
         Some(net) => net,
         None => &mut oracle,

@@ -384,6 +384,8 @@ const MAX_FRAMES_BEFORE_THE_CUT_SHOWS: u64 = 60;
 /// Keeps what the estimator it wraps said at each observation beside the truth.
 struct Watched<E> {
     inner: E,
+    /// The platform's truth for the next estimate.
+    truth: Option<Vec<f64>>,
     seen: Vec<Seen>,
 }
 
@@ -399,14 +401,16 @@ impl<E: CompletionEstimator> CompletionEstimator for Watched<E> {
     fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
         let c = self.inner.estimate(observation)?;
         self.seen.push(Seen {
-            truth: observation
-                .true_completion
-                .clone()
-                .expect("the simulator's truth"),
+            truth: self.truth.take().expect("the simulator's truth"),
             estimate: c.completion.clone(),
             read: self.inner.inspection().is_some_and(|i| i.accepted),
         });
         Ok(c)
+    }
+
+    fn see_truth(&mut self, true_completion: &[f64]) {
+        self.truth = Some(true_completion.to_vec());
+        self.inner.see_truth(true_completion);
     }
 }
 
@@ -438,6 +442,7 @@ fn the_network_reads_the_cut_where_there_is_one() {
     let net = NetworkEstimator::open(&shipped(), 8e-3, 30).unwrap();
     let mut watched = Watched {
         inner: net,
+        truth: None,
         seen: Vec::new(),
     };
     let report = trial.run("network", &mut watched, Vec::new()).0;

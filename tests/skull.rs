@@ -21,7 +21,7 @@ fn a_skull_trial_drills_the_skull_it_draws_and_reports_it() {
     let SpecimenParams::Skull(p) = *trial.specimen() else {
         panic!("a mouse_skull scenario draws a skull");
     };
-    let (report, platform) = trial.run("oracle", &mut OracleEstimator, Vec::new());
+    let (report, platform) = trial.run("oracle", &mut OracleEstimator::new(), Vec::new());
     assert!(report.egg.is_none());
     let s = report.skull.expect("a skull trial reports its skull");
     assert!((s.centre_ml_mm - (p.window_ml_m + p.offset_ml_m) * 1e3).abs() < 1e-9);

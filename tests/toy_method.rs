@@ -34,7 +34,9 @@ fn a_toy_method_from_this_file_alone_drills_a_trial_by_its_rules() {
         .unwrap()
         .with_method(toy)
         .unwrap();
-    let report = trial.run("oracle", &mut OracleEstimator, Vec::new()).0;
+    let report = trial
+        .run("oracle", &mut OracleEstimator::new(), Vec::new())
+        .0;
     // Its hold ended the trial, not the time limit: every point held, each once its truth
     // had reached the hold completion (the oracle reads the truth; without force there is no
     // breakthrough to hold a point earlier).

@@ -43,12 +43,16 @@ impl CompletionEstimator for BiasedLow {
         let truth = self.0.estimate(observation)?.completion;
         Ok(Estimate::new(truth.iter().map(|c| c * self.1).collect()))
     }
+
+    fn see_truth(&mut self, true_completion: &[f64]) {
+        self.0.see_truth(true_completion);
+    }
 }
 
 #[test]
 fn untilted_nominal_egg_succeeds_with_the_oracle() {
     let scenario = paper();
-    let report = run(&scenario, nominal_egg(0.0), &mut OracleEstimator);
+    let report = run(&scenario, nominal_egg(0.0), &mut OracleEstimator::new());
     assert_eq!(report.outcome, Outcome::Success, "{}", report.detail);
     assert!(report.cause.is_none());
     // The nominal membrane is 85 µm thick.
@@ -76,7 +80,7 @@ fn untilted_nominal_egg_succeeds_with_the_oracle() {
 fn fifty_times_faster_descent_ruptures_the_membrane() {
     let mut scenario = paper();
     scenario.planner.v0_um_per_s *= 50.0;
-    let report = run(&scenario, nominal_egg(0.0), &mut OracleEstimator);
+    let report = run(&scenario, nominal_egg(0.0), &mut OracleEstimator::new());
     assert_eq!(report.outcome, Outcome::Failure);
     assert_eq!(
         report.cause,
@@ -102,7 +106,7 @@ fn an_oracle_biased_low_over_drills_and_ruptures_the_membrane() {
     let report = run(
         &scenario,
         nominal_egg(0.0),
-        &mut BiasedLow(OracleEstimator, 0.8),
+        &mut BiasedLow(OracleEstimator::new(), 0.8),
     );
     assert_eq!(
         report.cause,
@@ -119,7 +123,7 @@ fn an_oracle_biased_low_over_drills_and_ruptures_the_membrane() {
         report.max_membrane_penetration_um
     );
     // The exact completion drills the same egg without touching the membrane.
-    let exact = run(&scenario, nominal_egg(0.0), &mut OracleEstimator);
+    let exact = run(&scenario, nominal_egg(0.0), &mut OracleEstimator::new());
     assert_eq!(exact.outcome, Outcome::Success, "{}", exact.detail);
     assert!(exact.max_membrane_penetration_um < 1.0);
     assert!(rupture.time_s > 60.0, "{rupture:?}");
@@ -132,7 +136,7 @@ fn a_tilted_egg_takes_longer_and_wears_its_finished_side() {
     let scenario = paper();
     let reports: Vec<TrialReport> = [0.0, 4.0, 8.0]
         .iter()
-        .map(|&tilt| run(&scenario, nominal_egg(tilt), &mut OracleEstimator))
+        .map(|&tilt| run(&scenario, nominal_egg(tilt), &mut OracleEstimator::new()))
         .collect();
     for (tilt, r) in [0, 4, 8].iter().zip(&reports) {
         let force = r.force.expect("the force summary");
@@ -244,13 +248,13 @@ fn observers_and_decorators_leave_the_trial_as_it_is() {
     let plain = {
         let mut r = Trial::new(&scenario.sim_scenario(), 5)
             .unwrap()
-            .run("oracle", &mut OracleEstimator, Vec::new())
+            .run("oracle", &mut OracleEstimator::new(), Vec::new())
             .0;
         r.wall_time_s = 0.0;
         r
     };
     let mut counting = Counting::default();
-    let mut measured = Agreement::new(Agreement::new(OracleEstimator));
+    let mut measured = Agreement::new(Agreement::new(OracleEstimator::new()));
     let (mut watched, _) = Trial::new(&scenario.sim_scenario(), 5)
         .unwrap()
         .run_watching("oracle", &mut measured, vec![&mut counting], |_| {});
@@ -332,12 +336,12 @@ impl ForceEstimator for CountingForce {
 #[test]
 fn a_trepan_trial_gives_each_pass_to_the_force_estimator_and_the_oracle_outweighs_it() {
     let scenario = Scenario::load(root().join("scenarios/paper-egg-trepan.toml")).unwrap();
-    let plain = run(&scenario, nominal_egg(2.0), &mut OracleEstimator);
+    let plain = run(&scenario, nominal_egg(2.0), &mut OracleEstimator::new());
     let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
     let trial = Trial::with_egg(&scenario.sim_scenario(), 1, nominal_egg(2.0))
         .unwrap()
         .with_force_estimator(Box::new(CountingForce(seen.clone())));
-    let with_force = trial.run("test", &mut OracleEstimator, Vec::new()).0;
+    let with_force = trial.run("test", &mut OracleEstimator::new(), Vec::new()).0;
     // The oracle states no uncertainty: the force model's reading is never weighed in.
     assert_eq!(with_force.outcome, plain.outcome, "{}", with_force.detail);
     assert_eq!(with_force.drilling_time_s, plain.drilling_time_s);
@@ -368,7 +372,7 @@ fn a_trepan_trial_gives_each_pass_to_the_force_estimator_and_the_oracle_outweigh
     for w in &with_force.pass_windows {
         let truth = w.truth.expect("the simulator labels its windows");
         assert!((0.0..=1.0).contains(&truth));
-        assert_eq!(w.features.len(), trepan_core::force_window::BINS);
-        assert!(w.features.iter().flatten().all(|v| v.is_finite()));
+        assert_eq!(w.window.features.len(), trepan_core::force_window::BINS);
+        assert!(w.window.features.iter().flatten().all(|v| v.is_finite()));
     }
 }

@@ -544,10 +544,12 @@ mod tests {
         assert_eq!(a[0].without_wall_time(), b[0].without_wall_time());
         // A fresh run keeps its pass windows; the stored line, read back, has none.
         if let TrialResult::Ran(r) = &mut b[0].result {
-            r.pass_windows.push(crate::force_window::PassWindow {
-                point: 3,
-                time_s: 12.0,
-                features: Vec::new(),
+            r.pass_windows.push(crate::force_window::LabelledWindow {
+                window: crate::force_window::PassWindow {
+                    point: 3,
+                    time_s: 12.0,
+                    features: Vec::new(),
+                },
                 truth: Some(0.5),
             });
         }

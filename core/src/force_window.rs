@@ -34,8 +34,16 @@ pub struct PassWindow {
     pub time_s: f64,
     /// `features[b][k]`: bin b, channel k (force, thrust, depth; scaled), in time order.
     pub features: Vec<[f32; CHANNELS]>,
-    /// The point's true completion once the pass was over (simulator only), for training.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+}
+
+/// A window with the point's true completion once the pass was over, read from the
+/// simulator's truth beside the loop: the force model's training data. A force estimator is
+/// shown the window alone.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelledWindow {
+    /// The pass.
+    pub window: PassWindow,
+    /// Its point's true completion (`None` where the platform knows no truth).
     pub truth: Option<f64>,
 }
 
@@ -95,7 +103,6 @@ impl PassWindows {
             point,
             time_s,
             features: bin(&self.readings),
-            truth: None,
         })
     }
 }

@@ -226,7 +226,7 @@ pub struct TrialReport {
     /// The force windows of the burr's passes (a method that reads force), labelled with the
     /// true completion: the force model's training data. Not written to results.
     #[serde(skip)]
-    pub pass_windows: Vec<crate::force_window::PassWindow>,
+    pub pass_windows: Vec<crate::force_window::LabelledWindow>,
 }
 
 /// How far through the points were when the trepan method held them: a point held short of

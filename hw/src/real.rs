@@ -334,7 +334,6 @@ impl Platform for RealPlatform {
         };
         Ok(Observation {
             time_s: self.time_s(),
-            true_completion: None,
             frame,
             drilling_frame: self.frame,
             force,

@@ -515,7 +515,6 @@ mod tests {
     fn observation(frame: Option<Frame>) -> Observation {
         Observation {
             time_s: 0.0,
-            true_completion: None,
             frame,
             drilling_frame: Isometry3::identity(),
             force: Vec::new(),

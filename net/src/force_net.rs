@@ -196,7 +196,6 @@ mod tests {
             point: 0,
             time_s: 0.0,
             features: vec![[0.5, 0.3, depth]; BINS],
-            truth: None,
         }
     }
 

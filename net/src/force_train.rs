@@ -15,7 +15,7 @@ use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use trepan_core::force_window::PassWindow;
+use trepan_core::force_window::{LabelledWindow, PassWindow};
 
 use crate::force_net::{ForceNet, ForceNetConfig, windows_tensor};
 
@@ -91,21 +91,22 @@ pub struct ForceMetrics {
     pub latency_us: f64,
 }
 
-fn labelled(windows: &[PassWindow]) -> Vec<&PassWindow> {
-    windows.iter().filter(|w| w.truth.is_some()).collect()
+/// The windows that have a truth, with it.
+fn labelled(windows: &[LabelledWindow]) -> Vec<(&PassWindow, f64)> {
+    windows
+        .iter()
+        .filter_map(|l| l.truth.map(|t| (&l.window, t)))
+        .collect()
 }
 
-fn truths_tensor(windows: &[&PassWindow], device: &Device) -> Tensor<1> {
-    let data: Vec<f32> = windows
-        .iter()
-        .map(|w| w.truth.unwrap_or(0.0) as f32)
-        .collect();
-    Tensor::from_data(TensorData::new(data, [windows.len()]), device)
+fn truths_tensor(truths: &[f64], device: &Device) -> Tensor<1> {
+    let data: Vec<f32> = truths.iter().map(|&t| t as f32).collect();
+    Tensor::from_data(TensorData::new(data, [truths.len()]), device)
 }
 
 /// Trains a fresh network on the labelled `windows`; `progress` gets (epoch, mean loss).
 pub fn train(
-    windows: &[PassWindow],
+    windows: &[LabelledWindow],
     config: &ForceTrainConfig,
     mut progress: impl FnMut(usize, f64),
 ) -> Result<ForceNet, ForceTrainError> {
@@ -122,8 +123,9 @@ pub fn train(
         data.shuffle(&mut rng);
         let (mut sum, mut steps) = (0.0, 0usize);
         for batch in data.chunks(config.batch_size.max(1)) {
-            let x = windows_tensor(batch, &device);
-            let y = truths_tensor(batch, &device);
+            let (batch, truths): (Vec<&PassWindow>, Vec<f64>) = batch.iter().copied().unzip();
+            let x = windows_tensor(&batch, &device);
+            let y = truths_tensor(&truths, &device);
             let (mean, log_var) = net.forward(x);
             let error = mean - y;
             let loss = ((log_var.clone() + error.clone() * error * (-log_var).exp()) * 0.5).mean();
@@ -147,17 +149,17 @@ pub fn train(
 }
 
 /// Evaluates `net` on the labelled `windows` (on the CPU).
-pub fn evaluate(net: &ForceNet, windows: &[PassWindow]) -> ForceMetrics {
+pub fn evaluate(net: &ForceNet, windows: &[LabelledWindow]) -> ForceMetrics {
     let device = Device::flex();
-    let data = labelled(windows);
+    let (data, truths): (Vec<&PassWindow>, Vec<f64>) = labelled(windows).into_iter().unzip();
     let readings: Vec<_> = data
         .chunks(256)
         .flat_map(|chunk| net.read(chunk, &device))
         .collect();
-    let pairs: Vec<(f64, f64, f64)> = data
+    let pairs: Vec<(f64, f64, f64)> = truths
         .iter()
         .zip(&readings)
-        .map(|(w, r)| (r.completion, r.std, w.truth.unwrap_or(0.0)))
+        .map(|(&t, r)| (r.completion, r.std, t))
         .collect();
     let n = pairs.len().max(1) as f64;
     let share = |k: f64| {
@@ -210,7 +212,7 @@ mod tests {
 
     /// Windows whose completion is the depth less the force (a lag of 1 unit per unit of
     /// force), over a thickness of 3 units, with a little noise on the depth.
-    fn synthetic(count: usize, seed: u64) -> Vec<PassWindow> {
+    fn synthetic(count: usize, seed: u64) -> Vec<LabelledWindow> {
         use rand::RngExt;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         (0..count)
@@ -218,10 +220,12 @@ mod tests {
                 let force: f32 = rng.random_range(0.2..1.5);
                 let cut: f32 = rng.random_range(0.0..3.0);
                 let depth = cut + force;
-                PassWindow {
-                    point: 0,
-                    time_s: 0.0,
-                    features: vec![[force, 0.6 * force, depth]; BINS],
+                LabelledWindow {
+                    window: PassWindow {
+                        point: 0,
+                        time_s: 0.0,
+                        features: vec![[force, 0.6 * force, depth]; BINS],
+                    },
                     truth: Some(f64::from(cut / 3.0)),
                 }
             })

@@ -441,7 +441,6 @@ impl Platform for SimPlatform {
         }
         Ok(Observation {
             time_s: self.time_s,
-            true_completion: Some(self.true_completion()),
             frame,
             drilling_frame: self.frame,
             force,
@@ -484,6 +483,10 @@ impl Platform for SimPlatform {
                 r.kind, r.angle_deg, r.time_s
             )
         })
+    }
+
+    fn truth(&self) -> Option<Vec<f64>> {
+        Some(self.true_completion())
     }
 }
 

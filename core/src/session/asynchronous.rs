@@ -59,7 +59,9 @@ impl Shared {
 /// `estimate` returns the newest published estimate if its frame is at most the staleness
 /// limit older than the observation, else [`EstimatorError::Stale`]; it never blocks on the
 /// worker beyond the mailbox's lock. The observation's own frame, if any, is not read.
-/// Dropping it stops and joins the worker (after at most one capture and one estimate).
+/// Dropping it stops and joins the worker (after at most one capture and one estimate). It
+/// shows the worker no truth ([`CompletionEstimator::see_truth`]): it serves real hardware,
+/// which has none.
 pub struct AsyncEstimator {
     shared: Arc<Shared>,
     worker: Option<JoinHandle<()>>,
@@ -99,7 +101,6 @@ impl AsyncEstimator {
                             let time_s = frame.time_s;
                             let observation = Observation {
                                 time_s,
-                                true_completion: None,
                                 frame: Some(frame),
                                 drilling_frame,
                                 force: Vec::new(),
@@ -266,7 +267,6 @@ mod tests {
     fn at(time_s: f64) -> Observation {
         Observation {
             time_s,
-            true_completion: None,
             frame: None,
             drilling_frame: Isometry3::identity(),
             force: Vec::new(),

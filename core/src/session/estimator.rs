@@ -59,9 +59,16 @@ pub use crate::estimate::Estimate;
 ///   calls (the planner keeps the running maximum).
 /// - `inspection` is for viewers only: what the last `estimate` looked at, if the estimator
 ///   reads images. A decorator passes its inner estimator's through.
+/// - `see_truth` is for evaluation only (the oracle, [`Agreement`], a calibration's pairs): a
+///   method's estimator keeps the default, which ignores the truth, so that it reads only what
+///   a real sensor gives. A decorator passes it through.
 pub trait CompletionEstimator {
     /// The estimate for this observation.
     fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError>;
+
+    /// Shown the platform's truth ([`Platform::truth`](crate::session::Platform::truth)) just
+    /// before each [`estimate`](Self::estimate), where the platform knows it.
+    fn see_truth(&mut self, _true_completion: &[f64]) {}
 
     /// What the last [`estimate`](Self::estimate) saw, if the estimator reads images.
     fn inspection(&self) -> Option<&Inspection> {
@@ -74,6 +81,10 @@ impl<E: CompletionEstimator + ?Sized> CompletionEstimator for &mut E {
         (**self).estimate(observation)
     }
 
+    fn see_truth(&mut self, true_completion: &[f64]) {
+        (**self).see_truth(true_completion);
+    }
+
     fn inspection(&self) -> Option<&Inspection> {
         (**self).inspection()
     }
@@ -82,6 +93,10 @@ impl<E: CompletionEstimator + ?Sized> CompletionEstimator for &mut E {
 impl<E: CompletionEstimator + ?Sized> CompletionEstimator for Box<E> {
     fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
         (**self).estimate(observation)
+    }
+
+    fn see_truth(&mut self, true_completion: &[f64]) {
+        (**self).see_truth(true_completion);
     }
 
     fn inspection(&self) -> Option<&Inspection> {
@@ -95,7 +110,7 @@ pub use crate::force::ForceEstimate;
 ///
 /// # Implementation
 /// - Return a completion in [0, 1] and a finite standard deviation > 0 for every window, or
-///   an error; never read `window.truth` (it is the simulator's label, for training only).
+///   an error. The window holds what the sensor saw and nothing of the simulator's truth.
 pub trait ForceEstimator {
     /// The estimate for this window.
     fn estimate(
@@ -104,17 +119,30 @@ pub trait ForceEstimator {
     ) -> Result<ForceEstimate, EstimatorError>;
 }
 
-/// The estimator that reads the simulator's exact completion.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct OracleEstimator;
+/// The estimator that reads the simulator's exact completion: an upper bound for evaluation,
+/// not a method. It answers with the truth it was last shown, once.
+#[derive(Debug, Clone, Default)]
+pub struct OracleEstimator {
+    truth: Option<Vec<f64>>,
+}
+
+impl OracleEstimator {
+    /// An oracle that has seen nothing yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
 
 impl CompletionEstimator for OracleEstimator {
-    fn estimate(&mut self, observation: &Observation) -> Result<Estimate, EstimatorError> {
-        observation
-            .true_completion
-            .clone()
+    fn estimate(&mut self, _observation: &Observation) -> Result<Estimate, EstimatorError> {
+        self.truth
+            .take()
             .map(Estimate::new)
             .ok_or(EstimatorError::Missing("the simulator's ground truth"))
+    }
+
+    fn see_truth(&mut self, true_completion: &[f64]) {
+        self.truth = Some(true_completion.to_vec());
     }
 }
 
@@ -123,6 +151,8 @@ impl CompletionEstimator for OracleEstimator {
 /// every estimate through unchanged.
 pub struct Agreement<E> {
     inner: E,
+    /// The truth shown for the next estimate.
+    truth: Option<Vec<f64>>,
     running: Vec<f64>,
     sum_abs: f64,
     values: usize,
@@ -134,6 +164,7 @@ impl<E: CompletionEstimator> Agreement<E> {
     pub fn new(inner: E) -> Self {
         Self {
             inner,
+            truth: None,
             running: Vec::new(),
             sum_abs: 0.0,
             values: 0,
@@ -158,14 +189,19 @@ impl<E: CompletionEstimator> CompletionEstimator for Agreement<E> {
         for (r, v) in self.running.iter_mut().zip(c) {
             *r = r.max(*v);
         }
-        if let Some(truth) = &observation.true_completion {
-            for (r, t) in self.running.iter().zip(truth) {
+        if let Some(truth) = self.truth.take() {
+            for (r, t) in self.running.iter().zip(&truth) {
                 self.sum_abs += (r - t).abs();
                 self.values += 1;
             }
             self.observations += 1;
         }
         Ok(estimate)
+    }
+
+    fn see_truth(&mut self, true_completion: &[f64]) {
+        self.truth = Some(true_completion.to_vec());
+        self.inner.see_truth(true_completion);
     }
 
     fn inspection(&self) -> Option<&Inspection> {
@@ -178,21 +214,40 @@ mod tests {
     use super::*;
     use nalgebra::Isometry3;
 
-    fn observation(truth: Option<Vec<f64>>) -> Observation {
+    fn observation() -> Observation {
         Observation {
             time_s: 0.0,
-            true_completion: truth,
             frame: None,
             drilling_frame: Isometry3::identity(),
             force: Vec::new(),
         }
     }
 
+    /// Shows `estimator` the truth, where there is one, and asks for its estimate.
+    fn estimate_with(
+        estimator: &mut impl CompletionEstimator,
+        truth: Option<&[f64]>,
+    ) -> Result<Estimate, EstimatorError> {
+        if let Some(truth) = truth {
+            estimator.see_truth(truth);
+        }
+        estimator.estimate(&observation())
+    }
+
     #[test]
     fn oracle_without_ground_truth_is_an_error() {
-        let err = OracleEstimator.estimate(&observation(None)).unwrap_err();
+        let err = OracleEstimator::new().estimate(&observation()).unwrap_err();
         assert!(matches!(err, EstimatorError::Missing(_)), "{err:?}");
         assert!(err.to_string().contains("ground truth"), "{err}");
+    }
+
+    #[test]
+    fn the_oracle_answers_each_truth_once() {
+        let mut oracle = OracleEstimator::new();
+        let read = estimate_with(&mut oracle, Some(&[0.25, 0.5])).unwrap();
+        assert_eq!(read, Estimate::new(vec![0.25, 0.5]));
+        // No truth shown since: no stale answer.
+        assert!(oracle.estimate(&observation()).is_err());
     }
 
     /// Says a fixed sequence of estimates.
@@ -208,14 +263,11 @@ mod tests {
     fn agreement_measures_the_running_maximum_and_passes_estimates_through() {
         let mut a = Agreement::new(Scripted(vec![vec![0.5, 0.2], vec![0.1, 0.4]]));
         assert_eq!(a.mean_abs_error(), None);
-        let truth = Some(vec![0.5, 0.5]);
-        let first = a.estimate(&observation(truth.clone())).unwrap();
+        let truth = Some(&[0.5, 0.5][..]);
+        let first = estimate_with(&mut a, truth).unwrap();
         assert_eq!(first, Estimate::with_std(vec![0.5, 0.2], vec![0.1, 0.2]));
         // The second estimate goes down at point 0: the planner keeps 0.5 there.
-        assert_eq!(
-            a.estimate(&observation(truth)).unwrap().completion,
-            [0.1, 0.4]
-        );
+        assert_eq!(estimate_with(&mut a, truth).unwrap().completion, [0.1, 0.4]);
         // |0.5 − 0.5| + |0.2 − 0.5| + |0.5 − 0.5| + |0.4 − 0.5| over 4 values.
         let (mean, observations) = a.mean_abs_error().unwrap();
         assert!((mean - 0.1).abs() < 1e-12, "{mean}");
@@ -224,12 +276,11 @@ mod tests {
 
     #[test]
     fn decorators_compose_through_references_and_boxes() {
-        let mut oracle = OracleEstimator;
+        let mut oracle = OracleEstimator::new();
         let boxed: Box<dyn CompletionEstimator + '_> = Box::new(&mut oracle);
         let mut chain = Agreement::new(Agreement::new(boxed));
-        let truth = Some(vec![0.25, 1.0, 0.0]);
         assert_eq!(
-            chain.estimate(&observation(truth)).unwrap(),
+            estimate_with(&mut chain, Some(&[0.25, 1.0, 0.0])).unwrap(),
             Estimate::new(vec![0.25, 1.0, 0.0])
         );
         assert_eq!(chain.mean_abs_error(), Some((0.0, 1)));

@@ -1,7 +1,9 @@
 //! The closed loop (docs/design.md, "The loop"): every control period the estimator reads the
 //! platform, the planner turns the monotone completion into a tool target, the controller turns
 //! the target into joint velocities, the arm takes them, and the platform lets one period pass.
-//! Observers get a read-only record of each tick.
+//! Observers get a read-only record of each tick. A method that reads force has its samples
+//! turned into the planner's inputs by the force-sensing stage (`sensing`); the simulator's
+//! truth is read beside each observation ([`Platform::truth`]), never inside it.
 //!
 //! The loop's parts come from the scenario once ([`LoopParts`]), the same for the simulator and
 //! the real arm; the platform ([`Platform`]) and the estimator ([`CompletionEstimator`]) are
@@ -10,6 +12,7 @@
 mod asynchronous;
 mod estimator;
 mod platform;
+mod sensing;
 mod setup;
 
 pub use asynchronous::{AsyncEstimator, PlatformClock};
@@ -21,16 +24,15 @@ pub use estimator::{
 pub use platform::{Observation, Platform, PlatformError};
 pub use setup::{LoopParts, LoopSetupError};
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 
 use std::collections::VecDeque;
 
 use crate::arm::{Arm, ArmError, VelocityArm};
-use crate::breakthrough::{BreakthroughDetector, BreakthroughParams};
-use crate::contact::ThrustMonitor;
 use crate::control::{ControlError, ControlOutput, Controller, ToolGoal};
-use crate::force_window::{PassWindow, PassWindows};
+use crate::force_window::LabelledWindow;
 use crate::planner::{Planner, PlannerError, PlannerInput};
+use sensing::{ForceSensing, PathRecord};
 
 /// A read-only record of one control tick.
 #[derive(Debug)]
@@ -114,7 +116,7 @@ pub struct SessionReport {
     pub breakthroughs_s: Vec<f64>,
     /// The force window of every pass over a point (a method that reads force), labelled
     /// with the true completion where the platform knows it.
-    pub pass_windows: Vec<PassWindow>,
+    pub pass_windows: Vec<LabelledWindow>,
     /// Each point's true completion when the method held it (trepan, on a platform that
     /// knows the truth; `None` for a point never held): how far through a point was when the
     /// method believed it was.
@@ -142,20 +144,8 @@ pub struct DrillingSession<'a> {
     estimate_every: u64,
     /// Largest position error after the first lap so far.
     max_tracking_m: f64,
-    /// The thrust read from the force sensor, for a method that reads it.
-    thrust: Option<ThrustMonitor>,
-    /// Breakthroughs in that force.
-    breakthrough: BreakthroughDetector,
-    /// When they were detected.
-    breakthroughs_s: Vec<f64>,
-    /// The force of each pass over a point.
-    windows: PassWindows,
-    /// The windows so far, labelled with the truth where the platform gives it.
-    pass_windows: Vec<PassWindow>,
-    /// Reads a point's completion from its window (trepan, optional).
-    force_estimator: Option<&'a mut dyn ForceEstimator>,
-    /// Where the path and the tool were at the ticks since the last observation.
-    path: VecDeque<PathRecord>,
+    /// The force-sensing stage, for a method that reads force.
+    sensing: Option<ForceSensing<'a>>,
     /// Estimates read but not yet due at the planner (a latency), oldest first.
     pending: VecDeque<PendingEstimate>,
     /// Each point's true completion when it was first seen held.
@@ -169,17 +159,6 @@ struct PendingEstimate {
     estimate: Estimate,
 }
 
-/// Where the path and the tool were at one tick, for the force samples taken during it.
-#[derive(Debug, Clone, Copy)]
-struct PathRecord {
-    time_s: f64,
-    angle_rad: f64,
-    z_m: f64,
-    lap: u64,
-    /// The tool's (the force sensor's) orientation in the arm's base frame.
-    tool: UnitQuaternion<f64>,
-}
-
 impl<'a> DrillingSession<'a> {
     /// A session over `parts` (their planner fresh, at tick 0).
     pub fn new(parts: LoopParts, estimator: &'a mut dyn CompletionEstimator) -> Self {
@@ -188,25 +167,19 @@ impl<'a> DrillingSession<'a> {
         let estimate_every = ((1.0 / parts.timing.perception_hz) / period + 1e-9)
             .floor()
             .max(1.0) as u64;
-        let thrust = parts
+        let sensing = parts
             .planner
             .params()
             .method
             .needs_force()
-            .then(|| ThrustMonitor::new(parts.contact));
+            .then(|| ForceSensing::new(parts.contact, circle));
         Self {
             parts,
             estimator,
             observers: Vec::new(),
             estimate_every,
             max_tracking_m: 0.0,
-            thrust,
-            breakthrough: BreakthroughDetector::new(BreakthroughParams::default()),
-            breakthroughs_s: Vec::new(),
-            windows: PassWindows::new(circle),
-            pass_windows: Vec::new(),
-            force_estimator: None,
-            path: VecDeque::new(),
+            sensing,
             pending: VecDeque::new(),
             held_truth: vec![None; circle.len()],
         }
@@ -215,7 +188,9 @@ impl<'a> DrillingSession<'a> {
     /// Reads each pass's force window with `estimator` and gives the planner its completion
     /// ([`Planner::observe_force`]); a method that reads no force ignores it.
     pub fn with_force_estimator(mut self, estimator: &'a mut dyn ForceEstimator) -> Self {
-        self.force_estimator = Some(estimator);
+        if let Some(sensing) = self.sensing.as_mut() {
+            sensing.set_estimator(estimator);
+        }
         self
     }
 
@@ -263,8 +238,14 @@ impl<'a> DrillingSession<'a> {
             ticks: planner.ticks(),
             max_tracking_error_m: self.max_tracking_m,
             completion: planner.completion().to_vec(),
-            breakthroughs_s: self.breakthroughs_s.clone(),
-            pass_windows: self.pass_windows.clone(),
+            breakthroughs_s: self
+                .sensing
+                .as_ref()
+                .map_or_else(Vec::new, |s| s.breakthroughs_s().to_vec()),
+            pass_windows: self
+                .sensing
+                .as_ref()
+                .map_or_else(Vec::new, |s| s.pass_windows().to_vec()),
             held_truth: self.held_truth.clone(),
         }
     }
@@ -272,7 +253,15 @@ impl<'a> DrillingSession<'a> {
     /// Estimates c_i from an observation and gives it to the planner.
     fn estimate<P: Platform + ?Sized>(&mut self, platform: &mut P) -> Result<(), SessionError> {
         let observation = platform.observe().map_err(SessionError::Observe)?;
-        self.sense(&observation)?;
+        // The evaluation probe, beside the observation: it labels and reports, and only the
+        // estimators that evaluate look at it.
+        let truth = platform.truth();
+        if let Some(sensing) = self.sensing.as_mut() {
+            sensing.take(&observation, truth.as_deref(), &mut self.parts.planner)?;
+        }
+        if let Some(truth) = &truth {
+            self.estimator.see_truth(truth);
+        }
         let estimate = self
             .estimator
             .estimate(&observation)
@@ -289,7 +278,7 @@ impl<'a> DrillingSession<'a> {
                 estimate,
             });
         }
-        self.note_holds(observation.true_completion.as_deref());
+        self.note_holds(truth.as_deref());
         Ok(())
     }
 
@@ -323,69 +312,6 @@ impl<'a> DrillingSession<'a> {
         Ok(())
     }
 
-    /// Gives the planner the thrust readings of the observation's force samples, each with
-    /// where the path was at its time.
-    fn sense(&mut self, observation: &Observation) -> Result<(), SessionError> {
-        let Some(monitor) = self.thrust.as_mut() else {
-            return Ok(());
-        };
-        if observation.force.is_empty() && monitor.tare().is_none() && observation.time_s > 1.0 {
-            let method = self.parts.planner.params().method;
-            return Err(SessionError::NoForce(method.name));
-        }
-        for sample in &observation.force {
-            // The path's place at the last tick that began at or before the sample.
-            while self.path.len() > 1 && self.path[1].time_s <= sample.time_s {
-                self.path.pop_front();
-            }
-            let Some(&PathRecord {
-                angle_rad: angle,
-                z_m: z,
-                lap,
-                tool,
-                ..
-            }) = self.path.front()
-            else {
-                continue;
-            };
-            let Some(reading) = monitor.push(sample, &tool) else {
-                continue;
-            };
-            let planner = &mut self.parts.planner;
-            let thrust = PlannerInput::Thrust {
-                angle_rad: angle,
-                z_m: z,
-                lap,
-                reading: &reading,
-            };
-            planner.take(thrust).map_err(SessionError::Plan)?;
-            if let Some(found) = self.breakthrough.push(&reading) {
-                self.breakthroughs_s.push(found.time_s);
-                let breakthrough = PlannerInput::Breakthrough { angle_rad: angle };
-                planner.take(breakthrough).map_err(SessionError::Plan)?;
-            }
-            let depth = planner.depth_under_surface(angle, z);
-            if let Some(mut window) = self.windows.push(&reading, angle, depth) {
-                window.truth = observation
-                    .true_completion
-                    .as_ref()
-                    .and_then(|t| t.get(window.point).copied());
-                if let Some(estimator) = self.force_estimator.as_mut() {
-                    let read = estimator
-                        .estimate(&window)
-                        .map_err(SessionError::Estimate)?;
-                    let read = PlannerInput::ForceReading {
-                        point: window.point,
-                        read,
-                    };
-                    planner.take(read).map_err(SessionError::Plan)?;
-                }
-                self.pass_windows.push(window);
-            }
-        }
-        Ok(())
-    }
-
     /// One control tick: estimate (every k-th tick, k·T ≤ 1/perception_hz), plan, control,
     /// command, let the period pass. Returns how the session ends when it does, having then
     /// done nothing; [`run`](Self::run) loops this and stops the arm.
@@ -414,10 +340,10 @@ impl<'a> DrillingSession<'a> {
         let goal = ToolGoal::from_target(&self.parts.drilling_frame, &target);
         let control = self.parts.controller.step(&q, &goal, None);
         // The tool's orientation the controller found (a fault ends the tick below).
-        if self.thrust.is_some()
+        if let Some(sensing) = self.sensing.as_mut()
             && let Some(tool) = control.tool_rotation
         {
-            self.path.push_back(PathRecord {
+            sensing.record(PathRecord {
                 time_s: platform.time_s(),
                 angle_rad: target.angle_rad,
                 z_m: target.position_m.z,
@@ -515,16 +441,18 @@ mod tests {
         fn observe(&mut self) -> Result<Observation, PlatformError> {
             Ok(Observation {
                 time_s: self.time,
-                true_completion: Some(
-                    self.deepest
-                        .iter()
-                        .map(|d| (d / self.thickness).clamp(0.0, 1.0))
-                        .collect(),
-                ),
                 frame: None,
                 drilling_frame: self.frame,
                 force: Vec::new(),
             })
+        }
+        fn truth(&self) -> Option<Vec<f64>> {
+            Some(
+                self.deepest
+                    .iter()
+                    .map(|d| (d / self.thickness).clamp(0.0, 1.0))
+                    .collect(),
+            )
         }
         fn tick(&mut self, period_s: f64) -> Result<(), PlatformError> {
             self.arm.advance(period_s);
@@ -587,7 +515,7 @@ mod tests {
     #[test]
     fn loop_drills_until_the_stop_rule() {
         let (parts, mut platform) = flat(10.0);
-        let mut oracle = OracleEstimator;
+        let mut oracle = OracleEstimator::new();
         let mut session = DrillingSession::new(parts, &mut oracle);
         let report = session.run(&mut platform);
         assert!(matches!(report.end, SessionEnd::StopRule), "{report:?}");
@@ -611,7 +539,7 @@ mod tests {
         let run = |latency_s: f64| {
             let (mut parts, mut platform) = flat(10.0);
             parts.timing.latency_s = latency_s;
-            let mut oracle = OracleEstimator;
+            let mut oracle = OracleEstimator::new();
             let mut session = DrillingSession::new(parts, &mut oracle);
             let mut seen = Vec::new();
             for _ in 0..900 {
@@ -677,16 +605,14 @@ mod tests {
                 self.0.time_s()
             }
             fn observe(&mut self) -> Result<Observation, PlatformError> {
-                let mut o = self.0.observe()?;
-                o.true_completion = None;
-                Ok(o)
+                self.0.observe()
             }
             fn tick(&mut self, period_s: f64) -> Result<(), PlatformError> {
                 self.0.tick(period_s)
             }
         }
         let (parts, platform) = flat(10.0);
-        let mut oracle = OracleEstimator;
+        let mut oracle = OracleEstimator::new();
         let report = DrillingSession::new(parts, &mut oracle).run(&mut Blind(platform));
         assert!(
             matches!(

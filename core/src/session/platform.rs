@@ -7,13 +7,12 @@ use crate::arm::{Arm, ArmError};
 use crate::camera::Frame;
 use crate::force::ForceSample;
 
-/// What the platform shows the estimator at one instant.
+/// What the platform shows the estimator at one instant: what real sensors give, never the
+/// simulator's truth ([`Platform::truth`] is read beside it).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Observation {
     /// Platform time, seconds.
     pub time_s: f64,
-    /// The simulator's exact completion at the planner's point angles; `None` on real hardware.
-    pub true_completion: Option<Vec<f64>>,
     /// The camera image, when the platform has a camera feeding the estimator (its camera
     /// model is in the arm's base frame).
     pub frame: Option<Frame>,
@@ -53,6 +52,8 @@ pub enum PlatformError {
 ///   command during the tick.
 /// - `observe` must not change what the arm or the specimen do (it may render or capture);
 ///   its [`Observation::drilling_frame`] is the frame the platform was built around.
+/// - `truth` must not change the platform; like `observe`, it reads the state the last tick
+///   left.
 /// - `halted` lets a simulator end a trial early once its outcome is decided (a ruptured
 ///   membrane) and real hardware stop on the operator's word or a fault.
 pub trait Platform {
@@ -66,6 +67,15 @@ pub trait Platform {
     fn tick(&mut self, period_s: f64) -> Result<(), PlatformError>;
     /// Why the platform ended the trial, if it did.
     fn halted(&self) -> Option<String> {
+        None
+    }
+    /// The evaluation probe: the exact completion at the planner's point angles now, where
+    /// the platform knows it (a simulator; `None` on real hardware). The session reads it
+    /// beside each observation for what it reports and labels, and shows it only to the
+    /// estimators that evaluate ([`CompletionEstimator::see_truth`]).
+    ///
+    /// [`CompletionEstimator::see_truth`]: crate::session::CompletionEstimator::see_truth
+    fn truth(&self) -> Option<Vec<f64>> {
         None
     }
 }
