@@ -235,7 +235,33 @@ pub struct Band {
     removed_membrane: u64,
     /// Scratch: the columns under the burr in the current step.
     touched: Vec<usize>,
+    /// Tells this band from others to a renderer's copy of its completion ([`ChangedColumns`]).
+    id: u64,
+    /// Counts the steps that changed a column's shell.
+    generation: u64,
+    /// The generation at the last [`take_changed`](Self::take_changed).
+    taken_at: u64,
+    /// The columns whose shell changed since then, each once, and which those are.
+    changed: Vec<u32>,
+    listed: Vec<bool>,
 }
+
+/// The columns whose completion changed between two generations of a band: what a copy of its
+/// completion grid needs to stay current ([`Band::take_changed`]).
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct ChangedColumns {
+    /// The band they belong to.
+    pub band: u64,
+    /// The generation the copy must show for the change to bring it up to date.
+    pub since: u64,
+    /// The generation it shows after.
+    pub until: u64,
+    /// Column indices, each once.
+    pub columns: Vec<u32>,
+}
+
+/// Tells bands apart: each takes the next.
+static NEXT_BAND_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 impl Band {
     /// Voxelises the layers `geometry(x, y)` gives over the annulus.
@@ -299,6 +325,7 @@ impl Band {
             }
             rows.push(spans);
         }
+        let n_columns = columns.len();
         Ok(Self {
             params,
             half,
@@ -310,6 +337,11 @@ impl Band {
             removed_shell: 0,
             removed_membrane: 0,
             touched: Vec::new(),
+            id: NEXT_BAND_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
+            generation: 0,
+            taken_at: 0,
+            changed: Vec::new(),
+            listed: vec![false; n_columns],
         })
     }
 
@@ -401,6 +433,7 @@ impl Band {
         let mut membrane_stiffness = 0.0;
         let (mut deepest_ratio, mut worn_ratio) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
         let centre_column = self.column_at(c.x, c.y);
+        let mut changed_any = false;
         // Reuse one list of columns across calls: this runs every physics substep.
         let mut touched = std::mem::take(&mut self.touched);
         touched.clear();
@@ -479,6 +512,11 @@ impl Band {
                 continue;
             }
             let slot = self.slot(index);
+            if !self.listed[index] {
+                self.listed[index] = true;
+                self.changed.push(index as u32);
+            }
+            changed_any = true;
             let col = &mut self.columns[index];
             let damage = if column.suture {
                 suture_damage
@@ -506,6 +544,9 @@ impl Band {
             }
         }
         self.touched = touched;
+        if changed_any {
+            self.generation += 1;
+        }
         // Shell force: stiffness × interference along the mean outward direction.
         let count = out.interference_m3 / voxel_volume;
         if count > 0.0 {
@@ -553,6 +594,50 @@ impl Band {
                 }
             }
         }
+    }
+
+    /// This band's identity, for a copy of its completion ([`ChangedColumns::band`]).
+    pub fn id(&self) -> u64 {
+        self.id
+    }
+
+    /// Counts the steps that changed a column's shell so far.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// The columns whose shell changed since the last call, and the generations between.
+    pub fn take_changed(&mut self) -> ChangedColumns {
+        for &c in &self.changed {
+            self.listed[c as usize] = false;
+        }
+        let out = ChangedColumns {
+            band: self.id,
+            since: self.taken_at,
+            until: self.generation,
+            columns: std::mem::take(&mut self.changed),
+        };
+        self.taken_at = self.generation;
+        out
+    }
+
+    /// Writes the completion of `columns` into `out` (laid out as
+    /// [`completion_grid`](Self::completion_grid)'s); the smallest rectangle of the grid that
+    /// holds them, as (i, j) of its low corner and its width and height in columns.
+    pub fn write_completion(&self, columns: &[u32], out: &mut [f32]) -> Option<[u32; 4]> {
+        let side = 2 * self.half as usize;
+        let d = self.params.voxel_m;
+        let (mut lo, mut hi) = ([u32::MAX; 2], [0u32; 2]);
+        for &index in columns {
+            let [x, y] = self.centres[index as usize];
+            // Column i has its centre at (i − half + 0.5)·Δ.
+            let i = (x / d + self.half as f64 - 0.5).round() as u32;
+            let j = (y / d + self.half as f64 - 0.5).round() as u32;
+            out[j as usize * side + i as usize] = self.column_completion(index as usize) as f32;
+            lo = [lo[0].min(i), lo[1].min(j)];
+            hi = [hi[0].max(i), hi[1].max(j)];
+        }
+        (!columns.is_empty()).then(|| [lo[0], lo[1], hi[0] - lo[0] + 1, hi[1] - lo[1] + 1])
     }
 
     /// Removed fraction of the shell in the column containing (x, y), counting the lost

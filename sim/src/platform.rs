@@ -224,6 +224,8 @@ impl SimPlatform {
     pub fn render(&mut self) -> Result<Rendered, RenderError> {
         let tip = self.tip_in_frame()?;
         let camera = self.camera.as_mut().ok_or_else(no_camera)?;
+        let changes = self.band.take_changed();
+        camera.renderer.sync_completion(&self.band, &changes);
         let mut out = camera.renderer.render(&self.band, &tip, self.time_s)?;
         self.finish_frame(&mut out.frame);
         Ok(out)
@@ -234,6 +236,8 @@ impl SimPlatform {
     pub fn render_image(&mut self) -> Result<Frame, RenderError> {
         let tip = self.tip_in_frame()?;
         let camera = self.camera.as_mut().ok_or_else(no_camera)?;
+        let changes = self.band.take_changed();
+        camera.renderer.sync_completion(&self.band, &changes);
         let mut frame = camera
             .renderer
             .render_image(&self.band, &tip, self.time_s)?;

@@ -22,7 +22,7 @@ use rand::{Rng, RngExt};
 use trepan_core::camera::{CameraModel, Frame};
 use trepan_core::perception::{PixelBox, Target, bbox_of_nonzero, target};
 
-use crate::band::Band;
+use crate::band::{Band, ChangedColumns};
 use gpu::{COLOR_FORMAT, DEPTH_FORMAT, Gpu, LABEL_FORMAT, RenderTarget, Uniforms, texture_2d};
 pub use mesh::DrillShape;
 use mesh::{Vertex, drill_mesh, shell_grid, suture_map};
@@ -246,6 +246,10 @@ pub struct Renderer {
     completion_texture: wgpu::Texture,
     completion_side: u32,
     completion_cpu: Vec<f32>,
+    /// The band and generation the completion texture shows, once it shows one.
+    synced: Option<(u64, u64)>,
+    /// The grid's rectangle changed since the texture was last written: (i, j, width, height).
+    dirty: Option<[u32; 4]>,
     color: RenderTarget,
     labels: RenderTarget,
     depth: wgpu::TextureView,
@@ -387,6 +391,8 @@ impl Renderer {
             completion_texture,
             completion_side: side,
             completion_cpu: vec![0.0; (side * side) as usize],
+            synced: None,
+            dirty: None,
             depth,
             camera,
             look,
@@ -399,6 +405,23 @@ impl Renderer {
                 seam_side as f32,
             ],
         })
+    }
+
+    /// Brings the copy of the band's completion up to date with `changes` (taken from the band
+    /// since its last ones), so that the next render writes only what changed. Changes that do
+    /// not follow on from what the copy shows are ignored: the next render then copies the
+    /// whole grid, as it does for a band it has not seen.
+    pub fn sync_completion(&mut self, band: &Band, changes: &ChangedColumns) {
+        if self.synced != Some((changes.band, changes.since)) || changes.band != band.id() {
+            return;
+        }
+        if let Some(rect) = band.write_completion(&changes.columns, &mut self.completion_cpu) {
+            self.dirty = Some(match self.dirty {
+                None => rect,
+                Some(d) => union(d, rect),
+            });
+        }
+        self.synced = Some((changes.band, changes.until));
     }
 
     /// The adapter in use: name, backend, device type.
@@ -475,27 +498,39 @@ impl Renderer {
         with_labels: bool,
     ) -> Result<(Vec<u8>, Vec<u8>), RenderError> {
         let (w, h) = (self.camera.intrinsics.width, self.camera.intrinsics.height);
-        band.completion_grid(&mut self.completion_cpu);
         let side = self.completion_side;
-        self.queue.write_texture(
-            wgpu::TexelCopyTextureInfo {
-                texture: &self.completion_texture,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            bytemuck::cast_slice(&self.completion_cpu),
-            wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(side * 4),
-                rows_per_image: Some(side),
-            },
-            wgpu::Extent3d {
-                width: side,
-                height: side,
-                depth_or_array_layers: 1,
-            },
-        );
+        let now = (band.id(), band.generation());
+        // The whole grid unless the copy was kept current ([`Self::sync_completion`]): the
+        // texture then takes only the rectangle that changed, the same texels either way.
+        let rect = if self.synced == Some(now) {
+            self.dirty.take()
+        } else {
+            band.completion_grid(&mut self.completion_cpu);
+            self.synced = Some(now);
+            self.dirty = None;
+            Some([0, 0, side, side])
+        };
+        if let Some([i, j, width, height]) = rect {
+            self.queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &self.completion_texture,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d { x: i, y: j, z: 0 },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                bytemuck::cast_slice(&self.completion_cpu),
+                wgpu::TexelCopyBufferLayout {
+                    offset: (u64::from(j) * u64::from(side) + u64::from(i)) * 4,
+                    bytes_per_row: Some(side * 4),
+                    rows_per_image: Some(height),
+                },
+                wgpu::Extent3d {
+                    width,
+                    height,
+                    depth_or_array_layers: 1,
+                },
+            );
+        }
         let posed: Vec<Vertex> = self
             .drill_mesh
             .iter()
@@ -621,6 +656,16 @@ fn view_projection(camera: &CameraModel) -> [[f32; 4]; 4] {
     out
 }
 
+/// The smallest rectangle (i, j, width, height) holding both.
+fn union(a: [u32; 4], b: [u32; 4]) -> [u32; 4] {
+    let (i, j) = (a[0].min(b[0]), a[1].min(b[1]));
+    let (i1, j1) = (
+        (a[0] + a[2]).max(b[0] + b[2]),
+        (a[1] + a[3]).max(b[1] + b[3]),
+    );
+    [i, j, i1 - i, j1 - j]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -731,6 +776,45 @@ mod tests {
             }
         }
         (n > 0.0).then(|| [su / n, sv / n])
+    }
+
+    #[test]
+    fn a_completion_kept_current_renders_as_a_whole_copy_does() {
+        let mut s = scene();
+        let (Some(mut kept), Some(mut fresh)) = (renderer(&s), renderer(&s)) else {
+            return;
+        };
+        let tip = tip_at(Vector3::new(8e-3, 0.0, 1e-3));
+        // A groove cut in steps, the kept renderer synced between them as a trial does.
+        let first = s.band.take_changed();
+        kept.sync_completion(&s.band, &first);
+        kept.render(&s.band, &tip, 0.0).unwrap();
+        let mut changes = ChangedColumns::default();
+        for k in 0..12 {
+            let a = 0.05 * k as f64;
+            cut(&mut s, 8e-3 * a.cos(), 8e-3 * a.sin(), 0.1e-3);
+            changes = s.band.take_changed();
+            kept.sync_completion(&s.band, &changes);
+            if k % 4 == 3 {
+                kept.render_image(&s.band, &tip, 0.0).unwrap();
+            }
+        }
+        assert!(!changes.columns.is_empty(), "the last cut changed columns");
+        let a = kept.render(&s.band, &tip, 0.0).unwrap();
+        let b = fresh.render(&s.band, &tip, 0.0).unwrap();
+        assert_eq!(a.frame.rgb, b.frame.rgb);
+        assert_eq!(a.labels.completion, b.labels.completion);
+        // Changes that do not follow on from what a copy shows are not applied: the next
+        // render copies the whole grid.
+        cut(&mut s, 0.0, 8e-3, 0.1e-3);
+        let skipped = s.band.take_changed();
+        cut(&mut s, 0.0, -8e-3, 0.1e-3);
+        let after = s.band.take_changed();
+        kept.sync_completion(&s.band, &after);
+        assert!(!skipped.columns.is_empty());
+        let a = kept.render(&s.band, &tip, 0.0).unwrap();
+        let b = fresh.render(&s.band, &tip, 0.0).unwrap();
+        assert_eq!(a.labels.completion, b.labels.completion);
     }
 
     #[test]
