@@ -53,10 +53,13 @@ pub const DEFAULT_SCENARIO_TOML: &str = include_str!("../../../scenarios/paper-e
 /// # Panics
 /// If the section does not type as `T` (the embedded file is tested).
 pub fn paper_section<T: DeserializeOwned>(name: &str) -> Option<T> {
-    let table: toml::Table = DEFAULT_SCENARIO_TOML
-        .parse()
-        .expect("the embedded default scenario is TOML");
-    let section = table.get(name)?.clone();
+    // Parsed once: every left-out `[egg]` and each paper test fixture reads a section of it.
+    static PAPER: std::sync::LazyLock<toml::Table> = std::sync::LazyLock::new(|| {
+        DEFAULT_SCENARIO_TOML
+            .parse()
+            .expect("the embedded default scenario is TOML")
+    });
+    let section = PAPER.get(name)?.clone();
     Some(
         section
             .try_into()

@@ -186,7 +186,7 @@ impl<'a> DrillingSession<'a> {
     }
 
     /// Reads each pass's force window with `estimator` and gives the planner its completion
-    /// ([`Planner::observe_force`]); a method that reads no force ignores it.
+    /// ([`PlannerInput::ForceReading`]); a method that reads no force ignores it.
     pub fn with_force_estimator(mut self, estimator: &'a mut dyn ForceEstimator) -> Self {
         if let Some(sensing) = self.sensing.as_mut() {
             sensing.set_estimator(estimator);
