@@ -21,7 +21,9 @@ scripts/module-cycles.py
 cargo clippy --workspace --all-targets --locked -- -D warnings
 # The V4L2 camera is behind a feature (bindgen needs libclang): lint it, and build the tests
 # with it. Naming it across the workspace keeps one feature resolution (no second build).
-cargo clippy --workspace --all-targets --locked --features trepan-hw/v4l2 -- -D warnings
+cargo clippy --workspace --all-targets --locked --features trepan-hw/v4l2,rerun -- -D warnings
+# The GPU path (burn's wgpu backend for training and inference) is a feature too: lint it.
+cargo clippy --workspace --all-targets --locked --features gpu -- -D warnings
 # The tests that measure time (the real loop's periods, the Net F/T stream, the armed run) sit
 # in modules named `timing`: they run in a step of their own, one at a time, so that the batch
 # tests do not share their two cores. The benches run once each in test mode in a step of
@@ -29,4 +31,7 @@ cargo clippy --workspace --all-targets --locked --features trepan-hw/v4l2 -- -D 
 cargo test --workspace --tests --locked --features trepan-hw/v4l2 -- --skip timing::
 cargo test --workspace --bench '*' --locked --features trepan-hw/v4l2
 cargo test --workspace --tests --locked --features trepan-hw/v4l2 timing:: -- --test-threads 1
+# Recording for rerun is the `rerun` feature, off by default (the steps above test its refusal):
+# the recordings' own tests with it on.
+cargo test --locked --features trepan-hw/v4l2,rerun --test tests record::
 cargo test --workspace --doc --locked

@@ -15,6 +15,7 @@ mod kinematics;
 mod placement;
 mod progress;
 mod real;
+#[cfg(feature = "rerun")]
 mod record;
 mod render;
 mod report;

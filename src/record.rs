@@ -18,8 +18,6 @@
 //! beside the network's completion heatmap and drill mask, the 3D world with the arm and the
 //! groove, the points' completion and depth, and the events.
 
-use std::path::Path;
-
 use anyhow::Context;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rerun::RecordingStream;
@@ -36,16 +34,10 @@ use trepan_core::spline::{ClosedSpline, SplineKind};
 use trepan_net::estimator::BAR_BINS;
 use trepan_sim::platform::SimPlatform;
 
+use crate::trial::{Sink, TrialLog};
+
 /// The timeline everything is logged on.
 const TIMELINE: &str = "sim_time";
-
-/// Where a recording goes.
-pub enum Sink<'a> {
-    /// An .rrd file.
-    File(&'a Path),
-    /// A viewer started for it (needs the `rerun` viewer on PATH).
-    Spawn,
-}
 
 /// A rerun recording of one trial.
 pub struct Recording {
@@ -172,10 +164,12 @@ impl Recording {
         };
         Ok(Self { rec })
     }
+}
 
+impl TrialLog for Recording {
     /// What stays for the whole trial: the axes, the arm's geometry from its URDF, the
     /// drilling frame and its circle.
-    pub fn log_setup(
+    fn log_setup(
         &self,
         urdf: &str,
         drilling_frame: &Isometry3<f64>,
@@ -245,7 +239,7 @@ impl Recording {
     }
 
     /// The band's removed voxels (every `stride`-th, to keep the file small), drilling frame.
-    pub fn log_band(&self, platform: &SimPlatform, stride: usize) -> anyhow::Result<()> {
+    fn log_band(&self, platform: &SimPlatform, stride: usize) -> anyhow::Result<()> {
         self.rec
             .set_duration_secs(TIMELINE, trepan_core::session::Platform::time_s(platform));
         let centres = platform.band().removed_voxel_centres();
@@ -264,7 +258,7 @@ impl Recording {
     }
 
     /// The outcome as an event at the end of the trial, and where the membrane broke.
-    pub fn log_outcome(&self, report: &TrialReport) -> anyhow::Result<()> {
+    fn log_outcome(&self, report: &TrialReport) -> anyhow::Result<()> {
         let rec = &self.rec;
         rec.set_duration_secs(TIMELINE, report.drilling_time_s);
         let (level, text) = match report.cause {
@@ -290,7 +284,7 @@ impl Recording {
     }
 
     /// Waits until everything is written.
-    pub fn close(self) -> anyhow::Result<()> {
+    fn close(self: Box<Self>) -> anyhow::Result<()> {
         self.rec
             .flush_blocking()
             .context("cannot finish the recording")?;
@@ -299,28 +293,36 @@ impl Recording {
 
     /// An observer of the loop that logs into this recording: the circle of `radius_m`, the
     /// planner's spline of `kind`, the arm of `chain`.
-    pub fn observer(&self, radius_m: f64, kind: SplineKind, chain: SerialChain) -> TickLogger<'_> {
-        TickLogger {
+    fn observer(
+        &self,
+        radius_m: f64,
+        kind: SplineKind,
+        chain: SerialChain,
+    ) -> Box<dyn Observer + '_> {
+        Box::new(TickLogger {
             rec: &self.rec,
             chain,
             radius_m,
             kind,
             path: Vec::new(),
-        }
+        })
     }
 
     /// Wraps `inner` so that every estimate also logs its camera frame and what the
     /// estimator saw ([`CompletionEstimator::inspection`]); the estimates pass unchanged.
-    pub fn estimator<E: CompletionEstimator>(&self, inner: E) -> RecordedEstimator<'_, E> {
-        RecordedEstimator {
+    fn estimator<'a>(
+        &'a self,
+        inner: Box<dyn CompletionEstimator + 'a>,
+    ) -> Box<dyn CompletionEstimator + 'a> {
+        Box::new(RecordedEstimator {
             rec: &self.rec,
             inner,
-        }
+        })
     }
 }
 
 /// Logs the tick records: scalars per point, the arm, the planned spline, the drill's path.
-pub struct TickLogger<'a> {
+struct TickLogger<'a> {
     rec: &'a RecordingStream,
     chain: SerialChain,
     radius_m: f64,
@@ -396,7 +398,7 @@ impl Observer for TickLogger<'_> {
 
 /// An estimator that also logs the camera frame, what its inner estimator saw (crops and
 /// progress bar) and the bar of its estimate.
-pub struct RecordedEstimator<'a, E> {
+struct RecordedEstimator<'a, E> {
     rec: &'a RecordingStream,
     inner: E,
 }

@@ -12,13 +12,73 @@ use trepan_core::kinematics::{CVR038_URDF, SerialChain};
 use trepan_core::outcome::{Outcome, TrialReport};
 use trepan_core::scenario::PerceptionKind;
 use trepan_core::session::{Agreement, CompletionEstimator, Observer, OracleEstimator, Platform};
+use trepan_core::spline::SplineKind;
 use trepan_net::force_net::ForceNetEstimator;
 use trepan_sim::platform::SimPlatform;
 use trepan_sim::trial::Trial;
 
 use crate::cli::{PerceptionChoice, TrialArgs};
 use crate::estimators::open_network;
-use crate::record::{Recording, Sink};
+
+/// Where `trepan trial --save FILE` / `--spawn` sends a recording.
+pub enum Sink<'a> {
+    /// An .rrd file.
+    File(&'a Path),
+    /// A viewer started for it (needs the `rerun` viewer on PATH).
+    Spawn,
+}
+
+/// What a recorder of one trial takes from [`run_trial`]: the rerun recording of
+/// `src/record.rs`, built with the `rerun` feature. Logging must not change the trial: the
+/// observer only reads the ticks and the estimator passes the estimates through unchanged.
+pub trait TrialLog {
+    /// What stays for the whole trial: the arm's geometry from `urdf`, the drilling frame and
+    /// its circle of `radius_m`.
+    fn log_setup(
+        &self,
+        urdf: &str,
+        drilling_frame: &nalgebra::Isometry3<f64>,
+        radius_m: f64,
+    ) -> anyhow::Result<()>;
+    /// An observer that logs the loop's ticks: the circle of `radius_m`, the planner's spline
+    /// of `kind`, the arm of `chain`.
+    fn observer(
+        &self,
+        radius_m: f64,
+        kind: SplineKind,
+        chain: SerialChain,
+    ) -> Box<dyn Observer + '_>;
+    /// `inner`, also logging each camera frame and what `inner` saw.
+    fn estimator<'a>(
+        &'a self,
+        inner: Box<dyn CompletionEstimator + 'a>,
+    ) -> Box<dyn CompletionEstimator + 'a>;
+    /// The band's removed voxels, every `stride`-th.
+    fn log_band(&self, platform: &SimPlatform, stride: usize) -> anyhow::Result<()>;
+    /// The trial's outcome.
+    fn log_outcome(&self, report: &TrialReport) -> anyhow::Result<()>;
+    /// Flushes and closes the recording.
+    fn close(self: Box<Self>) -> anyhow::Result<()>;
+}
+
+/// Opens the recorder for `sink`.
+#[cfg(feature = "rerun")]
+fn open_recording(sink: Sink<'_>) -> anyhow::Result<Box<dyn TrialLog>> {
+    Ok(Box::new(crate::record::Recording::open(sink)?))
+}
+
+/// Without the `rerun` feature there is no recorder: says how to build one.
+#[cfg(not(feature = "rerun"))]
+fn open_recording(sink: Sink<'_>) -> anyhow::Result<Box<dyn TrialLog>> {
+    let asked = match sink {
+        Sink::File(path) => format!("--save {}", path.display()),
+        Sink::Spawn => "--spawn".to_string(),
+    };
+    bail!(
+        "{asked}: recording a trial needs trepan built with the `rerun` feature \
+         (`cargo run --release --features rerun -- trial ...`)"
+    )
+}
 
 /// Refuses a scenario whose backend is not the simulator, naming the command.
 pub fn require_sim(scenario: &Scenario, command: &str) -> anyhow::Result<()> {
@@ -39,7 +99,7 @@ pub fn run_trial(
     seed: u64,
     perception: PerceptionKind,
     model: Option<&Path>,
-    recording: Option<&Recording>,
+    recording: Option<&dyn TrialLog>,
 ) -> anyhow::Result<(TrialReport, Option<NetworkReading>)> {
     require_sim(scenario, "trepan trial")?;
     let mut trial = Trial::new(&scenario.sim_scenario(), seed)
@@ -78,11 +138,13 @@ pub fn run_trial(
     };
     let mut chain: Box<dyn CompletionEstimator + '_> = Box::new(base);
     if let Some(recording) = recording {
-        chain = Box::new(recording.estimator(chain));
+        chain = recording.estimator(chain);
     }
     let mut estimator = Agreement::new(chain);
-    let observers: Vec<&mut dyn Observer> =
-        ticks.iter_mut().map(|t| t as &mut dyn Observer).collect();
+    let observers: Vec<&mut dyn Observer> = ticks
+        .iter_mut()
+        .map(|t| -> &mut dyn Observer { t.as_mut() })
+        .collect();
     // The band every 5 s of sim time (every 4th voxel: the groove's shape, a small file).
     let mut next_band_s = 0.0;
     let watch = |platform: &SimPlatform| {
@@ -128,13 +190,13 @@ pub fn run(args: &TrialArgs) -> anyhow::Result<()> {
         (None, true) => Some(Sink::Spawn),
         (None, false) => None,
     };
-    let recording = sink.map(Recording::open).transpose()?;
+    let recording = sink.map(open_recording).transpose()?;
     let (report, reading) = run_trial(
         &scenario,
         args.seed,
         perception,
         args.model.as_deref(),
-        recording.as_ref(),
+        recording.as_deref(),
     )?;
     if let Some(recording) = recording {
         recording.close()?;
