@@ -153,6 +153,47 @@ fn network_batches_are_identical_across_job_counts() {
     assert!(summary(&a)["network_mean_abs_error"].as_f64().is_some());
 }
 
+/// Whole trials of the paper network scenario as shipped (trials 0–3 of its seed) give the
+/// same lines, wall times aside, with one job and with two, where two jobs on two cores also
+/// draw their frames on the trials' own threads (`LP_NUM_THREADS=0`, src/batch/threads.rs).
+/// Minutes in a release build: `scripts/long-tests.sh`.
+#[test]
+#[ignore = "four whole network trials twice: scripts/long-tests.sh"]
+fn paper_network_trials_are_identical_across_job_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = root().join("scenarios/paper-egg.toml");
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let Some(o) = trepan_with_camera(&[
+        "batch",
+        shipped.to_str().unwrap(),
+        "--out",
+        a.to_str().unwrap(),
+        "--trials",
+        "4",
+        "--jobs",
+        "1",
+    ]) else {
+        return;
+    };
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = batch(&shipped, &b, &["--trials", "4", "--jobs", "2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines = results(&a);
+    assert_eq!(lines.len(), 4);
+    for line in &lines {
+        assert_eq!(line["estimator"], "network");
+        // Whole trials: past the approach (about 40 s from 0.1 mm above the shell) into the
+        // groove, so the frames the network read are most of a trial's.
+        let frames = line["network"]["frames"].as_u64().unwrap();
+        assert!(frames > 300, "{line}");
+    }
+    let mut by_trial = results(&b);
+    by_trial.sort_by_key(|l| l["trial"].as_u64());
+    let mut expected = lines.clone();
+    expected.sort_by_key(|l| l["trial"].as_u64());
+    assert_eq!(by_trial, expected);
+}
+
 /// Starts a batch of `trials` trials with one job and waits until `lines` are written.
 // The child is returned for the caller to signal and wait on.
 #[allow(clippy::zombie_processes)]

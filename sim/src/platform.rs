@@ -19,13 +19,13 @@ use trepan_core::camera::{Camera, CameraError, Frame};
 use crate::band::{Band, BurrContact, MembraneContact};
 use crate::compliance::Compliance;
 use crate::force_sensor::ForceSensor;
-use crate::render::{RenderError, Rendered, Renderer, add_noise, box_blur};
+use crate::render::{PixelNoise, RenderError, Rendered, Renderer, box_blur};
 use crate::scene::Scene;
 
 /// The simulated camera: the renderer and the noise of its sensor.
 pub struct SimCamera {
     renderer: Renderer,
-    noise_std: f64,
+    noise: Option<PixelNoise>,
     blur_px: u32,
     rng: ChaCha8Rng,
 }
@@ -36,7 +36,7 @@ impl SimCamera {
     pub fn new(renderer: Renderer, blur_px: u32, noise_std: f64, seed: u64) -> Self {
         Self {
             renderer,
-            noise_std,
+            noise: PixelNoise::new(noise_std),
             blur_px,
             rng: ChaCha8Rng::seed_from_u64(seed),
         }
@@ -257,7 +257,9 @@ impl SimPlatform {
     fn finish_frame(&mut self, frame: &mut Frame) {
         let camera = self.camera.as_mut().expect("rendered with a camera");
         box_blur(&mut frame.rgb, frame.width, frame.height, camera.blur_px);
-        add_noise(&mut frame.rgb, camera.noise_std, &mut camera.rng);
+        if let Some(noise) = &mut camera.noise {
+            noise.apply(&mut frame.rgb, &mut camera.rng);
+        }
         frame.camera.pose = self.frame * frame.camera.pose;
     }
 

@@ -4,6 +4,7 @@
 
 mod run;
 mod store;
+mod threads;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -146,6 +147,7 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         .jobs
         .map(usize::from)
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    threads::budget_for(jobs);
     eprintln!(
         "batch {} ({} perception): {} trial(s) to run{}, {} job(s) → {}",
         args.scenario.display(),

@@ -26,7 +26,7 @@ use crate::band::{Band, ChangedColumns};
 use gpu::{COLOR_FORMAT, DEPTH_FORMAT, Gpu, LABEL_FORMAT, RenderTarget, Uniforms, texture_2d};
 pub use mesh::DrillShape;
 use mesh::{Vertex, drill_mesh, shell_grid, suture_map};
-pub use sensor::{add_noise, box_blur};
+pub use sensor::{PixelNoise, box_blur};
 
 /// The environment variable that makes a missing graphics adapter a failure, not a skip, in
 /// tests and benches that render. CI sets it: it installs Mesa's software renderer, so an

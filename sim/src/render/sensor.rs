@@ -1,6 +1,6 @@
 //! The camera's sensor and lens: pixel noise and defocus blur, applied to a rendered image.
 
-use rand::{Rng, RngExt};
+use rand::Rng;
 
 /// Blurs an RGB image with a box of radius `r` pixels (separable, edges clamped): defocus.
 pub fn box_blur(rgb: &mut [u8], width: u32, height: u32, r: u32) {
@@ -31,43 +31,114 @@ pub fn box_blur(rgb: &mut [u8], width: u32, height: u32, r: u32) {
     pass(&tmp, rgb, false);
 }
 
-/// Adds zero-mean noise of standard deviation `std` (fraction of full scale) to an RGB image.
+/// Zero-mean pixel noise of one standard deviation (a fraction of full scale), for RGB images.
 ///
 /// The noise is the sum of four uniform bytes of one random word per value (Irwin–Hall, close
-/// to Gaussian and far cheaper than a normal draw, which counts at 60 frames a second).
-pub fn add_noise(rgb: &mut [u8], std: f64, rng: &mut impl Rng) {
-    if std <= 0.0 {
-        return;
+/// to Gaussian and far cheaper than a normal draw, which counts at 60 frames a second). A
+/// value's noisy result depends only on the value and the four bytes' sum, so it is read from
+/// a table made once per camera: the same bytes as computing it per value, without the
+/// floating-point rounding in the loop.
+#[derive(Debug, Clone)]
+pub struct PixelNoise {
+    /// `[value][sum of the four bytes]`: the noisy value.
+    table: Vec<u8>,
+    /// One random word per value of the last image, reused.
+    words: Vec<u8>,
+}
+
+/// Sums of four bytes: 0..=1020.
+const SUMS: usize = 4 * 255 + 1;
+
+impl PixelNoise {
+    /// Noise of standard deviation `std` (fraction of full scale); `None` for none (`std` ≤ 0).
+    pub fn new(std: f64) -> Option<Self> {
+        if std <= 0.0 {
+            return None;
+        }
+        // Four uniforms on 0..=255 sum to mean 510 with variance 4 · (256² − 1) / 12.
+        let scale = std * 255.0 / (4.0 * (256.0f64 * 256.0 - 1.0) / 12.0).sqrt();
+        let mut table = Vec::with_capacity(256 * SUMS);
+        for v in 0..256u32 {
+            for sum in 0..SUMS as u32 {
+                table.push(noisy(v as u8, sum, scale));
+            }
+        }
+        Some(Self {
+            table,
+            words: Vec::new(),
+        })
     }
-    // Four uniforms on 0..=255 sum to mean 510 with variance 4 · (256² − 1) / 12.
-    let scale = std * 255.0 / (4.0 * (256.0f64 * 256.0 - 1.0) / 12.0).sqrt();
-    for v in rgb {
-        let word: u32 = rng.random();
-        let sum = (word & 0xff) + ((word >> 8) & 0xff) + ((word >> 16) & 0xff) + (word >> 24);
-        *v = (*v as f64 + (sum as f64 - 510.0) * scale)
-            .round()
-            .clamp(0.0, 255.0) as u8;
+
+    /// Adds the noise to every value of `rgb`, one 32-bit word of `rng` per value in order.
+    pub fn apply(&mut self, rgb: &mut [u8], rng: &mut impl Rng) {
+        // A block generator fills bytes word by word, little-endian: the words `random::<u32>()`
+        // would give one at a time.
+        self.words.resize(4 * rgb.len(), 0);
+        rng.fill_bytes(&mut self.words);
+        for (v, w) in rgb.iter_mut().zip(self.words.chunks_exact(4)) {
+            let sum = u32::from(w[0]) + u32::from(w[1]) + u32::from(w[2]) + u32::from(w[3]);
+            *v = self.table[usize::from(*v) * SUMS + sum as usize];
+        }
     }
+}
+
+/// `v` moved by `(sum − 510) · scale`, rounded and clamped to a byte.
+fn noisy(v: u8, sum: u32, scale: f64) -> u8 {
+    (v as f64 + (sum as f64 - 510.0) * scale)
+        .round()
+        .clamp(0.0, 255.0) as u8
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::SeedableRng;
+    use rand::{RngExt, SeedableRng};
+
+    use rand_chacha::ChaCha8Rng;
 
     #[test]
     fn noise_has_the_asked_spread_and_no_bias() {
         let mut img = vec![128u8; 300_000];
-        add_noise(
-            &mut img,
-            0.02,
-            &mut rand_chacha::ChaCha8Rng::seed_from_u64(1),
-        );
+        PixelNoise::new(0.02)
+            .unwrap()
+            .apply(&mut img, &mut ChaCha8Rng::seed_from_u64(1));
         let n = img.len() as f64;
         let mean = img.iter().map(|&v| v as f64).sum::<f64>() / n;
         let sd = (img.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n).sqrt();
         assert!((mean - 128.0).abs() < 0.05, "{mean}");
         assert!((sd - 0.02 * 255.0).abs() < 0.15, "{sd}");
+    }
+
+    /// The table gives the bytes of computing each value on its own from one word of the
+    /// generator each, image after image (the stream stays in step).
+    #[test]
+    fn the_table_gives_what_each_value_computed_alone_gives() {
+        for (std, seed) in [(0.01, 1), (0.02, 7), (0.2, 3)] {
+            let scale = std * 255.0 / (4.0 * (256.0f64 * 256.0 - 1.0) / 12.0).sqrt();
+            let mut noise = PixelNoise::new(std).unwrap();
+            let (mut a, mut b) = (
+                ChaCha8Rng::seed_from_u64(seed),
+                ChaCha8Rng::seed_from_u64(seed),
+            );
+            for len in [300 * 300 * 3, 7, 0, 1234] {
+                let img: Vec<u8> = (0..len).map(|k| (k * 37 % 256) as u8).collect();
+                let mut by_table = img.clone();
+                noise.apply(&mut by_table, &mut a);
+                let alone: Vec<u8> = img
+                    .iter()
+                    .map(|&v| {
+                        let word: u32 = b.random();
+                        let sum = (word & 0xff)
+                            + ((word >> 8) & 0xff)
+                            + ((word >> 16) & 0xff)
+                            + (word >> 24);
+                        noisy(v, sum, scale)
+                    })
+                    .collect();
+                assert_eq!(by_table, alone, "std {std}, {len} values");
+            }
+        }
+        assert!(PixelNoise::new(0.0).is_none());
     }
 
     #[test]
