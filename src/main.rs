@@ -24,6 +24,7 @@ mod spline_figure;
 mod train;
 mod train_force;
 mod trial;
+mod trial_log;
 
 use std::process::ExitCode;
 

@@ -34,7 +34,7 @@ use trepan_core::spline::{ClosedSpline, SplineKind};
 use trepan_net::estimator::BAR_BINS;
 use trepan_sim::platform::SimPlatform;
 
-use crate::trial::{Sink, TrialLog};
+use crate::trial_log::{Sink, TrialLog};
 
 /// The timeline everything is logged on.
 const TIMELINE: &str = "sim_time";
