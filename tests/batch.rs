@@ -119,23 +119,9 @@ fn network_batches_are_identical_across_job_counts() {
         true,
         "[planner]\nstart_height_mm = 0.0\n",
     );
-    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
-    let Some(o) = trepan_with_camera(&[
-        "batch",
-        s.to_str().unwrap(),
-        "--out",
-        a.to_str().unwrap(),
-        "--trials",
-        "2",
-        "--jobs",
-        "1",
-    ]) else {
+    let Some((lines, with_two)) = with_one_job_and_two(&s, dir.path(), "2") else {
         return;
     };
-    assert!(o.status.success(), "{}", stderr(&o));
-    let o = batch(&s, &b, &["--trials", "2", "--jobs", "2"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let lines = results(&a);
     assert_eq!(lines.len(), 2);
     for line in &lines {
         assert_eq!(line["estimator"], "network");
@@ -149,8 +135,36 @@ fn network_batches_are_identical_across_job_counts() {
         let error = line["network"]["mean_abs_error"].as_f64().unwrap();
         assert!(error < 0.03, "{line}");
     }
-    assert_eq!(results(&b), lines);
-    assert!(summary(&a)["network_mean_abs_error"].as_f64().is_some());
+    assert_eq!(with_two, lines);
+    assert!(
+        summary(&dir.path().join("a"))["network_mean_abs_error"]
+            .as_f64()
+            .is_some()
+    );
+}
+
+/// The results lines of `trials` trials of `scenario` run with one job (into `dir/a`) and
+/// with two (`dir/b`); `None` where no graphics adapter renders and the test may skip.
+fn with_one_job_and_two(
+    scenario: &Path,
+    dir: &Path,
+    trials: &str,
+) -> Option<(Vec<Value>, Vec<Value>)> {
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let o = trepan_with_camera(&[
+        "batch",
+        scenario.to_str().unwrap(),
+        "--out",
+        a.to_str().unwrap(),
+        "--trials",
+        trials,
+        "--jobs",
+        "1",
+    ])?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = batch(scenario, &b, &["--trials", trials, "--jobs", "2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    Some((results(&a), results(&b)))
 }
 
 /// Whole trials of the paper network scenario as shipped (trials 0–3 of its seed) give the
@@ -162,23 +176,9 @@ fn network_batches_are_identical_across_job_counts() {
 fn paper_network_trials_are_identical_across_job_counts() {
     let dir = tempfile::tempdir().unwrap();
     let shipped = root().join("scenarios/paper-egg.toml");
-    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
-    let Some(o) = trepan_with_camera(&[
-        "batch",
-        shipped.to_str().unwrap(),
-        "--out",
-        a.to_str().unwrap(),
-        "--trials",
-        "4",
-        "--jobs",
-        "1",
-    ]) else {
+    let Some((lines, with_two)) = with_one_job_and_two(&shipped, dir.path(), "4") else {
         return;
     };
-    assert!(o.status.success(), "{}", stderr(&o));
-    let o = batch(&shipped, &b, &["--trials", "4", "--jobs", "2"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let lines = results(&a);
     assert_eq!(lines.len(), 4);
     for line in &lines {
         assert_eq!(line["estimator"], "network");
@@ -187,11 +187,7 @@ fn paper_network_trials_are_identical_across_job_counts() {
         let frames = line["network"]["frames"].as_u64().unwrap();
         assert!(frames > 300, "{line}");
     }
-    let mut by_trial = results(&b);
-    by_trial.sort_by_key(|l| l["trial"].as_u64());
-    let mut expected = lines.clone();
-    expected.sort_by_key(|l| l["trial"].as_u64());
-    assert_eq!(by_trial, expected);
+    assert_eq!(with_two, lines);
 }
 
 /// Starts a batch of `trials` trials with one job and waits until `lines` are written.
