@@ -222,11 +222,9 @@ impl SimPlatform {
     /// Renders what the camera sees now, with its labels. The frame's camera model is in the
     /// arm's base frame.
     pub fn render(&mut self) -> Result<Rendered, RenderError> {
-        let tip = self.tip_in_frame()?;
-        let camera = self.camera.as_mut().ok_or_else(no_camera)?;
-        let changes = self.band.take_changed();
-        camera.renderer.sync_completion(&self.band, &changes);
-        let mut out = camera.renderer.render(&self.band, &tip, self.time_s)?;
+        let (tip, time_s) = (self.tip_in_frame()?, self.time_s);
+        let (renderer, band) = self.synced_renderer()?;
+        let mut out = renderer.render(band, &tip, time_s)?;
         self.finish_frame(&mut out.frame);
         Ok(out)
     }
@@ -234,15 +232,20 @@ impl SimPlatform {
     /// What the camera sees now, without the labels (cheaper; the same image as
     /// [`render`](Self::render) gives).
     pub fn render_image(&mut self) -> Result<Frame, RenderError> {
-        let tip = self.tip_in_frame()?;
+        let (tip, time_s) = (self.tip_in_frame()?, self.time_s);
+        let (renderer, band) = self.synced_renderer()?;
+        let mut frame = renderer.render_image(band, &tip, time_s)?;
+        self.finish_frame(&mut frame);
+        Ok(frame)
+    }
+
+    /// The camera's renderer with its copy of the band's completion brought up to date by the
+    /// columns changed since the last render, and the band to draw.
+    fn synced_renderer(&mut self) -> Result<(&mut Renderer, &Band), RenderError> {
         let camera = self.camera.as_mut().ok_or_else(no_camera)?;
         let changes = self.band.take_changed();
         camera.renderer.sync_completion(&self.band, &changes);
-        let mut frame = camera
-            .renderer
-            .render_image(&self.band, &tip, self.time_s)?;
-        self.finish_frame(&mut frame);
-        Ok(frame)
+        Ok((&mut camera.renderer, &self.band))
     }
 
     fn tip_in_frame(&self) -> Result<Isometry3<f64>, RenderError> {
