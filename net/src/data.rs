@@ -97,6 +97,7 @@ pub fn resize_rgb(rgb: &[u8], width: u32, height: u32, side: usize) -> Vec<u8> {
 /// rows from the top. What a model with `refine_detail` reads beside the fused maps.
 pub fn detail_crop(rgb: &[u8], width: u32, height: u32, bbox: &NormBox, side: usize) -> Vec<u8> {
     let (w, h) = (width as usize, height as usize);
+    assert_eq!(rgb.len(), w * h * 3, "an RGB frame of {w}×{h}");
     // Source pixel coordinate (centres at k + 0.5 ↔ k) of output sample `i` over [a, b].
     let source = |a: f32, b: f32, n: usize, i: usize| {
         let u = a + (i as f32 + 0.5) / side as f32 * (b - a);
@@ -104,20 +105,36 @@ pub fn detail_crop(rgb: &[u8], width: u32, height: u32, bbox: &NormBox, side: us
         let k = s.floor() as usize;
         (k, (k + 1).min(n - 1), s - k as f32)
     };
-    let xs: Vec<_> = (0..side).map(|i| source(bbox.x0, bbox.x1, w, i)).collect();
+    // Per output column: the two source bytes' offsets in a row, and the weights.
+    let xs: Vec<_> = (0..side)
+        .map(|i| {
+            let (x0, x1, fx) = source(bbox.x0, bbox.x1, w, i);
+            (3 * x0, 3 * x1, 1.0 - fx, fx)
+        })
+        .collect();
     let mut out = vec![0u8; side * side * 3];
-    for j in 0..side {
+    for (j, out_row) in out.chunks_exact_mut(side * 3).enumerate() {
         let (y0, y1, fy) = source(bbox.y0, bbox.y1, h, j);
-        for (i, &(x0, x1, fx)) in xs.iter().enumerate() {
-            for c in 0..3 {
-                let p = |x: usize, y: usize| rgb[(y * w + x) * 3 + c] as f32;
-                let v = (p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx) * (1.0 - fy)
-                    + (p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx) * fy;
-                out[(j * side + i) * 3 + c] = v.round().clamp(0.0, 255.0) as u8;
+        let (row0, row1) = (&rgb[y0 * w * 3..][..w * 3], &rgb[y1 * w * 3..][..w * 3]);
+        for (&(x0, x1, gx, fx), px) in xs.iter().zip(out_row.chunks_exact_mut(3)) {
+            for (c, value) in px.iter_mut().enumerate() {
+                let p = |row: &[u8], x: usize| f32::from(row[x + c]);
+                let v = (p(row0, x0) * gx + p(row0, x1) * fx) * (1.0 - fy)
+                    + (p(row1, x0) * gx + p(row1, x1) * fx) * fy;
+                *value = round_byte(v);
             }
         }
     }
     out
+}
+
+/// `v.round().clamp(0.0, 255.0) as u8` for a sample `v ≥ 0`, without the library call `round`
+/// is on x86-64: the truncation and the fraction (`v − ⌊v⌋` is exact in floating point) round
+/// half away from zero as `round` does.
+fn round_byte(v: f32) -> u8 {
+    let whole = v as u32;
+    let up = u32::from(v - whole as f32 >= 0.5);
+    (whole + up).min(255) as u8
 }
 
 /// Detail crops (`(k·size)`² RGB each) as the refinement reads them: `[b, 3k², size, size]`,
@@ -518,6 +535,78 @@ impl Batch {
 
 #[cfg(test)]
 mod tests {
+
+    /// The crop as first written, sample by sample: what [`detail_crop`] must equal.
+    fn detail_crop_by_sample(
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+        bbox: &NormBox,
+        side: usize,
+    ) -> Vec<u8> {
+        let (w, h) = (width as usize, height as usize);
+        let source = |a: f32, b: f32, n: usize, i: usize| {
+            let u = a + (i as f32 + 0.5) / side as f32 * (b - a);
+            let s = (u * n as f32 - 0.5).clamp(0.0, n as f32 - 1.0);
+            let k = s.floor() as usize;
+            (k, (k + 1).min(n - 1), s - k as f32)
+        };
+        let mut out = vec![0u8; side * side * 3];
+        for j in 0..side {
+            let (y0, y1, fy) = source(bbox.y0, bbox.y1, h, j);
+            for i in 0..side {
+                let (x0, x1, fx) = source(bbox.x0, bbox.x1, w, i);
+                for c in 0..3 {
+                    let p = |x: usize, y: usize| rgb[(y * w + x) * 3 + c] as f32;
+                    let v = (p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx) * (1.0 - fy)
+                        + (p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx) * fy;
+                    out[(j * side + i) * 3 + c] = v.round().clamp(0.0, 255.0) as u8;
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_crop_equals_the_sample_by_sample_one_bit_for_bit() {
+        let (w, h) = (300u32, 280u32);
+        let rgb: Vec<u8> = (0..w * h * 3)
+            .map(|k| ((k * 7919 + k / 977) % 256) as u8)
+            .collect();
+        let boxes = [
+            NormBox::WHOLE,
+            NormBox {
+                x0: 0.21,
+                y0: 0.173,
+                x1: 0.79,
+                y1: 0.861,
+            },
+            NormBox {
+                x0: -0.05,
+                y0: 0.9,
+                x1: 0.4,
+                y1: 1.2,
+            },
+        ];
+        for bbox in &boxes {
+            for side in [1, 7, 192, 256] {
+                assert_eq!(
+                    detail_crop(&rgb, w, h, bbox, side),
+                    detail_crop_by_sample(&rgb, w, h, bbox, side),
+                    "{bbox:?} at {side}"
+                );
+            }
+        }
+        for v in [
+            0.0, 0.49999997, 0.5, 1.5, 2.4999998, 254.5, 254.49998, 255.0, 255.4,
+        ] {
+            assert_eq!(
+                round_byte(v),
+                (v as f32).round().clamp(0.0, 255.0) as u8,
+                "{v}"
+            );
+        }
+    }
     use super::*;
     use rand::SeedableRng;
     use trepan_core::perception::{PixelBox, crop_resize};

@@ -7,8 +7,9 @@ use burn::nn::conv::Conv2d;
 use burn::tensor::{Device, Tensor, TensorData};
 
 use super::backbone::{bn, conv};
-use super::fast::{Folded, conv_bn, fold};
+use super::fast::{Folded, conv_bn, floats, fold, on_plain_cpu};
 use crate::boxes::NormBox;
+use crate::cpu;
 
 /// The completion branch's refinement on the crop:
 /// `relu(h + bn_b(conv_b(relu(bn_a(conv_a([h, image]))))))`. `bn_b` starts with γ = 0, so a
@@ -158,6 +159,21 @@ impl Refine {
 /// weighted sums, which burn `flex` runs faster than its `interpolate` (see
 /// docs/experiments/2026-12-17-perception-speed.md).
 pub(super) fn upsample_bilinear(t: Tensor<4>, factor: usize) -> Tensor<4> {
+    if on_plain_cpu(&t) {
+        // Inference on the CPU: the same sums in one pass ([`cpu::upsample_bilinear`]).
+        let [b, c, h, w] = t.dims();
+        let device = t.device();
+        let out = cpu::upsample_bilinear(&floats(t), b * c, h, w, factor);
+        return Tensor::from_data(
+            TensorData::new(out, [b, c, h * factor, w * factor]),
+            &device,
+        );
+    }
+    upsample_bilinear_by_ops(t, factor)
+}
+
+/// [`upsample_bilinear`] in burn's tensor ops (training, other backends).
+pub(super) fn upsample_bilinear_by_ops(t: Tensor<4>, factor: usize) -> Tensor<4> {
     let along = |t: Tensor<4>, axis: usize| -> Tensor<4> {
         let n = t.dims()[axis];
         if n == 1 {

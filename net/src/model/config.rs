@@ -214,6 +214,7 @@ impl CompletionNetConfig {
                 .map(|c| Refine::new(d / 2, c, self.refine_detail, device)),
             to_maps: conv(d / 2, 2, 1, 1, true, device),
             fast_heads: vec![None; 4],
+            fast_stem: None,
         })
     }
 }

@@ -109,20 +109,16 @@ pub(super) fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 
 /// `bn(conv(x))` (inference; `conv(x)` alone without `bn`) as one convolution with a bias:
 /// each output channel's weights scaled by γ/√(σ² + ε), the bias β + (b − μ)·γ/√(σ² + ε) with
-/// b the convolution's own bias (0 without).
-///
-/// # Panics
-/// If `conv` is not [`is_same_3x3`].
-pub(super) fn folded_3x3(conv: &Conv2d, bn: Option<&BatchNorm>) -> cpu::Conv3x3 {
-    assert!(is_same_3x3(conv), "a 3×3 convolution, stride 1, padding 1");
-    let [c_out, c_in, _, _] = conv.weight.dims();
+/// b the convolution's own bias (0 without). Weights `[c_out, c_in, kh, kw]` and the bias.
+fn folded_weights(conv: &Conv2d, bn: Option<&BatchNorm>) -> (Vec<f32>, Vec<f32>) {
+    let [c_out, ..] = conv.weight.dims();
     let own = conv
         .bias
         .as_ref()
         .map_or_else(|| vec![0.0; c_out], |b| floats(b.val()));
     let mut weight = floats(conv.weight.val());
     let Some(bn) = bn else {
-        return cpu::Conv3x3::new(&weight, own, c_in, c_out);
+        return (weight, own);
     };
     let gamma = floats(bn.gamma.val());
     let beta = floats(bn.beta.val());
@@ -133,7 +129,8 @@ pub(super) fn folded_3x3(conv: &Conv2d, bn: Option<&BatchNorm>) -> cpu::Conv3x3 
         .zip(&var)
         .map(|(g, v)| g / (v + bn.epsilon as f32).sqrt())
         .collect();
-    for (co, taps) in weight.chunks_mut(c_in * 9).enumerate() {
+    let per_channel = weight.len() / c_out;
+    for (co, taps) in weight.chunks_mut(per_channel).enumerate() {
         for t in taps {
             *t *= scale[co];
         }
@@ -141,7 +138,74 @@ pub(super) fn folded_3x3(conv: &Conv2d, bn: Option<&BatchNorm>) -> cpu::Conv3x3 
     let bias = (0..c_out)
         .map(|co| beta[co] + (own[co] - mean[co]) * scale[co])
         .collect();
+    (weight, bias)
+}
+
+/// [`folded_weights`] as the 3×3 kernel.
+///
+/// # Panics
+/// If `conv` is not [`is_same_3x3`].
+pub(super) fn folded_3x3(conv: &Conv2d, bn: Option<&BatchNorm>) -> cpu::Conv3x3 {
+    assert!(is_same_3x3(conv), "a 3×3 convolution, stride 1, padding 1");
+    let [c_out, c_in, _, _] = conv.weight.dims();
+    let (weight, bias) = folded_weights(conv, bn);
     cpu::Conv3x3::new(&weight, bias, c_in, c_out)
+}
+
+/// `bn(conv(x))` folded as [`cpu::ConvRows`], if `conv` is a square convolution with the same
+/// stride and padding on every side, no dilation and one group (the stem).
+pub(super) fn fold_rows(conv: &Conv2d, bn: Option<&BatchNorm>) -> Option<Arc<cpu::ConvRows>> {
+    let [c_out, c_in, kh, kw] = conv.weight.dims();
+    let PaddingConfig2d::Explicit(top, left, bottom, right) = conv.padding else {
+        return None;
+    };
+    let square = kh == kw
+        && conv.stride[0] == conv.stride[1]
+        && [left, bottom, right].iter().all(|&p| p == top)
+        && conv.dilation == [1, 1]
+        && conv.groups == 1;
+    square.then(|| {
+        let (weight, bias) = folded_weights(conv, bn);
+        Arc::new(cpu::ConvRows::new(
+            &weight,
+            bias,
+            (c_in, c_out),
+            kh,
+            conv.stride[0],
+            top,
+        ))
+    })
+}
+
+/// `relu(bn(conv(x)))`: on burn `flex` without autodiff (inference) as [`cpu::ConvRows`],
+/// through `folded` ([`fold_rows`], made when the model was prepared for inference) or folded
+/// on the spot; anything else in burn's ops.
+pub(super) fn conv_rows_bn_relu(
+    conv: &Conv2d,
+    bn: &BatchNorm,
+    folded: Option<&Arc<cpu::ConvRows>>,
+    x: Tensor<4>,
+) -> Tensor<4> {
+    let kernel = match folded {
+        Some(kernel) => Some(Arc::clone(kernel)),
+        None if on_plain_cpu(&x) => fold_rows(conv, Some(bn)),
+        None => None,
+    };
+    match kernel {
+        Some(kernel) if on_plain_cpu(&x) => {
+            let device = x.device();
+            let [batch, c_in, h, w] = x.dims();
+            let (oh, ow) = kernel.output_size(h, w);
+            let c_out = kernel.c_out();
+            let x = floats(x);
+            let mut out = Vec::with_capacity(batch * c_out * oh * ow);
+            for image in x.chunks_exact(c_in * h * w) {
+                out.extend(kernel.forward(image, h, w, true));
+            }
+            Tensor::from_data(TensorData::new(out, [batch, c_out, oh, ow]), &device)
+        }
+        _ => relu(bn.forward(conv.forward(x))),
+    }
 }
 
 /// A bias-free 3×3 convolution, stride 1, padding 1, in burn's ops (training and other

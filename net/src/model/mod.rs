@@ -24,14 +24,17 @@ use burn::tensor::module::conv2d;
 use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor};
 
+use std::sync::Arc;
+
 use crate::boxes::{BOXES_PER_CELL, NormBox};
+use crate::cpu;
 use backbone::Block;
 use branch::upsample_bilinear;
 pub use branch::{Branch, MapWindow, Refine, crop_resize};
 pub use config::{CompletionNetConfig, ConfigError};
 use decoder::UpStep;
 pub use fast::Folded;
-use fast::{conv_bn, fold};
+use fast::{conv_bn, conv_rows_bn_relu, fold, fold_rows};
 
 /// The network. Build it with [`CompletionNetConfig::init`].
 #[derive(Module, Debug)]
@@ -53,6 +56,9 @@ pub struct CompletionNet {
     /// `heads` folded for inference.
     #[module(skip)]
     fast_heads: Vec<Folded>,
+    /// `stem` and `stem_bn` folded for inference.
+    #[module(skip)]
+    fast_stem: Option<Arc<cpu::ConvRows>>,
 }
 
 /// What the network says about a batch.
@@ -81,6 +87,7 @@ impl CompletionNet {
                 .collect(),
             up: self.up.into_iter().map(UpStep::for_inference).collect(),
             fast_heads: self.heads.iter().map(|h| fold(h, None)).collect(),
+            fast_stem: fold_rows(&self.stem, Some(&self.stem_bn)),
             refine: self.refine.map(Refine::for_inference),
             ..self
         }
@@ -130,7 +137,12 @@ impl CompletionNet {
     /// Everything but the completion branch's full-resolution part: the boxes and the decoder
     /// maps that part reads.
     pub fn trunk(&self, images: Tensor<4>) -> Trunk {
-        let stem = relu(self.stem_bn.forward(self.stem.forward(images.clone())));
+        let stem = conv_rows_bn_relu(
+            &self.stem,
+            &self.stem_bn,
+            self.fast_stem.as_ref(),
+            images.clone(),
+        );
         let mut x = self.pool.forward(stem.clone());
         let mut features = Vec::with_capacity(4);
         for stage in &self.stages {

@@ -2,7 +2,10 @@
 //! surgery, the window and the crop.
 
 use super::backbone::{bn, conv};
-use super::fast::{is_same_3x3, on_plain_cpu, same_3x3, same_3x3_by_input_groups};
+use super::branch::upsample_bilinear_by_ops;
+use super::fast::{
+    conv_rows_bn_relu, fold_rows, is_same_3x3, on_plain_cpu, same_3x3, same_3x3_by_input_groups,
+};
 use super::*;
 use burn::module::{Param, RunningState};
 use burn::tensor::TensorData;
@@ -42,6 +45,36 @@ fn shapes_match_the_default_boxes() {
     );
     // Heads at strides 8, 16, 32, 64 of 64 px: 8² + 4² + 2² + 1 cells, 4 boxes each.
     assert_eq!(boxes, (64 + 16 + 4 + 1) * 4);
+}
+
+#[test]
+fn the_one_pass_upsampling_gives_the_tensor_ops_bits() {
+    let device = Device::flex();
+    for (h, w, factor) in [
+        (5, 7, 2),
+        (3, 4, 4),
+        (1, 3, 2),
+        (6, 1, 4),
+        (32, 32, 4),
+        (64, 64, 2),
+    ] {
+        let v: Vec<f32> = (0..2 * 3 * h * w)
+            .map(|k| ((k * 7919) % 1009) as f32 / 97.0 - 5.0)
+            .collect();
+        let t = Tensor::<4>::from_data(TensorData::new(v, [2, 3, h, w]), &device);
+        let ops = upsample_bilinear_by_ops(t.clone(), factor);
+        let fast = upsample_bilinear(t, factor);
+        assert_eq!(fast.dims(), ops.dims(), "{h}×{w} ×{factor}");
+        let (fast, ops) = (fast.into_data(), ops.into_data());
+        let bits = |d: TensorData| -> Vec<u32> {
+            d.try_to_vec::<f32>()
+                .unwrap()
+                .iter()
+                .map(|v| v.to_bits())
+                .collect()
+        };
+        assert_eq!(bits(fast), bits(ops), "{h}×{w} ×{factor}");
+    }
 }
 
 #[test]
@@ -438,6 +471,40 @@ fn crop_matches_core_crop_resize() {
 }
 
 #[test]
+fn the_stems_kernel_matches_burns_ops() {
+    let device = Device::flex();
+    // The stem's 7×7 at stride 2 on three channels, and a 1×1 and a 3×3 at stride 2.
+    for (c_in, c_out, k, stride) in [(3, 8, 7, 2), (8, 16, 1, 2), (5, 6, 3, 2)] {
+        let conv = conv(c_in, c_out, k, stride, false, &device);
+        let norm = trained_bn(c_out, &device);
+        let x = Tensor::<4>::from_data(
+            TensorData::new(
+                (0..2 * c_in * 23 * 30)
+                    .map(|i| ((i * 7) % 19) as f32 / 9.5 - 1.0)
+                    .collect(),
+                [2, c_in, 23, 30],
+            ),
+            &device,
+        );
+        let want = relu(norm.forward(conv.forward(x.clone())));
+        let folded = fold_rows(&conv, Some(&norm));
+        assert!(folded.is_some(), "{k}×{k} at stride {stride}");
+        let got = conv_rows_bn_relu(&conv, &norm, folded.as_ref(), x.clone());
+        assert_close(
+            got.clone(),
+            want,
+            &format!("{c_in} → {c_out}, {k}×{k} at {stride}"),
+        );
+        let on_the_spot = conv_rows_bn_relu(&conv, &norm, None, x);
+        assert_eq!(
+            on_the_spot.into_data().try_to_vec::<f32>().unwrap(),
+            got.into_data().try_to_vec::<f32>().unwrap(),
+            "folded on the spot and beforehand: the same kernel"
+        );
+    }
+}
+
+#[test]
 fn a_network_prepared_for_inference_reads_exactly_as_before() {
     let device = Device::flex();
     let config = tiny()
@@ -452,6 +519,7 @@ fn a_network_prepared_for_inference_reads_exactly_as_before() {
     assert!(prepared.fast_heads.iter().all(Option::is_some));
     assert!(prepared.up.iter().all(|u| u.is_prepared()));
     assert!(net.fast_heads.iter().all(Option::is_none));
+    assert!(prepared.fast_stem.is_some() && net.fast_stem.is_none());
     let image = striped_image(0.3, &device);
     let detail = Tensor::<4>::ones([1, 12, 16, 16], &device) * 0.5;
     let boxes = [OFF_CENTRE_BOX];
