@@ -600,11 +600,7 @@ mod tests {
         for v in [
             0.0, 0.49999997, 0.5, 1.5, 2.4999998, 254.5, 254.49998, 255.0, 255.4,
         ] {
-            assert_eq!(
-                round_byte(v),
-                (v as f32).round().clamp(0.0, 255.0) as u8,
-                "{v}"
-            );
+            assert_eq!(round_byte(v), v.round().clamp(0.0, 255.0) as u8, "{v}");
         }
     }
     use super::*;
