@@ -19,6 +19,7 @@ use trepan_core::session::{
 use trepan_net::calibration_file::{CALIBRATION_FILE, CalibrationFile, HeldOut};
 use trepan_net::estimator::NetworkEstimator;
 use trepan_net::model_dir::ModelDir;
+use trepan_net::provenance::{DataRange, ModelData, Role};
 use trepan_sim::trial::{Trial, trial_seed};
 
 use crate::cli::CalibrateArgs;
@@ -156,6 +157,7 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
             calibrated_error,
         });
         file.write(&model)?;
+        record_calibration(args, &scenario, &model, last)?;
         println!("wrote the held-out spread into {}", path.display());
         return Ok(());
     }
@@ -178,6 +180,28 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
         bail!("{} exists; --force replaces it", path.display());
     }
     file.write(&model)?;
+    record_calibration(args, &scenario, &model, last)?;
     println!("wrote {}", path.display());
+    Ok(())
+}
+
+/// Adds the trials the calibration (or its spread) was fitted on to the model's data record
+/// (`data.json`), so that a batch on them is told it is in-sample.
+fn record_calibration(
+    args: &CalibrateArgs,
+    scenario: &Scenario,
+    model: &std::path::Path,
+    last: u64,
+) -> anyhow::Result<()> {
+    let mut record = ModelData::read(model)?.unwrap_or_default();
+    record.add(
+        Role::Calibrate,
+        DataRange {
+            scenario: args.scenario.display().to_string(),
+            seed: scenario.trials.seed,
+            trials: [args.first_trial, last],
+        },
+    );
+    record.write(model)?;
     Ok(())
 }

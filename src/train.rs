@@ -4,6 +4,7 @@
 use anyhow::Context;
 use trepan_net::data::Dataset;
 use trepan_net::model::CompletionNetConfig;
+use trepan_net::provenance::{DATA_FILE, DataRange, ModelData, Role};
 use trepan_net::train::{Backend, Progress, TrainConfig, train};
 
 use crate::cli::BackendChoice;
@@ -81,6 +82,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     };
     let state = train(&config, &data, &args.out, args.resume, backend, &mut report)?;
     bar.finish_and_clear();
+    record_data(args)?;
     if let Some(last) = state.history.last() {
         eprintln!(
             "{} epochs done; last epoch's mean loss {:.4}; model in {}",
@@ -90,4 +92,60 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// Writes the model's data record (`data.json`): the trials of the dataset it was trained on,
+/// after those of the model it was fine-tuned from and of its earlier epochs.
+fn record_data(args: &TrainArgs) -> anyhow::Result<()> {
+    let mut record = match args.resume {
+        true => ModelData::read(&args.out)?.unwrap_or_default(),
+        false => ModelData::default(),
+    };
+    if let Some(parent) = &args.init_from {
+        match ModelData::read(parent)? {
+            Some(data) => record.absorb(&data),
+            None => eprintln!(
+                "note: {} has no {DATA_FILE}: the data it was trained on is not recorded in this model's",
+                parent.display()
+            ),
+        }
+    }
+    match dataset_range(&args.data)? {
+        Some(range) => record.add(Role::Train, range),
+        None => eprintln!(
+            "note: {} does not say which trials it holds (written by an older trepan): not recorded",
+            args.data.display()
+        ),
+    }
+    record.write(&args.out)?;
+    Ok(())
+}
+
+/// The scenario, seed and trials a dataset's frames came from, from its `annotations.json`
+/// (`trepan dataset` writes them under `info`); `None` for a dataset without them.
+pub fn dataset_range(dir: &std::path::Path) -> anyhow::Result<Option<DataRange>> {
+    let path = dir.join("annotations.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let coco: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    let info = &coco["info"];
+    let trials = info["trials"].as_array().and_then(|t| match t.as_slice() {
+        [a, b] => Some([a.as_u64()?, b.as_u64()?]),
+        _ => None,
+    });
+    Ok(
+        match (
+            info["scenario"].as_str(),
+            info["scenario_seed"].as_u64(),
+            trials,
+        ) {
+            (Some(scenario), Some(seed), Some(trials)) => Some(DataRange {
+                scenario: scenario.to_string(),
+                seed,
+                trials,
+            }),
+            _ => None,
+        },
+    )
 }

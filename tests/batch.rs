@@ -94,6 +94,17 @@ fn batches_are_identical_across_runs_and_job_counts() {
     assert!(sum["wilson95_low"].as_f64().unwrap() <= rate);
     assert!(rate <= sum["wilson95_high"].as_f64().unwrap());
     assert!(sum["drilling_time_s"]["median"].as_f64().unwrap() > 60.0);
+    // The oracle reads no model: nothing is in its data. The summary holds what made it.
+    assert_eq!(sum["in_sample"], false);
+    assert_eq!(sum["model_data"], Value::Null);
+    assert_eq!(sum["scenario_seed"], 2023);
+    assert_eq!(sum["trial_numbers"], serde_json::json!([0, 1, 2, 3]));
+    assert!(
+        sum["scenario_fnv1a64"]
+            .as_str()
+            .is_some_and(|f| f.len() == 16),
+        "{sum}"
+    );
     for file in [
         "report.md",
         "drilling_time.png",
@@ -119,10 +130,24 @@ fn network_batches_are_identical_across_job_counts() {
         true,
         "[planner]\nstart_height_mm = 0.0\n",
     );
-    let Some((lines, with_two)) = with_one_job_and_two(&s, dir.path(), "2") else {
+    let Some((lines, with_two, told)) = with_one_job_and_two(&s, dir.path(), "2") else {
         return;
     };
     assert_eq!(lines.len(), 2);
+    // Trials 0 and 1 of the scenario's seed are among the shipped network's training trials
+    // (its data.json): the terminal and the summary say so.
+    assert!(
+        told.contains("warning: in-sample: of these 2 trial(s), 2 of them in its training data (trials 0–128 of seed 2023"),
+        "{told}"
+    );
+    let sum = summary(&dir.path().join("b"));
+    assert_eq!(sum["in_sample"], true, "{sum}");
+    assert_eq!(sum["in_sample_overlaps"][0]["role"], "train");
+    assert_eq!(sum["in_sample_overlaps"][0]["trials"], 2);
+    assert_eq!(
+        sum["model_data"]["train"][0]["trials"],
+        serde_json::json!([0, 129])
+    );
     for line in &lines {
         assert_eq!(line["estimator"], "network");
         // 24 s at 5 Hz; the burr cuts from the start, so once the groove shows (after about
@@ -144,12 +169,13 @@ fn network_batches_are_identical_across_job_counts() {
 }
 
 /// The results lines of `trials` trials of `scenario` run with one job (into `dir/a`) and
-/// with two (`dir/b`); `None` where no graphics adapter renders and the test may skip.
+/// with two (`dir/b`), and what the second run told the terminal; `None` where no graphics
+/// adapter renders and the test may skip.
 fn with_one_job_and_two(
     scenario: &Path,
     dir: &Path,
     trials: &str,
-) -> Option<(Vec<Value>, Vec<Value>)> {
+) -> Option<(Vec<Value>, Vec<Value>, String)> {
     let (a, b) = (dir.join("a"), dir.join("b"));
     let o = trepan_with_camera(&[
         "batch",
@@ -164,7 +190,7 @@ fn with_one_job_and_two(
     assert!(o.status.success(), "{}", stderr(&o));
     let o = batch(scenario, &b, &["--trials", trials, "--jobs", "2"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    Some((results(&a), results(&b)))
+    Some((results(&a), results(&b), stderr(&o)))
 }
 
 /// Whole trials of the paper network scenario as shipped (trials 0–3 of its seed) give the
@@ -176,7 +202,7 @@ fn with_one_job_and_two(
 fn paper_network_trials_are_identical_across_job_counts() {
     let dir = tempfile::tempdir().unwrap();
     let shipped = root().join("scenarios/paper-egg.toml");
-    let Some((lines, with_two)) = with_one_job_and_two(&shipped, dir.path(), "4") else {
+    let Some((lines, with_two, _)) = with_one_job_and_two(&shipped, dir.path(), "4") else {
         return;
     };
     assert_eq!(lines.len(), 4);

@@ -97,6 +97,17 @@ fn train_checkpoints_resumes_and_evaluates() {
     for file in ["model.json", "model.bpk", "train.json", "optimizer.bin"] {
         assert!(model.join(file).exists(), "{file}");
     }
+    // Its data record names the dataset's scenario, seed and trials.
+    let info: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(data.join("annotations.json")).unwrap()).unwrap();
+    let record = |dir: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(dir.join("data.json")).unwrap()).unwrap()
+    };
+    assert_eq!(record(&model)["train"][0]["trials"], info["info"]["trials"]);
+    assert_eq!(
+        record(&model)["train"][0]["seed"],
+        info["info"]["scenario_seed"]
+    );
     // A second run into the same directory must not overwrite it by accident.
     let again = train(&["--epochs", "2"]);
     assert!(!again.status.success());
@@ -158,6 +169,8 @@ fn train_checkpoints_resumes_and_evaluates() {
     assert!(!refined.join("state.json").exists());
     let started = from(&refined, &["--width", "2", "--refine-channels", "2"]);
     assert!(started.status.success(), "{}", stderr(&started));
+    // Fine-tuned on the same frames: the parent's record, the range once.
+    assert_eq!(record(&refined), record(&model));
     let config: serde_json::Value =
         serde_json::from_slice(&std::fs::read(refined.join("model.json")).unwrap()).unwrap();
     assert_eq!(config["refine_channels"], 2);

@@ -17,6 +17,7 @@ pub mod loss;
 pub mod model;
 pub mod model_dir;
 pub mod predict;
+pub mod provenance;
 pub mod store;
 pub mod train;
 

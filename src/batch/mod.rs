@@ -2,6 +2,7 @@
 //! trial, a summary with the success rate and its Wilson interval, and a report with plots.
 //! The directory's files and their formats: [`store`]; running the trials: [`run`].
 
+mod provenance;
 mod run;
 mod store;
 mod threads;
@@ -10,6 +11,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use anyhow::{Context, anyhow, bail, ensure};
+use serde_json::Value;
 use trepan::scenario::Scenario;
 use trepan_core::batch::{BatchLine, Shard, Summary};
 use trepan_core::outcome::Outcome;
@@ -161,6 +163,13 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         jobs,
         out.display()
     );
+    if let Some(dir) = model.as_deref() {
+        let batch_trials: Vec<u64> = (0..trials).filter(|&k| shard.owns(k)).collect();
+        let seen = provenance::InSample::of(dir, scenario.trials.seed, &batch_trials)?;
+        if let Some(message) = seen.message(dir, batch_trials.len()) {
+            eprintln!("{message}");
+        }
+    }
 
     // The first Ctrl-C (or SIGTERM, as a cluster scheduler sends) lets running trials finish
     // and be written; a second ends the process at once, the file still holding whole lines.
@@ -245,9 +254,41 @@ fn finish(out: &Path, identity: &Identity, lines: &[BatchLine]) -> anyhow::Resul
     json["perception"] = identity.perception.clone().into();
     json["network_mean_abs_error"] = network_error.into();
     json["wall_time_s"] = lines.iter().map(BatchLine::wall_time_s).sum::<f64>().into();
+    json["scenario_fnv1a64"] = identity.scenario_fnv1a64.clone().into();
+    json["scenario_seed"] = identity.scenario_seed.into();
+    json["trial_numbers"] = lines.iter().map(|l| l.trial).collect::<Vec<_>>().into();
+    json["model"] = identity.model.clone().into();
+    json["model_fnv1a64"] = identity.model_fnv1a64.clone().into();
+    json["git_commit"] = provenance::git_commit(Path::new(&identity.scenario)).into();
+    // Whether the trials are in the network's data: an oracle batch reads no model.
+    let trials: Vec<u64> = lines.iter().map(|l| l.trial).collect();
+    let seen = identity
+        .model
+        .as_deref()
+        .map(|m| provenance::InSample::of(Path::new(m), identity.scenario_seed, &trials))
+        .transpose()?;
+    match &seen {
+        Some(seen) => {
+            let Value::Object(fields) = seen.to_json() else {
+                unreachable!("the in-sample fields are an object")
+            };
+            json.as_object_mut()
+                .expect("a summary is an object")
+                .extend(fields);
+        }
+        None => {
+            json["in_sample"] = false.into();
+            json["model_data"] = Value::Null;
+        }
+    }
     write_json(&out.join(SUMMARY), &json)?;
     report::write(out, &identity.title(), &summary, lines, network_error)?;
     print!("{}", table(identity, &summary, network_error));
+    if let (Some(seen), Some(model)) = (&seen, identity.model.as_deref())
+        && let Some(message) = seen.message(Path::new(model), lines.len())
+    {
+        println!("{message}");
+    }
     println!(
         "results: {}  summary: {}  report: {}",
         out.join(RESULTS).display(),

@@ -1,0 +1,134 @@
+//! Whether a batch drills specimens its network has seen: its trials against the model's
+//! recorded data (`data.json`, [`trepan_net::provenance`]), said when the batch starts and kept
+//! in its summary with the commit that ran it.
+
+use std::path::Path;
+
+use anyhow::Context;
+use serde_json::{Value, json};
+use trepan_net::provenance::{DATA_FILE, ModelData, Overlap};
+
+/// A network batch's trials against its model's data.
+#[derive(Debug, Clone)]
+pub struct InSample {
+    /// The model's record; `None` for a model that has none.
+    pub data: Option<ModelData>,
+    /// The model's ranges that hold some of the batch's trials.
+    pub overlaps: Vec<Overlap>,
+}
+
+impl InSample {
+    /// The trials `trials` (numbers under scenario seed `seed`) against the record of the
+    /// model in `model`.
+    pub fn of(model: &Path, seed: u64, trials: &[u64]) -> anyhow::Result<Self> {
+        let data = ModelData::read(model).context("reading the network's data record")?;
+        let overlaps = data
+            .as_ref()
+            .map(|d| d.overlaps(seed, trials))
+            .unwrap_or_default();
+        Ok(Self { data, overlaps })
+    }
+
+    /// `Some(true)` when some trial is in the model's data, `None` when the model has no
+    /// record.
+    pub fn in_sample(&self) -> Option<bool> {
+        self.data.as_ref().map(|_| !self.overlaps.is_empty())
+    }
+
+    /// What the terminal is told, if anything: the overlaps, or that they are unknown.
+    pub fn message(&self, model: &Path, trials: usize) -> Option<String> {
+        if self.data.is_none() {
+            return Some(format!(
+                "note: {} has no {DATA_FILE}: whether these trials are in the network's data is unknown",
+                model.display()
+            ));
+        }
+        if self.overlaps.is_empty() {
+            return None;
+        }
+        let each: Vec<String> = self
+            .overlaps
+            .iter()
+            .map(|o| {
+                format!(
+                    "{} of them in its {} data ({})",
+                    o.trials,
+                    o.role.name(),
+                    o.range
+                )
+            })
+            .collect();
+        Some(format!(
+            "warning: in-sample: of these {trials} trial(s), {}; the network may read them better than eggs it never saw",
+            each.join(", ")
+        ))
+    }
+
+    /// The summary's fields.
+    pub fn to_json(&self) -> Value {
+        json!({
+            "in_sample": self.in_sample(),
+            "in_sample_overlaps": self.overlaps,
+            "model_data": self.data,
+        })
+    }
+}
+
+/// The commit of the repository holding `path`, if `git` can tell.
+pub fn git_commit(path: &Path) -> Option<String> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let out = std::process::Command::new("git")
+        .arg("-C")
+        .arg(dir)
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .ok()?;
+    let commit = String::from_utf8(out.stdout).ok()?.trim().to_string();
+    (out.status.success() && !commit.is_empty()).then_some(commit)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trepan_net::provenance::{DataRange, Role};
+
+    #[test]
+    fn a_batch_is_told_whether_its_trials_are_in_the_models_data() {
+        let dir = tempfile::tempdir().unwrap();
+        let model = dir.path();
+        // No record: unknown, and said so.
+        let seen = InSample::of(model, 2023, &[0, 1]).unwrap();
+        assert_eq!(seen.in_sample(), None);
+        assert!(seen.message(model, 2).unwrap().contains("no data.json"));
+        assert_eq!(seen.to_json()["in_sample"], Value::Null);
+        let mut data = ModelData::default();
+        data.add(
+            Role::Calibrate,
+            DataRange {
+                scenario: "scenarios/paper-egg.toml".into(),
+                seed: 2023,
+                trials: [50000, 50004],
+            },
+        );
+        data.write(model).unwrap();
+        // Other trials of the seed, and the same trials of another seed: out of sample.
+        for (seed, trials) in [(2023, vec![0, 1, 49999, 50004]), (202604, vec![50000])] {
+            let seen = InSample::of(model, seed, &trials).unwrap();
+            assert_eq!(seen.in_sample(), Some(false));
+            assert_eq!(seen.message(model, trials.len()), None);
+        }
+        let seen = InSample::of(model, 2023, &[49999, 50000, 50003]).unwrap();
+        assert_eq!(seen.in_sample(), Some(true));
+        let told = seen.message(model, 3).unwrap();
+        assert!(
+            told.starts_with("warning: in-sample: of these 3 trial(s), 2 of them in its calibration data (trials 50000–50003 of seed 2023"),
+            "{told}"
+        );
+        let json = seen.to_json();
+        assert_eq!(json["in_sample_overlaps"][0]["role"], "calibrate");
+        assert_eq!(json["model_data"]["calibrate"][0]["seed"], 2023);
+    }
+}

@@ -1,0 +1,162 @@
+//! The roles of the scenario seeds (`experiments/seeds.toml`): which seed trains the networks,
+//! which chooses their epochs, which fits calibrations and settings, which validates and which
+//! tests. A model's recorded data ([`trepan_net::provenance`]) must come from seeds of the
+//! role it was used in.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::{Context, bail};
+use serde::Deserialize;
+use trepan_net::provenance::{ModelData, Role};
+
+/// What a seed is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SeedRole {
+    /// Frames a network learns from.
+    Train,
+    /// Frames its epochs are chosen on.
+    Select,
+    /// Trials calibrations and settings are fitted on.
+    Calibrate,
+    /// Batches that compare methods.
+    Validate,
+    /// Read once per frozen release.
+    Test,
+    /// Everything before the roles were written down: any use, all of it in-sample.
+    Legacy,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    seed: Vec<Entry>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Entry {
+    seed: u64,
+    role: SeedRole,
+}
+
+/// The seeds and their roles.
+#[derive(Debug, Clone)]
+pub struct SeedRoles(BTreeMap<u64, SeedRole>);
+
+impl SeedRoles {
+    /// Reads `path` (`experiments/seeds.toml`); a seed listed twice is an error.
+    pub fn load(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let file: File = toml::from_str(&text)
+            .with_context(|| format!("{} is not a seed table", path.display()))?;
+        let mut roles = BTreeMap::new();
+        for e in file.seed {
+            if roles.insert(e.seed, e.role).is_some() {
+                bail!("{}: seed {} is listed twice", path.display(), e.seed);
+            }
+        }
+        Ok(Self(roles))
+    }
+
+    /// The role of `seed`, if listed.
+    pub fn role(&self, seed: u64) -> Option<SeedRole> {
+        self.0.get(&seed).copied()
+    }
+
+    /// What in `data` uses a seed outside its role: one line each.
+    pub fn violations(&self, data: &ModelData) -> Vec<String> {
+        data.ranges()
+            .filter_map(|(role, range)| {
+                let wanted = match role {
+                    Role::Train => SeedRole::Train,
+                    Role::Select => SeedRole::Select,
+                    Role::Calibrate => SeedRole::Calibrate,
+                };
+                match self.role(range.seed) {
+                    Some(r) if r == wanted || r == SeedRole::Legacy => None,
+                    Some(r) => Some(format!("{} data from {range}, a {r:?} seed", role.name())),
+                    None => Some(format!(
+                        "{} data from {range}, a seed with no role",
+                        role.name()
+                    )),
+                }
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trepan_net::provenance::DataRange;
+
+    fn roles() -> SeedRoles {
+        SeedRoles::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/seeds.toml"))
+            .expect("experiments/seeds.toml")
+    }
+
+    #[test]
+    fn every_shipped_model_records_its_data_from_seeds_in_their_roles() {
+        let roles = roles();
+        let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models");
+        let mut checked = 0;
+        for entry in std::fs::read_dir(&models).unwrap() {
+            let dir = entry.unwrap().path();
+            if !dir.join("model.bpk").exists() {
+                continue; // the force model is trained on synthetic signals, not trials
+            }
+            let data = ModelData::read(&dir)
+                .unwrap()
+                .unwrap_or_else(|| panic!("{} has no data.json", dir.display()));
+            assert!(
+                !data.train.is_empty(),
+                "{}: no training data recorded",
+                dir.display()
+            );
+            assert_eq!(
+                roles.violations(&data),
+                Vec::<String>::new(),
+                "{}",
+                dir.display()
+            );
+            checked += 1;
+        }
+        assert!(checked >= 4, "{checked} models checked");
+    }
+
+    #[test]
+    fn a_range_on_a_seed_of_another_role_is_a_violation() {
+        let roles = roles();
+        let range = |seed| DataRange {
+            scenario: "scenarios/paper-egg.toml".into(),
+            seed,
+            trials: [0, 10],
+        };
+        let mut data = ModelData::default();
+        data.add(Role::Train, range(202601));
+        data.add(Role::Select, range(202602));
+        assert!(roles.violations(&data).is_empty());
+        data.add(Role::Train, range(202605));
+        data.add(Role::Calibrate, range(99));
+        let found = roles.violations(&data);
+        assert_eq!(found.len(), 2, "{found:?}");
+        assert!(found[0].contains("Test seed"), "{found:?}");
+        assert!(found[1].contains("no role"), "{found:?}");
+    }
+
+    #[test]
+    fn a_seed_listed_twice_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("seeds.toml");
+        std::fs::write(
+            &path,
+            "[[seed]]\nseed = 1\nrole = \"train\"\n[[seed]]\nseed = 1\nrole = \"test\"\n",
+        )
+        .unwrap();
+        let e = SeedRoles::load(&path).unwrap_err().to_string();
+        assert!(e.contains("seed 1 is listed twice"), "{e}");
+    }
+}
