@@ -11,7 +11,6 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use anyhow::{Context, anyhow, bail, ensure};
-use serde_json::Value;
 use trepan::scenario::Scenario;
 use trepan_core::batch::{BatchLine, Shard, Summary};
 use trepan_core::outcome::Outcome;
@@ -254,33 +253,8 @@ fn finish(out: &Path, identity: &Identity, lines: &[BatchLine]) -> anyhow::Resul
     json["perception"] = identity.perception.clone().into();
     json["network_mean_abs_error"] = network_error.into();
     json["wall_time_s"] = lines.iter().map(BatchLine::wall_time_s).sum::<f64>().into();
-    json["scenario_fnv1a64"] = identity.scenario_fnv1a64.clone().into();
-    json["scenario_seed"] = identity.scenario_seed.into();
-    json["trial_numbers"] = lines.iter().map(|l| l.trial).collect::<Vec<_>>().into();
-    json["model"] = identity.model.clone().into();
-    json["model_fnv1a64"] = identity.model_fnv1a64.clone().into();
-    json["git_commit"] = provenance::git_commit(Path::new(&identity.scenario)).into();
-    // Whether the trials are in the network's data: an oracle batch reads no model.
     let trials: Vec<u64> = lines.iter().map(|l| l.trial).collect();
-    let seen = identity
-        .model
-        .as_deref()
-        .map(|m| provenance::InSample::of(Path::new(m), identity.scenario_seed, &trials))
-        .transpose()?;
-    match &seen {
-        Some(seen) => {
-            let Value::Object(fields) = seen.to_json() else {
-                unreachable!("the in-sample fields are an object")
-            };
-            json.as_object_mut()
-                .expect("a summary is an object")
-                .extend(fields);
-        }
-        None => {
-            json["in_sample"] = false.into();
-            json["model_data"] = Value::Null;
-        }
-    }
+    let seen = provenance::record(&mut json, identity, &trials)?;
     write_json(&out.join(SUMMARY), &json)?;
     report::write(out, &identity.title(), &summary, lines, network_error)?;
     print!("{}", table(identity, &summary, network_error));

@@ -8,6 +8,8 @@ use anyhow::Context;
 use serde_json::{Value, json};
 use trepan_net::provenance::{DATA_FILE, ModelData, Overlap};
 
+use super::store::Identity;
+
 /// A network batch's trials against its model's data.
 #[derive(Debug, Clone)]
 pub struct InSample {
@@ -63,15 +65,43 @@ impl InSample {
             each.join(", ")
         ))
     }
+}
 
-    /// The summary's fields.
-    pub fn to_json(&self) -> Value {
-        json!({
-            "in_sample": self.in_sample(),
-            "in_sample_overlaps": self.overlaps,
-            "model_data": self.data,
-        })
+/// Adds to a summary what made the batch: the scenario's fingerprint and seed, the trials, the
+/// model and its hash, the commit, the model's data and whether `trials` are in it (an oracle
+/// batch reads no model: `in_sample` false). The overlaps, for the terminal.
+pub fn record(
+    summary: &mut Value,
+    identity: &Identity,
+    trials: &[u64],
+) -> anyhow::Result<Option<InSample>> {
+    summary["scenario_fnv1a64"] = identity.scenario_fnv1a64.clone().into();
+    summary["scenario_seed"] = identity.scenario_seed.into();
+    summary["trial_numbers"] = trials.into();
+    summary["model"] = identity.model.clone().into();
+    summary["model_fnv1a64"] = identity.model_fnv1a64.clone().into();
+    summary["git_commit"] = git_commit(Path::new(&identity.scenario)).into();
+    let seen = identity
+        .model
+        .as_deref()
+        .map(|m| InSample::of(Path::new(m), identity.scenario_seed, trials))
+        .transpose()?;
+    match &seen {
+        Some(seen) => {
+            for (key, value) in [
+                ("in_sample", json!(seen.in_sample())),
+                ("in_sample_overlaps", json!(seen.overlaps)),
+                ("model_data", json!(seen.data)),
+            ] {
+                summary[key] = value;
+            }
+        }
+        None => {
+            summary["in_sample"] = false.into();
+            summary["model_data"] = Value::Null;
+        }
     }
+    Ok(seen)
 }
 
 /// The commit of the repository holding `path`, if `git` can tell.
@@ -103,7 +133,7 @@ mod tests {
         let seen = InSample::of(model, 2023, &[0, 1]).unwrap();
         assert_eq!(seen.in_sample(), None);
         assert!(seen.message(model, 2).unwrap().contains("no data.json"));
-        assert_eq!(seen.to_json()["in_sample"], Value::Null);
+        assert_eq!(seen.in_sample(), None);
         let mut data = ModelData::default();
         data.add(
             Role::Calibrate,
@@ -127,8 +157,8 @@ mod tests {
             told.starts_with("warning: in-sample: of these 3 trial(s), 2 of them in its calibration data (trials 50000–50003 of seed 2023"),
             "{told}"
         );
-        let json = seen.to_json();
-        assert_eq!(json["in_sample_overlaps"][0]["role"], "calibrate");
-        assert_eq!(json["model_data"]["calibrate"][0]["seed"], 2023);
+        let overlaps = json!(seen.overlaps);
+        assert_eq!(overlaps[0]["role"], "calibrate");
+        assert_eq!(overlaps[0]["range"]["seed"], 2023);
     }
 }

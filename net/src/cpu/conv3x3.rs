@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 #[cfg(target_arch = "x86_64")]
 use super::lanes::Avx2;
-use super::lanes::{Lanes, Portable, TILE_CHANNELS, TILE_PIXELS};
+use super::lanes::{Lanes, Portable, TILE_CHANNELS, TILE_PIXELS, add_tap, store_tile};
 
 /// A 3×3 convolution (stride 1, padding 1, no dilation, one group) with a per-channel bias,
 /// prepared for [`Conv3x3::forward`]: the weights repacked by tile.
@@ -196,57 +196,28 @@ fn sum_row<L: Lanes>(
                         let lo = lanes.load(&src[kx..]);
                         let hi = lanes.load(&src[kx + 8..]);
                         let tap = &taps[(ky * 3 + kx) * TILE_CHANNELS..][..TILE_CHANNELS];
-                        for (acc, &wt) in acc.iter_mut().zip(tap) {
-                            let wt = lanes.splat(wt);
-                            acc[0] = lanes.mul_add(lo, wt, acc[0]);
-                            acc[1] = lanes.mul_add(hi, wt, acc[1]);
-                        }
+                        add_tap(lanes, &mut acc, lo, hi, tap);
                     }
                 }
             }
-            for (lane, acc) in acc.iter().enumerate() {
-                let out = &mut row[(tile * TILE_CHANNELS + lane) * w_tiles + x0..];
-                lanes.store(acc[0], out);
-                lanes.store(acc[1], &mut out[8..]);
-            }
+            store_tile(lanes, &acc, row, (tile, w_tiles, x0));
         }
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::lanes::reference_conv;
     use super::*;
 
-    /// The definition, one output at a time.
+    /// The definition at stride 1, padding 1.
     fn reference(
         input: &[f32],
         weight: &[f32],
         bias: &[f32],
-        (c_in, c_out, h, w): (usize, usize, usize, usize),
+        shape: (usize, usize, usize, usize),
     ) -> Vec<f32> {
-        let mut out = vec![0.0f32; c_out * h * w];
-        for co in 0..c_out {
-            for y in 0..h {
-                for x in 0..w {
-                    let mut s = bias[co] as f64;
-                    for ci in 0..c_in {
-                        for ky in 0..3 {
-                            for kx in 0..3 {
-                                let (sy, sx) = (y + ky, x + kx);
-                                if sy < 1 || sx < 1 || sy > h || sx > w {
-                                    continue;
-                                }
-                                s += (weight[((co * c_in + ci) * 3 + ky) * 3 + kx]
-                                    * input[(ci * h + sy - 1) * w + sx - 1])
-                                    as f64;
-                            }
-                        }
-                    }
-                    out[(co * h + y) * w + x] = s as f32;
-                }
-            }
-        }
-        out
+        reference_conv(input, weight, bias, shape, (3, 1, 1))
     }
 
     fn values(n: usize, seed: u32) -> Vec<f32> {

@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 #[cfg(target_arch = "x86_64")]
 use super::lanes::Avx2;
-use super::lanes::{Lanes, Portable, TILE_CHANNELS, TILE_PIXELS};
+use super::lanes::{Lanes, Portable, TILE_CHANNELS, TILE_PIXELS, add_tap, store_tile};
 
 /// A convolution (one group, no dilation) with a per-channel bias, prepared for
 /// [`ConvRows::forward`]: the weights repacked by tile.
@@ -177,19 +177,10 @@ impl ConvRows {
                 let mut acc = [[lanes.zero(); 2]; TILE_CHANNELS];
                 for (tap, tap_weights) in weights.chunks_exact(TILE_CHANNELS).enumerate() {
                     let src = &gathered[tap * w_tiles + x0..][..TILE_PIXELS];
-                    let lo = lanes.load(src);
-                    let hi = lanes.load(&src[8..]);
-                    for (acc, &wt) in acc.iter_mut().zip(tap_weights) {
-                        let wt = lanes.splat(wt);
-                        acc[0] = lanes.mul_add(lo, wt, acc[0]);
-                        acc[1] = lanes.mul_add(hi, wt, acc[1]);
-                    }
+                    let (lo, hi) = (lanes.load(src), lanes.load(&src[8..]));
+                    add_tap(lanes, &mut acc, lo, hi, tap_weights);
                 }
-                for (lane, acc) in acc.iter().enumerate() {
-                    let out = &mut row[(tile * TILE_CHANNELS + lane) * w_tiles + x0..];
-                    lanes.store(acc[0], out);
-                    lanes.store(acc[1], &mut out[8..]);
-                }
+                store_tile(lanes, &acc, row, (tile, w_tiles, x0));
             }
         }
     }
@@ -197,43 +188,8 @@ impl ConvRows {
 
 #[cfg(test)]
 mod tests {
+    use super::super::lanes::reference_conv;
     use super::*;
-
-    /// The definition, one output at a time, in f64.
-    fn reference(
-        input: &[f32],
-        weight: &[f32],
-        bias: &[f32],
-        (c_in, c_out, h, w): (usize, usize, usize, usize),
-        (k, s, p): (usize, usize, usize),
-    ) -> Vec<f32> {
-        let (oh, ow) = ((h + 2 * p - k) / s + 1, (w + 2 * p - k) / s + 1);
-        let mut out = vec![0.0f32; c_out * oh * ow];
-        for co in 0..c_out {
-            for y in 0..oh {
-                for x in 0..ow {
-                    let mut sum = f64::from(bias[co]);
-                    for ci in 0..c_in {
-                        for ky in 0..k {
-                            for kx in 0..k {
-                                let (iy, ix) = (
-                                    (y * s + ky) as isize - p as isize,
-                                    (x * s + kx) as isize - p as isize,
-                                );
-                                if iy < 0 || ix < 0 || iy >= h as isize || ix >= w as isize {
-                                    continue;
-                                }
-                                sum += f64::from(weight[((co * c_in + ci) * k + ky) * k + kx])
-                                    * f64::from(input[(ci * h + iy as usize) * w + ix as usize]);
-                            }
-                        }
-                    }
-                    out[(co * oh + y) * ow + x] = sum as f32;
-                }
-            }
-        }
-        out
-    }
 
     #[test]
     fn both_paths_compute_the_definition() {
@@ -252,7 +208,7 @@ mod tests {
                 .collect();
             let bias: Vec<f32> = (0..c_out).map(|c| c as f32 * 0.25 - 0.5).collect();
             let conv = ConvRows::new(&weight, bias.clone(), (c_in, c_out), k, s, p);
-            let expected = reference(&input, &weight, &bias, (c_in, c_out, h, w), (k, s, p));
+            let expected = reference_conv(&input, &weight, &bias, (c_in, c_out, h, w), (k, s, p));
             for vector in [true, false] {
                 let got = conv.forward_on(vector, &input, h, w, false);
                 assert_eq!(got.len(), expected.len());

@@ -80,3 +80,77 @@ impl Lanes for Portable {
         out[..8].copy_from_slice(&v);
     }
 }
+
+/// One register tile's sums: 4 channels × 16 pixels as two vectors a channel.
+pub(super) type Tile<V> = [[V; 2]; TILE_CHANNELS];
+
+/// Adds one tap to `acc`: the 16 input pixels `lo`, `hi` times the tap's weight for each of the
+/// tile's channels (`weights`, one per channel).
+#[inline(always)]
+pub(super) fn add_tap<L: Lanes>(
+    lanes: L,
+    acc: &mut Tile<L::V>,
+    lo: L::V,
+    hi: L::V,
+    weights: &[f32],
+) {
+    for (acc, &wt) in acc.iter_mut().zip(weights) {
+        let wt = lanes.splat(wt);
+        acc[0] = lanes.mul_add(lo, wt, acc[0]);
+        acc[1] = lanes.mul_add(hi, wt, acc[1]);
+    }
+}
+
+/// Stores channel tile `tile`'s sums at pixel `x0` of a row of sums (`[tiles · 4][w_tiles]`).
+#[inline(always)]
+pub(super) fn store_tile<L: Lanes>(
+    lanes: L,
+    acc: &Tile<L::V>,
+    row: &mut [f32],
+    (tile, w_tiles, x0): (usize, usize, usize),
+) {
+    for (lane, acc) in acc.iter().enumerate() {
+        let out = &mut row[(tile * TILE_CHANNELS + lane) * w_tiles + x0..];
+        lanes.store(acc[0], out);
+        lanes.store(acc[1], &mut out[8..]);
+    }
+}
+
+/// The definition of a convolution, one output at a time in f64, for the kernels' tests:
+/// `[c_out, oh, ow]` of `input` `[c_in, h, w]` under weights `[c_out, c_in, k, k]`, the bias,
+/// stride `s` and zero padding `p`.
+#[cfg(test)]
+pub(super) fn reference_conv(
+    input: &[f32],
+    weight: &[f32],
+    bias: &[f32],
+    (c_in, c_out, h, w): (usize, usize, usize, usize),
+    (k, s, p): (usize, usize, usize),
+) -> Vec<f32> {
+    let (oh, ow) = ((h + 2 * p - k) / s + 1, (w + 2 * p - k) / s + 1);
+    let mut out = vec![0.0f32; c_out * oh * ow];
+    for co in 0..c_out {
+        for y in 0..oh {
+            for x in 0..ow {
+                let mut sum = f64::from(bias[co]);
+                for ci in 0..c_in {
+                    for ky in 0..k {
+                        for kx in 0..k {
+                            let (iy, ix) = (
+                                (y * s + ky) as isize - p as isize,
+                                (x * s + kx) as isize - p as isize,
+                            );
+                            if iy < 0 || ix < 0 || iy >= h as isize || ix >= w as isize {
+                                continue;
+                            }
+                            sum += f64::from(weight[((co * c_in + ci) * k + ky) * k + kx])
+                                * f64::from(input[(ci * h + iy as usize) * w + ix as usize]);
+                        }
+                    }
+                }
+                out[(co * oh + y) * ow + x] = sum as f32;
+            }
+        }
+    }
+    out
+}
