@@ -4,9 +4,8 @@
 //! role it was used in.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Context, bail};
 use serde::Deserialize;
 use trepan_net::provenance::{ModelData, Role};
 
@@ -41,21 +40,57 @@ struct Entry {
     role: SeedRole,
 }
 
+/// Why the seed table could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum SeedsError {
+    /// The file could not be read.
+    #[error("cannot read {}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The file is not a seed table.
+    #[error("{} is not a seed table: {source}", path.display())]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: toml::de::Error,
+    },
+    /// A seed is given two roles, or one twice.
+    #[error("{}: seed {seed} is listed twice", path.display())]
+    Twice {
+        /// The file.
+        path: PathBuf,
+        /// The seed.
+        seed: u64,
+    },
+}
+
 /// The seeds and their roles.
 #[derive(Debug, Clone)]
 pub struct SeedRoles(BTreeMap<u64, SeedRole>);
 
 impl SeedRoles {
     /// Reads `path` (`experiments/seeds.toml`); a seed listed twice is an error.
-    pub fn load(path: &Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read {}", path.display()))?;
-        let file: File = toml::from_str(&text)
-            .with_context(|| format!("{} is not a seed table", path.display()))?;
+    pub fn load(path: &Path) -> Result<Self, SeedsError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SeedsError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let file: File = toml::from_str(&text).map_err(|source| SeedsError::Format {
+            path: path.to_path_buf(),
+            source,
+        })?;
         let mut roles = BTreeMap::new();
         for e in file.seed {
             if roles.insert(e.seed, e.role).is_some() {
-                bail!("{}: seed {} is listed twice", path.display(), e.seed);
+                return Err(SeedsError::Twice {
+                    path: path.to_path_buf(),
+                    seed: e.seed,
+                });
             }
         }
         Ok(Self(roles))
@@ -156,7 +191,8 @@ mod tests {
             "[[seed]]\nseed = 1\nrole = \"train\"\n[[seed]]\nseed = 1\nrole = \"test\"\n",
         )
         .unwrap();
-        let e = SeedRoles::load(&path).unwrap_err().to_string();
-        assert!(e.contains("seed 1 is listed twice"), "{e}");
+        let e = SeedRoles::load(&path).unwrap_err();
+        assert!(matches!(e, SeedsError::Twice { seed: 1, .. }), "{e}");
+        assert!(e.to_string().contains("seed 1 is listed twice"), "{e}");
     }
 }

@@ -535,6 +535,9 @@ impl Batch {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use trepan_core::perception::{PixelBox, crop_resize};
 
     /// The crop as first written, sample by sample: what [`detail_crop`] must equal.
     fn detail_crop_by_sample(
@@ -603,9 +606,6 @@ mod tests {
             assert_eq!(round_byte(v), v.round().clamp(0.0, 255.0) as u8, "{v}");
         }
     }
-    use super::*;
-    use rand::SeedableRng;
-    use trepan_core::perception::{PixelBox, crop_resize};
 
     /// A 16 px example whose targets are the crops of full maps by the box.
     fn example(full: &[f32], bbox: PixelBox, side: usize, t: usize) -> Example {

@@ -133,7 +133,6 @@ mod tests {
         let seen = InSample::of(model, 2023, &[0, 1]).unwrap();
         assert_eq!(seen.in_sample(), None);
         assert!(seen.message(model, 2).unwrap().contains("no data.json"));
-        assert_eq!(seen.in_sample(), None);
         let mut data = ModelData::default();
         data.add(
             Role::Calibrate,

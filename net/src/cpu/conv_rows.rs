@@ -119,7 +119,7 @@ impl ConvRows {
         sums.par_chunks_mut(row_len)
             .enumerate()
             .for_each(|(y, row)| {
-                let gathered = self.gather_row(input, h, w, y, w_tiles);
+                let gathered = self.gather_row(input, (h, w), y, (ow, w_tiles));
                 #[cfg(target_arch = "x86_64")]
                 if let Some(simd) = simd {
                     return simd.vectorize(|| self.sum_row(Avx2(simd), &gathered, w_tiles, row));
@@ -144,9 +144,14 @@ impl ConvRows {
 
     /// The inputs of output row `y`'s taps: `[c_in · kernel²][w_tiles]`, 0 in the padding and
     /// past the row's end.
-    fn gather_row(&self, input: &[f32], h: usize, w: usize, y: usize, w_tiles: usize) -> Vec<f32> {
+    fn gather_row(
+        &self,
+        input: &[f32],
+        (h, w): (usize, usize),
+        y: usize,
+        (ow, w_tiles): (usize, usize),
+    ) -> Vec<f32> {
         let (k, s, p) = (self.kernel, self.stride, self.padding);
-        let (_, ow) = self.output_size(h, w);
         let mut gathered = vec![0.0f32; self.c_in * k * k * w_tiles];
         for ci in 0..self.c_in {
             for ky in 0..k {

@@ -44,8 +44,7 @@ pub(super) fn conv_bn(
     relu_after: bool,
 ) -> Tensor<4> {
     if on_plain_cpu(&x) && is_same_3x3(conv) {
-        let device = x.device();
-        let [batch, c_in, h, w] = x.dims();
+        let [_, _, h, w] = x.dims();
         let on_the_spot;
         let kernel = match folded {
             Some(kernel) => kernel.as_ref(),
@@ -55,19 +54,16 @@ pub(super) fn conv_bn(
             }
         };
         let c_out = kernel.c_out();
-        let x = floats(x);
         let add = add.map(floats);
-        let mut out = Vec::with_capacity(batch * c_out * h * w);
-        for i in 0..batch {
+        return by_image(x, [c_out, h, w], |i, image| {
             let epilogue = cpu::Epilogue {
                 add: add
                     .as_deref()
                     .map(|a| &a[i * c_out * h * w..][..c_out * h * w]),
                 relu: relu_after,
             };
-            out.extend(kernel.forward(&x[i * c_in * h * w..][..c_in * h * w], h, w, epilogue));
-        }
-        return Tensor::from_data(TensorData::new(out, [batch, c_out, h, w]), &device);
+            kernel.forward(image, h, w, epilogue)
+        });
     }
     let y = if is_same_3x3(conv) && conv.bias.is_none() {
         same_3x3(conv, x)
@@ -186,26 +182,36 @@ pub(super) fn conv_rows_bn_relu(
     folded: Option<&Arc<cpu::ConvRows>>,
     x: Tensor<4>,
 ) -> Tensor<4> {
-    let kernel = match folded {
-        Some(kernel) => Some(Arc::clone(kernel)),
-        None if on_plain_cpu(&x) => fold_rows(conv, Some(bn)),
-        None => None,
+    let kernel = on_plain_cpu(&x)
+        .then(|| folded.cloned().or_else(|| fold_rows(conv, Some(bn))))
+        .flatten();
+    let Some(kernel) = kernel else {
+        return relu(bn.forward(conv.forward(x)));
     };
-    match kernel {
-        Some(kernel) if on_plain_cpu(&x) => {
-            let device = x.device();
-            let [batch, c_in, h, w] = x.dims();
-            let (oh, ow) = kernel.output_size(h, w);
-            let c_out = kernel.c_out();
-            let x = floats(x);
-            let mut out = Vec::with_capacity(batch * c_out * oh * ow);
-            for image in x.chunks_exact(c_in * h * w) {
-                out.extend(kernel.forward(image, h, w, true));
-            }
-            Tensor::from_data(TensorData::new(out, [batch, c_out, oh, ow]), &device)
-        }
-        _ => relu(bn.forward(conv.forward(x))),
+    let [_, _, h, w] = x.dims();
+    let (oh, ow) = kernel.output_size(h, w);
+    by_image(x, [kernel.c_out(), oh, ow], |_, image| {
+        kernel.forward(image, h, w, true)
+    })
+}
+
+/// Runs `kernel(i, image)` on each image `i` of `x` `[batch, c, h, w]` (row-major, the image's
+/// values) and stacks what each returns, `[c_out, oh, ow]` given as `out`, into a tensor on
+/// `x`'s device.
+fn by_image(
+    x: Tensor<4>,
+    out: [usize; 3],
+    mut kernel: impl FnMut(usize, &[f32]) -> Vec<f32>,
+) -> Tensor<4> {
+    let device = x.device();
+    let [batch, c_in, h, w] = x.dims();
+    let x = floats(x);
+    let mut values = Vec::with_capacity(batch * out.iter().product::<usize>());
+    for (i, image) in x.chunks_exact(c_in * h * w).enumerate() {
+        values.extend(kernel(i, image));
     }
+    let [c_out, oh, ow] = out;
+    Tensor::from_data(TensorData::new(values, [batch, c_out, oh, ow]), &device)
 }
 
 /// A bias-free 3×3 convolution, stride 1, padding 1, in burn's ops (training and other
