@@ -455,6 +455,10 @@ pub struct DatasetArgs {
     /// disjoint ranges for training and test sets.
     #[arg(long, default_value_t = 0)]
     pub first_trial: u64,
+    /// Draw trial k's specimen, look and noise as `trepan batch` draws its trial k (by default
+    /// a dataset's trials are other specimens than a batch's of the same seed and number).
+    #[arg(long)]
+    pub as_batch: bool,
 }
 
 /// `trepan train`.

@@ -11,7 +11,7 @@ use trepan::scenario::Scenario;
 use trepan_core::perception::Target;
 use trepan_core::session::OracleEstimator;
 use trepan_sim::render::Rendered;
-use trepan_sim::trial::{Trial, trial_seed};
+use trepan_sim::trial::{Trial, dataset_trial_seed, trial_seed};
 
 use crate::cli::DatasetArgs;
 use crate::files::write_atomically;
@@ -123,7 +123,11 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
     let mut trial_index = args.first_trial;
     let mut adapter = String::new();
     while collected.borrow().images.len() < args.frames as usize {
-        let seed = trial_seed(scenario.trials.seed, trial_index);
+        let seed = if args.as_batch {
+            trial_seed(scenario.trials.seed, trial_index)
+        } else {
+            dataset_trial_seed(scenario.trials.seed, trial_index)
+        };
         let mut trial = Trial::new(&scenario.sim_scenario(), seed)
             .with_context(|| format!("cannot set up trial {trial_index}"))?;
         trial.attach_camera().context("cannot start the camera")?;
@@ -165,6 +169,7 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
             "scenario": args.scenario.display().to_string(),
             "scenario_seed": scenario.trials.seed,
             "trials": [args.first_trial, trial_index],
+            "streams": if args.as_batch { "batch" } else { "dataset" },
             "renderer": adapter,
         },
         "images": c.images,

@@ -9,11 +9,10 @@ use std::path::Path;
 
 use anyhow::{Context, ensure};
 use plotters::prelude::*;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use trepan::scenario::Scenario;
 use trepan_sim::egg::{Egg, EggParams};
 use trepan_sim::specimen::Placement;
+use trepan_sim::streams::Streams;
 use trepan_sim::trial::trial_seed;
 
 use crate::cli::PlacementArgs;
@@ -45,11 +44,12 @@ pub fn run(args: &PlacementArgs) -> anyhow::Result<()> {
     ensure!(args.trials > 0, "--trials must be at least 1");
     let radius = scenario.planner.radius_mm * 1e-3;
     let clamp = scenario.egg.clamp_height_mm * 1e-3;
+    let sim = scenario.sim_scenario();
     let drawn: Vec<(EggParams, Placement)> = (0..args.trials)
         .filter_map(|k| {
-            // The egg trial k of a batch draws first from its seed.
+            // The egg trial k of a batch draws.
             let seed = trial_seed(scenario.trials.seed, k);
-            let params = EggParams::draw(&scenario.egg, &mut ChaCha8Rng::seed_from_u64(seed));
+            let params = EggParams::draw(&scenario.egg, &Streams::of(&sim, seed));
             Placement::of(&Egg::new(params), radius).map(|p| (params, p))
         })
         .collect();

@@ -7,12 +7,11 @@ use std::path::Path;
 
 use anyhow::{Context, ensure};
 use plotters::prelude::*;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use trepan::scenario::Scenario;
 use trepan_sim::settings::SpecimenKind;
 use trepan_sim::skull::{BEHIND_LAMBDA_M, FRONT_M, HALF_WIDTH_M, Skull, SkullTissue};
 use trepan_sim::specimen::SpecimenParams;
+use trepan_sim::streams::Streams;
 
 use crate::cli::SkullMapArgs;
 use crate::files::write_atomically;
@@ -29,11 +28,10 @@ pub fn run(args: &SkullMapArgs) -> anyhow::Result<()> {
         args.scenario.display(),
         scenario.specimen.kind.name()
     );
-    // The trial's own draw (Trial::new draws the specimen first from the trial seed).
-    let SpecimenParams::Skull(params) = SpecimenParams::draw(
-        &scenario.sim_scenario(),
-        &mut ChaCha8Rng::seed_from_u64(args.seed),
-    ) else {
+    // The trial's own draw.
+    let sim = scenario.sim_scenario();
+    let SpecimenParams::Skull(params) = SpecimenParams::draw(&sim, &Streams::of(&sim, args.seed))
+    else {
         unreachable!("a mouse_skull scenario draws a skull");
     };
     let skull = Skull::new(params);

@@ -2,12 +2,12 @@
 
 use std::path::Path;
 
-use rand::SeedableRng;
 use trepan::scenario::Scenario;
 use trepan_core::session::{CompletionEstimator, Estimate, EstimatorError, Observation};
 use trepan_net::estimator::NetworkEstimator;
 use trepan_sim::egg::EggParams;
 use trepan_sim::render::or_skip_without_adapter;
+use trepan_sim::streams::Streams;
 use trepan_sim::trial::Trial;
 
 use crate::{LEVEL_AND_CENTRED, extending, root, stderr, stdout, trepan, trepan_with_camera};
@@ -437,17 +437,15 @@ fn the_network_reads_the_cut_where_there_is_one() {
     scenario.planner.start_height_mm = 0.0;
     // The egg of seed 1, upright and centred: the groove shows all round (on a tilted egg the
     // first arcs are found less often: docs/network.md).
-    let mut egg = EggParams::draw(
-        &scenario.egg,
-        &mut rand_chacha::ChaCha8Rng::seed_from_u64(1),
-    );
+    let sim = scenario.sim_scenario();
+    let mut egg = EggParams::draw(&scenario.egg, &Streams::of(&sim, 1));
     (
         egg.tilt_x_rad,
         egg.tilt_y_rad,
         egg.offset_x_m,
         egg.offset_y_m,
     ) = (0.0, 0.0, 0.0, 0.0);
-    let mut trial = Trial::with_egg(&scenario.sim_scenario(), 1, egg).unwrap();
+    let mut trial = Trial::with_egg(&sim, 1, egg).unwrap();
     if or_skip_without_adapter(trial.attach_camera()).is_none() {
         return;
     }

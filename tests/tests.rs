@@ -15,6 +15,7 @@ mod render;
 mod skull;
 mod slurm;
 mod spline;
+mod streams;
 mod toy_method;
 mod tracking;
 mod trial;

@@ -20,6 +20,7 @@ pub mod control;
 pub mod envelope;
 pub mod error;
 pub mod estimate;
+pub mod fingerprint;
 pub mod force;
 pub mod force_window;
 pub mod kinematics;

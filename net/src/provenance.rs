@@ -3,10 +3,10 @@
 //! (`data.json` beside its weights). A batch reads it to say whether it drills specimens the
 //! model has already seen.
 //!
-//! A trial's specimen, look and noise are drawn from its scenario seed and trial number, so
-//! two trials with the same seed and number share their draws even under different scenarios
-//! (a hard egg is the paper egg of the same number, placed further off): overlap is judged on
-//! the seed and the trial alone.
+//! A trial's specimen, look and noise are drawn from its scenario seed and trial number (and
+//! its specimen section; a dataset's trials from streams of their own): overlap is judged on the
+//! seed and the trial alone, conservatively, since a seed a model was made from is not one to
+//! test it on under any scenario.
 
 use std::fmt;
 use std::path::{Path, PathBuf};

@@ -16,12 +16,12 @@
 
 use nalgebra::{Rotation3, Vector3};
 use rand::{Rng, RngExt};
-use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 use trepan_core::scenario::Dist;
 
 use crate::settings::EggConfig;
+use crate::streams::{Purpose, Streams};
 
 use crate::field::RandomField;
 
@@ -92,23 +92,27 @@ pub struct EggParams {
 }
 
 impl EggParams {
-    /// Draws an egg from the scenario's distributions with a trial's random stream.
-    pub fn draw(config: &EggConfig, rng: &mut ChaCha8Rng) -> Self {
+    /// Draws an egg from the scenario's distributions with a trial's streams: its shape,
+    /// placement and thickness each from their own.
+    pub fn draw(config: &EggConfig, streams: &Streams) -> Self {
         let mm = 1e-3;
+        let shape = &mut streams.rng(Purpose::Shape);
+        let place = &mut streams.rng(Purpose::Placement);
+        let thickness = &mut streams.rng(Purpose::Thickness);
         Self {
-            length_m: sample(&config.length_mm, rng) * mm,
-            breadth_m: sample(&config.breadth_mm, rng) * mm,
-            asymmetry: sample(&config.asymmetry, rng),
-            offset_x_m: sample(&config.offset_x_mm, rng) * mm,
-            offset_y_m: sample(&config.offset_y_mm, rng) * mm,
-            tilt_x_rad: sample(&config.tilt_x_deg, rng).to_radians(),
-            tilt_y_rad: sample(&config.tilt_y_deg, rng).to_radians(),
+            length_m: sample(&config.length_mm, shape) * mm,
+            breadth_m: sample(&config.breadth_mm, shape) * mm,
+            asymmetry: sample(&config.asymmetry, shape),
+            offset_x_m: sample(&config.offset_x_mm, place) * mm,
+            offset_y_m: sample(&config.offset_y_mm, place) * mm,
+            tilt_x_rad: sample(&config.tilt_x_deg, place).to_radians(),
+            tilt_y_rad: sample(&config.tilt_y_deg, place).to_radians(),
             clamp_height_m: config.clamp_height_mm * mm,
-            shell_thickness_m: sample(&config.shell_thickness_mm, rng) * mm,
+            shell_thickness_m: sample(&config.shell_thickness_mm, thickness) * mm,
             shell_thickness_variation_m: config.shell_thickness_variation_mm * mm,
             shell_correlation_length_m: config.shell_correlation_length_mm * mm,
-            membrane_thickness_m: sample(&config.membrane_thickness_mm, rng) * mm,
-            field_seed: rng.random(),
+            membrane_thickness_m: sample(&config.membrane_thickness_mm, thickness) * mm,
+            field_seed: thickness.random(),
         }
     }
 
@@ -348,7 +352,6 @@ impl Egg {
 mod tests {
     use super::*;
     use crate::specimen::Specimen;
-    use rand::SeedableRng;
 
     /// An ellipsoid (no asymmetry), whose surface is known exactly.
     fn nominal() -> EggParams {
@@ -497,11 +500,11 @@ mod tests {
     #[test]
     fn draws_are_reproducible_and_in_bounds() {
         let config = EggConfig::default();
-        let a = EggParams::draw(&config, &mut ChaCha8Rng::seed_from_u64(5));
-        let b = EggParams::draw(&config, &mut ChaCha8Rng::seed_from_u64(5));
+        let a = EggParams::draw(&config, &Streams::with_specimen_key(5, 0));
+        let b = EggParams::draw(&config, &Streams::with_specimen_key(5, 0));
         assert_eq!(a, b);
         for seed in 0..200 {
-            let e = EggParams::draw(&config, &mut ChaCha8Rng::seed_from_u64(seed));
+            let e = EggParams::draw(&config, &Streams::with_specimen_key(seed, 0));
             assert!((52e-3..=62e-3).contains(&e.length_m));
             assert!((0.24e-3..=0.42e-3).contains(&e.shell_thickness_m));
             assert!(e.tilt_x_rad.abs() <= 10f64.to_radians() + 1e-12);

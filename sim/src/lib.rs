@@ -18,4 +18,5 @@ pub mod scene;
 pub mod settings;
 pub mod skull;
 pub mod specimen;
+pub mod streams;
 pub mod trial;

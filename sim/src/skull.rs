@@ -20,12 +20,12 @@
 
 use crate::settings::SkullConfig;
 use nalgebra::{Rotation3, Vector3};
-use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rand::RngExt;
 use serde::Serialize;
 
 use crate::egg::{ColumnGeometry, sample};
 use crate::field::RandomField;
+use crate::streams::{Purpose, Streams};
 
 /// The fall of the dome from the midline, quadratic term, 1/m: with [`DROP_QUARTIC_PER_M3`]
 /// the fit of the atlas template's heights below the midline at 2 and 4 mm lateral (0.18 and
@@ -101,14 +101,18 @@ pub struct SkullParams {
 }
 
 impl SkullParams {
-    /// Draws a skull from the scenario's distributions with a trial's random stream.
-    pub fn draw(config: &SkullConfig, rng: &mut ChaCha8Rng) -> Self {
+    /// Draws a skull from the scenario's distributions with a trial's streams: its shape,
+    /// placement and layers each from their own.
+    pub fn draw(config: &SkullConfig, streams: &Streams) -> Self {
         let (mm, um) = (1e-3, 1e-6);
+        let shape = &mut streams.rng(Purpose::Shape);
+        let place = &mut streams.rng(Purpose::Placement);
+        let thickness = &mut streams.rng(Purpose::Thickness);
         Self {
-            bregma_lambda_m: sample(&config.bregma_lambda_mm, rng) * mm,
-            midline_rise_m: sample(&config.midline_rise_mm, rng) * mm,
-            dome_scale: sample(&config.dome_scale, rng),
-            parietal_thickness_m: sample(&config.parietal_thickness_um, rng) * um,
+            bregma_lambda_m: sample(&config.bregma_lambda_mm, shape) * mm,
+            midline_rise_m: sample(&config.midline_rise_mm, shape) * mm,
+            dome_scale: sample(&config.dome_scale, shape),
+            parietal_thickness_m: sample(&config.parietal_thickness_um, thickness) * um,
             thickness_variation_m: config.thickness_variation_um * um,
             thickness_correlation_length_m: config.thickness_correlation_length_mm * mm,
             sagittal_ridge_m: config.sagittal_ridge_um * um,
@@ -117,23 +121,22 @@ impl SkullParams {
             interparietal_extra_m: config.interparietal_extra_um * um,
             min_thickness_m: config.min_thickness_um * um,
             max_thickness_m: config.max_thickness_um * um,
-            suture_width_m: sample(&config.suture_width_um, rng) * um,
-            dura_thickness_m: sample(&config.dura_thickness_um, rng) * um,
-            sinus_half_width_m: sample(&config.sinus_half_width_mm, rng) * mm,
+            suture_width_m: sample(&config.suture_width_um, shape) * um,
+            dura_thickness_m: sample(&config.dura_thickness_um, thickness) * um,
+            sinus_half_width_m: sample(&config.sinus_half_width_mm, shape) * mm,
             window_ml_m: config.window_ml_mm * mm,
             window_ap_m: config.window_ap_mm * mm,
-            offset_ml_m: sample(&config.offset_ml_mm, rng) * mm,
-            offset_ap_m: sample(&config.offset_ap_mm, rng) * mm,
-            roll_rad: sample(&config.roll_deg, rng).to_radians(),
-            pitch_rad: sample(&config.pitch_deg, rng).to_radians(),
-            field_seed: rng.random(),
+            offset_ml_m: sample(&config.offset_ml_mm, place) * mm,
+            offset_ap_m: sample(&config.offset_ap_mm, place) * mm,
+            roll_rad: sample(&config.roll_deg, place).to_radians(),
+            pitch_rad: sample(&config.pitch_deg, place).to_radians(),
+            field_seed: thickness.random(),
         }
     }
 
     /// The nominal skull: every distribution at its mean, no random field, placed exactly and
     /// level.
     pub fn nominal() -> Self {
-        let mut rng = ChaCha8Rng::seed_from_u64(0);
         let mean = |d: &trepan_core::scenario::Dist| match *d {
             trepan_core::scenario::Dist::Fixed { value } => value,
             trepan_core::scenario::Dist::Uniform { min, max } => 0.5 * (min + max),
@@ -154,7 +157,7 @@ impl SkullParams {
             offset_ap_m: 0.0,
             roll_rad: 0.0,
             pitch_rad: 0.0,
-            ..Self::draw(&c, &mut rng)
+            ..Self::draw(&c, &Streams::with_specimen_key(0, 0))
         }
     }
 }
@@ -478,7 +481,7 @@ mod tests {
     fn the_thickness_map_is_regional_and_within_its_bounds() {
         let c = SkullConfig::default();
         for seed in 0..50 {
-            let p = SkullParams::draw(&c, &mut ChaCha8Rng::seed_from_u64(seed));
+            let p = SkullParams::draw(&c, &Streams::with_specimen_key(seed, 0));
             let skull = Skull::new(p);
             for i in 0..=20 {
                 for j in 0..=30 {
@@ -596,10 +599,10 @@ mod tests {
     #[test]
     fn draws_are_reproducible_and_within_the_config() {
         let c = SkullConfig::default();
-        let a = SkullParams::draw(&c, &mut ChaCha8Rng::seed_from_u64(3));
-        assert_eq!(a, SkullParams::draw(&c, &mut ChaCha8Rng::seed_from_u64(3)));
+        let a = SkullParams::draw(&c, &Streams::with_specimen_key(3, 0));
+        assert_eq!(a, SkullParams::draw(&c, &Streams::with_specimen_key(3, 0)));
         for seed in 0..200 {
-            let p = SkullParams::draw(&c, &mut ChaCha8Rng::seed_from_u64(seed));
+            let p = SkullParams::draw(&c, &Streams::with_specimen_key(seed, 0));
             assert!((3.7 * MM..=4.5 * MM).contains(&p.bregma_lambda_m));
             assert!((190e-6..=300e-6).contains(&p.parietal_thickness_m));
             assert!(p.roll_rad.abs() <= 3f64.to_radians() + 1e-12);

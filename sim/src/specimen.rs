@@ -8,11 +8,11 @@
 
 use crate::settings::{SimScenario, SpecimenKind};
 use nalgebra::Vector3;
-use rand_chacha::ChaCha8Rng;
 use trepan_core::outcome::{EggReport, SkullReport};
 
 use crate::egg::{ColumnGeometry, Egg, EggParams};
 use crate::skull::{Skull, SkullParams};
+use crate::streams::Streams;
 
 /// A placed specimen's geometry.
 ///
@@ -149,13 +149,12 @@ pub enum SpecimenParams {
 }
 
 impl SpecimenParams {
-    /// Draws the scenario's specimen with a trial's random stream (an egg scenario draws
-    /// exactly what it drew before skulls existed).
-    pub fn draw(scenario: &SimScenario, rng: &mut ChaCha8Rng) -> Self {
+    /// Draws the scenario's specimen with a trial's streams.
+    pub fn draw(scenario: &SimScenario, streams: &Streams) -> Self {
         match scenario.specimen.kind {
-            SpecimenKind::Egg => SpecimenParams::Egg(EggParams::draw(&scenario.egg, rng)),
+            SpecimenKind::Egg => SpecimenParams::Egg(EggParams::draw(&scenario.egg, streams)),
             SpecimenKind::MouseSkull => {
-                SpecimenParams::Skull(SkullParams::draw(&scenario.skull_config(), rng))
+                SpecimenParams::Skull(SkullParams::draw(&scenario.skull_config(), streams))
             }
         }
     }
@@ -260,23 +259,22 @@ pub fn egg_report(p: &EggParams, placement: &Placement) -> EggReport {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::SeedableRng;
 
     #[test]
-    fn an_egg_scenario_draws_the_egg_it_drew_before() {
-        let scenario = SimScenario::paper();
+    fn a_scenario_draws_its_kind_from_the_trials_streams() {
+        let egg = SimScenario::paper();
+        let mut skull = egg.clone();
+        skull.specimen.kind = SpecimenKind::MouseSkull;
         for seed in 0..20 {
-            let mut a = ChaCha8Rng::seed_from_u64(seed);
-            let mut b = ChaCha8Rng::seed_from_u64(seed);
-            let drawn = SpecimenParams::draw(&scenario, &mut a);
+            let streams = Streams::of(&egg, seed);
             assert_eq!(
-                drawn,
-                SpecimenParams::Egg(EggParams::draw(&scenario.egg, &mut b))
+                SpecimenParams::draw(&egg, &streams),
+                SpecimenParams::Egg(EggParams::draw(&egg.egg, &streams))
             );
-            // And leaves the stream where the egg's draw left it.
+            let streams = Streams::of(&skull, seed);
             assert_eq!(
-                rand::RngExt::random::<u64>(&mut a),
-                rand::RngExt::random::<u64>(&mut b)
+                SpecimenParams::draw(&skull, &streams),
+                SpecimenParams::Skull(SkullParams::draw(&skull.skull_config(), &streams))
             );
         }
     }

@@ -7,8 +7,7 @@ use std::f64::consts::TAU;
 use std::time::Instant;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+use rand::RngExt;
 use trepan_core::envelope::{DEFAULT_CLEARANCE_M, DEFAULT_WORKSPACE_MARGIN_M, Envelope};
 use trepan_core::force::ForceSummary;
 use trepan_core::kinematics::CVR038_URDF;
@@ -29,6 +28,7 @@ use crate::render::{DrillShape, Look, RenderError, Renderer};
 use crate::scene::{Fixtures, Scene, SceneError, ServoParams};
 use crate::settings::SimScenario;
 use crate::specimen::{Placement, Specimen, SpecimenParams};
+use crate::streams::{Purpose, Streams};
 
 /// The seed of trial `k` of a batch whose scenario seed is `scenario_seed` (SplitMix64 of the
 /// pair: neighbouring k give unrelated streams, and the map never changes between versions).
@@ -39,6 +39,13 @@ pub fn trial_seed(scenario_seed: u64, k: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
+}
+
+/// The seed of trial `k` of a dataset (`trepan dataset`) under `scenario_seed`: not the batch's
+/// trial `k`, so that a dataset's frames and a batch's specimens coincide only when asked.
+pub fn dataset_trial_seed(scenario_seed: u64, k: u64) -> u64 {
+    // "dataset\0" in ASCII: any fixed constant would do; this one names its use.
+    trial_seed(scenario_seed, k) ^ 0x6461_7461_7365_7400
 }
 
 /// Where the clamp holds the egg: under the drill at the arm's home pose, world frame.
@@ -175,7 +182,7 @@ impl SoftLayerLaw {
 
 /// A trial, set up and ready to run.
 pub struct Trial {
-    seed: u64,
+    streams: Streams,
     specimen: SpecimenParams,
     placement: Placement,
     /// The specimen placed in the drilling frame, for the camera.
@@ -207,10 +214,9 @@ impl Trial {
         Ok(self)
     }
 
-    /// Draws the specimen of `seed` and builds the scene, the band and the loop.
+    /// Draws the specimen of `seed` ([`Streams`]) and builds the scene, the band and the loop.
     pub fn new(scenario: &SimScenario, seed: u64) -> Result<Self, TrialError> {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let specimen = SpecimenParams::draw(scenario, &mut rng);
+        let specimen = SpecimenParams::draw(scenario, &Streams::of(scenario, seed));
         Self::with_specimen(scenario, seed, specimen)
     }
 
@@ -348,7 +354,8 @@ impl Trial {
         );
         let substep_s = period_s / substeps as f64;
         // A stream of its own, so that the sensor changes nothing else in the trial.
-        let sensor_seed = seed ^ 0xF0_7CE5_E25E_ED00;
+        let streams = Streams::of(scenario, seed);
+        let sensor_seed = streams.rng(Purpose::SensorNoise).random();
         platform.attach_force_sensor(ForceSensor::new(
             SensorSpec::of(fs),
             substep_s,
@@ -356,7 +363,7 @@ impl Trial {
             sensor_seed,
         ));
         Ok(Self {
-            seed,
+            streams,
             specimen: params,
             placement,
             placed,
@@ -383,8 +390,8 @@ impl Trial {
         let model = c.model_in_drilling_frame().ok_or_else(|| {
             RenderError::Device("the camera looks along the image's down direction".into())
         })?;
-        // A stream of its own, so that adding a camera changes nothing else in the trial.
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ 0xCA3E_7A00_5EED_0001);
+        // Streams of their own, so that adding a camera changes nothing else in the trial.
+        let mut rng = self.streams.rng(Purpose::Look);
         let look = match (&self.specimen, c.random_look) {
             (SpecimenParams::Egg(_), true) => Look::random(&mut rng),
             (SpecimenParams::Egg(_), false) => Look::nominal(),
@@ -403,7 +410,7 @@ impl Trial {
             DrillShape::cvr038(self.burr_radius_m),
             look,
         )?;
-        let noise_seed = rand::RngExt::random(&mut rng);
+        let noise_seed = self.streams.rng(Purpose::CameraNoise).random();
         self.platform
             .attach_camera(SimCamera::new(renderer, c.blur_px, c.noise_std, noise_seed));
         Ok(())
@@ -480,7 +487,7 @@ impl Trial {
         let stats = platform.stats();
         let (egg, skull) = self.specimen.report(&self.placement, self.placed.as_ref());
         let trial = TrialReport {
-            seed: self.seed,
+            seed: self.streams.trial_seed(),
             estimator: estimator_name.to_owned(),
             outcome: verdict.outcome,
             cause: verdict.cause,

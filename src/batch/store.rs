@@ -95,12 +95,9 @@ impl Identity {
     }
 }
 
-/// 64-bit FNV-1a: a fingerprint to tell files apart, not a cryptographic hash.
+/// 64-bit FNV-1a of `bytes` in hex ([`trepan_core::fingerprint::fnv1a64`]).
 pub fn fnv1a64(bytes: &[u8]) -> String {
-    let hash = bytes.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, &b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-    });
-    format!("{hash:016x}")
+    format!("{:016x}", trepan_core::fingerprint::fnv1a64(bytes))
 }
 
 /// Writes `value` as pretty JSON, atomically.
