@@ -88,7 +88,10 @@ fn anchored(fit: Calibration) -> anyhow::Result<Calibration> {
 
 /// Runs the command.
 pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
-    let scenario = Scenario::load(&args.scenario)?;
+    let mut scenario = Scenario::load(&args.scenario)?;
+    if let Some(seed) = args.seed {
+        scenario.trials.seed = seed;
+    }
     require_sim(&scenario, "trepan calibrate")?;
     let model: PathBuf = model_dir(&scenario, args.model.as_deref())?.to_path_buf();
     // Raw: the pairs are the network's own readings, whatever the scenario's method.

@@ -27,6 +27,9 @@ pub enum Command {
     Batch(BatchArgs),
     /// Combine the results of batch shards (or of interrupted runs) into one summary.
     Merge(MergeArgs),
+    /// Print a results table (results/tables.toml) as markdown, or --check / --update the
+    /// tables that markdown files show.
+    Table(TableArgs),
     /// Run an oracle trial and write camera frames with their labels every few seconds.
     Render(RenderArgs),
     /// Make a training set: frames of oracle trials over random eggs, with targets and boxes;
@@ -295,6 +298,30 @@ pub struct BatchArgs {
     /// The network's model directory, instead of the scenario's `[perception] model`.
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// The scenario seed, instead of its `[trials] seed` (experiments/seeds.toml gives each
+    /// seed its one role).
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+/// `trepan table`.
+#[derive(Debug, Args)]
+pub struct TableArgs {
+    /// The table to print.
+    pub name: Option<String>,
+    /// The tables file: each table's rows and their result directories.
+    #[arg(long, default_value = "results/tables.toml")]
+    pub tables: PathBuf,
+    /// Print links to the result files relative to this directory.
+    #[arg(long, default_value = ".")]
+    pub links_from: PathBuf,
+    /// Fail (exit 1) where a table in these markdown files differs from what its result files
+    /// make.
+    #[arg(long, num_args = 1.., value_name = "FILE")]
+    pub check: Vec<PathBuf>,
+    /// Write the tables in these markdown files anew.
+    #[arg(long, num_args = 1.., value_name = "FILE", conflicts_with = "check")]
+    pub update: Vec<PathBuf>,
 }
 
 /// `trepan calibrate`.
@@ -323,6 +350,10 @@ pub struct CalibrateArgs {
     /// Replace an existing calibration.json.
     #[arg(long)]
     pub force: bool,
+    /// The scenario seed, instead of its `[trials] seed` (experiments/seeds.toml gives each
+    /// seed its one role).
+    #[arg(long)]
+    pub seed: Option<u64>,
 }
 
 /// `trepan train-force`.
@@ -459,6 +490,15 @@ pub struct DatasetArgs {
     /// a dataset's trials are other specimens than a batch's of the same seed and number).
     #[arg(long)]
     pub as_batch: bool,
+    /// The scenario seed, instead of its `[trials] seed` (experiments/seeds.toml gives each
+    /// seed its one role).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Run every n-th trial (the first included) on until every point reads at least 98 %
+    /// done, instead of the scenario's stop rule, so that nearly finished grooves are among
+    /// the frames; 0 runs none so.
+    #[arg(long, default_value_t = 0)]
+    pub full_completion_every: u64,
 }
 
 /// `trepan train`.

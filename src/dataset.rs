@@ -8,6 +8,7 @@ use std::rc::Rc;
 use anyhow::{Context, ensure};
 use image::{ImageBuffer, Luma, RgbImage};
 use trepan::scenario::Scenario;
+use trepan_core::method::StopRule;
 use trepan_core::perception::Target;
 use trepan_core::session::OracleEstimator;
 use trepan_sim::render::Rendered;
@@ -15,6 +16,10 @@ use trepan_sim::trial::{Trial, dataset_trial_seed, trial_seed};
 
 use crate::cli::DatasetArgs;
 use crate::files::write_atomically;
+
+/// The completion every point reaches in a trial run to full completion: the paper's descent
+/// slows as (1 − c), so a point approaches 1 without reaching it in a finite time.
+const FULL_COMPLETION: f64 = 0.98;
 
 /// Side of the training targets (docs/design.md, "Annotation pipeline").
 pub const TARGET_SIZE: u32 = 128;
@@ -74,11 +79,19 @@ pub fn categories() -> serde_json::Value {
     serde_json::json!([{"id": 1, "name": "drilling_area"}])
 }
 
+/// The trial a frame comes from.
+#[derive(Clone, Copy)]
+struct Source {
+    trial: u64,
+    seed: u64,
+    /// Run to full completion (`--full-completion-every`).
+    full: bool,
+}
+
 fn write_sample(
     dir: &Path,
     id: usize,
-    trial: u64,
-    seed: u64,
+    from: Source,
     r: &Rendered,
     points: &[f64],
     c: &mut Collected,
@@ -93,8 +106,9 @@ fn write_sample(
         "width": r.frame.width,
         "height": r.frame.height,
         "trepan": {
-            "trial": trial,
-            "trial_seed": seed,
+            "trial": from.trial,
+            "trial_seed": from.seed,
+            "full_completion": from.full,
             "time_s": r.frame.time_s,
             "point_completion": points,
             "target": target,
@@ -108,8 +122,17 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
         args.every.is_finite() && args.every > 0.0,
         "--every must be > 0 seconds"
     );
-    let scenario = Scenario::load(&args.scenario)?;
+    let mut scenario = Scenario::load(&args.scenario)?;
+    if let Some(seed) = args.seed {
+        scenario.trials.seed = seed;
+    }
     crate::trial::require_sim(&scenario, "trepan dataset")?;
+    // A trial run to full completion: the method's stop rule moved to every point nearly done.
+    let full_completion = {
+        let mut rules = scenario.method.rules()?;
+        rules.stop = Some(StopRule::new(1.0, FULL_COMPLETION)?);
+        rules
+    };
     for sub in ["images", "targets"] {
         let d = args.out.join(sub);
         std::fs::create_dir_all(&d).with_context(|| format!("cannot create {}", d.display()))?;
@@ -128,7 +151,16 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
         } else {
             dataset_trial_seed(scenario.trials.seed, trial_index)
         };
+        let full = args.full_completion_every > 0
+            && (trial_index - args.first_trial).is_multiple_of(args.full_completion_every);
         let mut trial = Trial::new(&scenario.sim_scenario(), seed)
+            .and_then(|t| {
+                if full {
+                    t.with_method(full_completion)
+                } else {
+                    Ok(t)
+                }
+            })
             .with_context(|| format!("cannot set up trial {trial_index}"))?;
         trial.attach_camera().context("cannot start the camera")?;
         if adapter.is_empty() {
@@ -150,7 +182,12 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
                     return Ok(());
                 }
                 let id = c.images.len();
-                if let Err(e) = write_sample(&dir, id, k, seed, &rendered, points, &mut c) {
+                let from = Source {
+                    trial: k,
+                    seed,
+                    full,
+                };
+                if let Err(e) = write_sample(&dir, id, from, &rendered, points, &mut c) {
                     c.error = Some(format!("{e:#}"));
                 }
                 Ok(())
@@ -170,6 +207,7 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
             "scenario_seed": scenario.trials.seed,
             "trials": [args.first_trial, trial_index],
             "streams": if args.as_batch { "batch" } else { "dataset" },
+            "full_completion_every": args.full_completion_every,
             "renderer": adapter,
         },
         "images": c.images,

@@ -21,6 +21,7 @@ mod render;
 mod report;
 mod skull_map;
 mod spline_figure;
+mod table;
 mod train;
 mod train_force;
 mod trial;
@@ -46,6 +47,7 @@ fn main() -> ExitCode {
         Command::Trial(args) => trial::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Batch(args) => batch::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Merge(args) => batch::merge(&args).map(|()| ExitCode::SUCCESS),
+        Command::Table(args) => table::run(&args),
         Command::Render(args) => render::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Dataset(args) => match (&args.command, &args.simulate) {
             (Some(cli::DatasetCommand::Import(import)), _) => dataset_import::run(import),

@@ -27,6 +27,20 @@ pub enum SeedRole {
     Legacy,
 }
 
+impl SeedRole {
+    /// The role's name, as `experiments/seeds.toml` writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            SeedRole::Train => "train",
+            SeedRole::Select => "select",
+            SeedRole::Calibrate => "calibrate",
+            SeedRole::Validate => "validate",
+            SeedRole::Test => "test",
+            SeedRole::Legacy => "legacy",
+        }
+    }
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct File {

@@ -403,6 +403,43 @@ fn trials_that_cannot_run_are_recorded_as_errors_and_the_batch_goes_on() {
 
 /// A copy of the batch that trepan wrote before results lines were typed (the fixture's
 /// README), with its scenario, in `dir`.
+/// `--seed` draws the batch from another scenario seed, and the summary says so and how it was
+/// made; a resume under another seed is refused.
+#[test]
+fn a_batch_on_another_seed_records_it_and_its_command() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scenario(dir.path(), "s.toml", 0.05, false, "");
+    let out = dir.path().join("b");
+    let o = batch(
+        &s,
+        &out,
+        &["--trials", "2", "--jobs", "1", "--seed", "202604"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines = results(&out);
+    for (k, line) in lines.iter().enumerate() {
+        assert_eq!(line["seed"], trial_seed(202604, k as u64));
+    }
+    let sum = summary(&out);
+    assert_eq!(sum["scenario_seed"], 202604);
+    let command: Vec<&str> = sum["command"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a.as_str().unwrap())
+        .collect();
+    assert!(command.ends_with(&["--seed", "202604"]), "{command:?}");
+    // The scenario lies outside any git checkout: no commit to name, clean or not.
+    assert_eq!(sum["git_commit"], Value::Null);
+    assert_eq!(sum["git_dirty"], Value::Null);
+    let again = batch(&s, &out, &["--trials", "2", "--resume"]);
+    assert!(
+        !again.status.success(),
+        "a resume under seed 2023 went on: {}",
+        stdout(&again)
+    );
+}
+
 fn batch_before_typed_lines(dir: &Path) -> (PathBuf, PathBuf) {
     let fixture = root().join("tests/fixtures/batch-before-typed-lines");
     let out = dir.join("old");

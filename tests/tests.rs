@@ -16,6 +16,7 @@ mod skull;
 mod slurm;
 mod spline;
 mod streams;
+mod tables;
 mod toy_method;
 mod tracking;
 mod trial;

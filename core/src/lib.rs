@@ -26,6 +26,7 @@ pub mod force_window;
 pub mod kinematics;
 pub mod method;
 pub mod outcome;
+pub mod paired;
 pub mod perception;
 pub mod planner;
 pub mod scenario;

@@ -19,9 +19,9 @@ use trepan_core::scenario::ScenarioFiles;
 
 use crate::cli::{BatchArgs, MergeArgs, PerceptionChoice};
 use crate::report;
+pub use store::read_results;
 use store::{
-    Appender, IDENTITY, Identity, RESULTS, SUMMARY, dedupe, fnv1a64, read_results, write_json,
-    write_results,
+    Appender, IDENTITY, Identity, RESULTS, SUMMARY, dedupe, fnv1a64, write_json, write_results,
 };
 
 /// The fingerprint of what the scenario's network estimator reads in `dir`: the weights, and
@@ -48,7 +48,10 @@ fn model_fingerprint(scenario: &Scenario, dir: &std::path::Path) -> anyhow::Resu
 pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
     // The whole chain of files: a change to a file this one extends is a change of the batch.
     let files = ScenarioFiles::read(&args.scenario)?;
-    let scenario = Scenario::from_files(&files)?;
+    let mut scenario = Scenario::from_files(&files)?;
+    if let Some(seed) = args.seed {
+        scenario.trials.seed = seed;
+    }
     let perception = PerceptionChoice::resolve(args.perception, &scenario);
     let model = match perception {
         PerceptionKind::Oracle => None,

@@ -81,6 +81,9 @@ pub fn record(
     summary["model"] = identity.model.clone().into();
     summary["model_fnv1a64"] = identity.model_fnv1a64.clone().into();
     summary["git_commit"] = git_commit(Path::new(&identity.scenario)).into();
+    summary["git_dirty"] = git_dirty(Path::new(&identity.scenario)).into();
+    // The command line that wrote this summary: what re-makes a committed result.
+    summary["command"] = std::env::args().collect::<Vec<_>>().into();
     let seen = identity
         .model
         .as_deref()
@@ -106,18 +109,29 @@ pub fn record(
 
 /// The commit of the repository holding `path`, if `git` can tell.
 pub fn git_commit(path: &Path) -> Option<String> {
+    let out = git_in(path, &["rev-parse", "HEAD"])?;
+    let commit = String::from_utf8(out.stdout).ok()?.trim().to_string();
+    (out.status.success() && !commit.is_empty()).then_some(commit)
+}
+
+/// Whether the checkout holding `path` has changes to tracked files since its commit (the
+/// commit then does not say what ran); `None` outside a git checkout.
+pub fn git_dirty(path: &Path) -> Option<bool> {
+    let out = git_in(path, &["status", "--porcelain", "--untracked-files=no"])?;
+    out.status.success().then_some(!out.stdout.is_empty())
+}
+
+fn git_in(path: &Path, args: &[&str]) -> Option<std::process::Output> {
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let out = std::process::Command::new("git")
+    std::process::Command::new("git")
         .arg("-C")
         .arg(dir)
-        .args(["rev-parse", "HEAD"])
+        .args(args)
         .output()
-        .ok()?;
-    let commit = String::from_utf8(out.stdout).ok()?.trim().to_string();
-    (out.status.success() && !commit.is_empty()).then_some(commit)
+        .ok()
 }
 
 #[cfg(test)]

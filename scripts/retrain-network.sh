@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Trains a completion network from random weights on seeds of their roles
+# (experiments/seeds.toml): frames of the train seed, every epoch scored on frames of the select
+# seed, the best epoch kept as OUT/best. Nothing of the test seed is read.
+#
+#   scripts/retrain-network.sh SCENARIO OUT EPOCHS [trepan train options...]
+#
+# Run it again with the same arguments (or more epochs) and it goes on after the last finished
+# epoch. The learning rate is 0.001 for the first half of the epochs, 0.0003 to three quarters,
+# then 0.0001. TREPAN names the binary (default: the release build, built if missing);
+# FRAMES and SELECT_FRAMES the sets' sizes (3000 and 150).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+[ $# -ge 3 ] || { echo "usage: $0 SCENARIO OUT EPOCHS [trepan train options...]" >&2; exit 2; }
+scenario=$1 out=$2 epochs=$3
+shift 3
+trepan=${TREPAN:-target/release/trepan}
+[ -x "$trepan" ] || cargo build --release --locked
+
+seed_of() {
+  awk -v role="$1" '/^seed = /{s=$3} /^role = /{gsub(/"/, "", $3); if ($3 == role) print s}' \
+    experiments/seeds.toml
+}
+train_seed=$(seed_of train)
+select_seed=$(seed_of select)
+
+for set in train:"$train_seed":"${FRAMES:-3000}" select:"$select_seed":"${SELECT_FRAMES:-150}"; do
+  IFS=: read -r name seed frames <<<"$set"
+  if [ ! -f "$out/data/$name/annotations.json" ]; then
+    "$trepan" dataset "$scenario" --seed "$seed" --frames "$frames" --full-completion-every 3 \
+      --out "$out/data/$name"
+  fi
+done
+
+for e in $(seq 1 "$epochs"); do
+  [ -f "$out/epochs/$e/select.json" ] && continue
+  if [ "$e" -le $(((epochs + 1) / 2)) ]; then lr=0.001
+  elif [ "$e" -le $(((3 * epochs + 3) / 4)) ]; then lr=0.0003
+  else lr=0.0001
+  fi
+  resume=()
+  [ -f "$out/run/state.json" ] && resume=(--resume)
+  "$trepan" train --data "$out/data/train" --out "$out/run" "${resume[@]}" --epochs "$e" \
+    --learning-rate "$lr" "$@"
+  mkdir -p "$out/epochs/$e"
+  cp "$out"/run/{model.json,model.bpk,train.json,state.json,data.json} "$out/epochs/$e/"
+  "$trepan" eval --model "$out/epochs/$e" --data "$out/data/select" --json \
+    >"$out/epochs/$e/select.json.tmp"
+  mv "$out/epochs/$e/select.json.tmp" "$out/epochs/$e/select.json"
+  echo "epoch $e (lr $lr): $(cat "$out/epochs/$e/select.json")"
+done

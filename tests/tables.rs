@@ -1,0 +1,164 @@
+//! `trepan table`: the tables README and docs show are the ones their committed result files
+//! make, and a table that differs from its files is named.
+
+use std::path::Path;
+use std::process::Command;
+
+use serde_json::{Value, json};
+use trepan_core::batch::wilson_interval;
+
+use crate::{root, stderr, stdout};
+
+fn trepan_in(dir: &Path, args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_trepan"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .expect("trepan runs")
+}
+
+/// A results line: the golden paper trial as trial `k` of a batch, on egg `k`, drilled or not.
+fn line(k: u64, success: bool, egg_length_mm: f64) -> Value {
+    let text = std::fs::read_to_string(root().join("tests/golden/paper-egg-oracle.json")).unwrap();
+    let mut l: Value = serde_json::from_str(&text).unwrap();
+    l["trial"] = k.into();
+    l["seed"] = (1000 + k).into();
+    l["wall_time_s"] = 1.0.into();
+    l["egg"]["length_mm"] = egg_length_mm.into();
+    if !success {
+        l["outcome"] = "failure".into();
+        l["cause"] = "patch_not_removable".into();
+    }
+    l
+}
+
+/// A result directory of `outcomes`, trial k on egg k (of length 50 + k mm).
+fn result(dir: &Path, outcomes: &[bool]) {
+    std::fs::create_dir_all(dir).unwrap();
+    let lines: Vec<String> = outcomes
+        .iter()
+        .enumerate()
+        .map(|(k, &s)| line(k as u64, s, 50.0 + k as f64).to_string() + "\n")
+        .collect();
+    std::fs::write(dir.join("results.jsonl"), lines.concat()).unwrap();
+    let (n, s) = (
+        outcomes.len() as u64,
+        outcomes.iter().filter(|&&s| s).count() as u64,
+    );
+    let (low, high) = wilson_interval(s, n, 1.959_963_984_540_054);
+    let summary = json!({
+        "trials": n, "successes": s, "wilson95_low": low, "wilson95_high": high,
+        "causes": if s < n { json!({"patch_not_removable": n - s}) } else { json!({}) },
+        "drilling_time_s": {"mean": 180.0, "median": 180.0, "p90": 180.0},
+        "perception": "oracle", "scenario_seed": 7, "in_sample": false,
+    });
+    std::fs::write(dir.join("summary.json"), summary.to_string()).unwrap();
+}
+
+const TABLES: &str = r#"
+[[table]]
+name = "methods"
+compare_with = ["paper"]
+
+[[table.row]]
+specimens = "paper eggs"
+method = "trepan"
+result = "trepan"
+
+[[table.row]]
+specimens = "paper eggs"
+method = "paper"
+result = "paper"
+"#;
+
+#[test]
+fn a_table_that_differs_from_its_results_is_named_and_written_anew() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("tables.toml"), TABLES).unwrap();
+    // Trepan drills all ten; the paper method the first three: seven discordant pairs, one way.
+    result(&d.join("trepan"), &[true; 10]);
+    result(
+        &d.join("paper"),
+        &[[true; 3], [false; 3]]
+            .concat()
+            .iter()
+            .copied()
+            .chain([false; 4])
+            .collect::<Vec<_>>(),
+    );
+    let page = "# Results\n\n<!-- trepan table methods -->\n| an old table |\n<!-- end table -->\n\nAfter.\n";
+    std::fs::write(d.join("page.md"), page).unwrap();
+
+    let check = trepan_in(
+        d,
+        &["table", "--tables", "tables.toml", "--check", "page.md"],
+    );
+    assert_eq!(check.status.code(), Some(1), "{}", stderr(&check));
+    assert!(
+        stderr(&check).contains("page.md: table methods"),
+        "{}",
+        stderr(&check)
+    );
+    assert_eq!(std::fs::read_to_string(d.join("page.md")).unwrap(), page);
+
+    let update = trepan_in(
+        d,
+        &["table", "--tables", "tables.toml", "--update", "page.md"],
+    );
+    assert!(update.status.success(), "{}", stderr(&update));
+    let written = std::fs::read_to_string(d.join("page.md")).unwrap();
+    assert!(written.starts_with("# Results\n\n<!-- trepan table methods -->\n| specimens |"));
+    assert!(
+        written.ends_with("<!-- end table -->\n\nAfter.\n"),
+        "{written}"
+    );
+    // 7 against 0 discordant pairs: p = 2 · 2⁻⁷.
+    assert!(
+        written.contains("| paper eggs | trepan | oracle | 10 / 10 | 72.2–100.0 % | — | 3.0 min | 7 / 0, p = 0.016 | [summary](trepan/summary.json) |"),
+        "{written}"
+    );
+    assert!(
+        written.contains("| paper eggs | paper | oracle | 3 / 10 | "),
+        "{written}"
+    );
+    assert!(written.contains("| shell left 7 |"), "{written}");
+    let check = trepan_in(
+        d,
+        &["table", "--tables", "tables.toml", "--check", "page.md"],
+    );
+    assert!(check.status.success(), "{}", stderr(&check));
+    // The same table printed.
+    let printed = trepan_in(d, &["table", "methods", "--tables", "tables.toml"]);
+    assert!(written.contains(&stdout(&printed)), "{}", stdout(&printed));
+}
+
+#[test]
+fn rows_on_different_specimens_are_not_compared_paired() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("tables.toml"), TABLES).unwrap();
+    result(&d.join("trepan"), &[true; 4]);
+    result(&d.join("paper"), &[true; 4]);
+    // Trial 2 of the paper row is another egg.
+    let path = d.join("paper/results.jsonl");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let lines: Vec<String> = text
+        .lines()
+        .map(|l| {
+            let mut v: Value = serde_json::from_str(l).unwrap();
+            if v["trial"] == 2 {
+                v["egg"]["length_mm"] = 60.5.into();
+            }
+            v.to_string() + "\n"
+        })
+        .collect();
+    std::fs::write(&path, lines.concat()).unwrap();
+    let out = trepan_in(d, &["table", "methods", "--tables", "tables.toml"]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("trial 2 of") && stderr(&out).contains("different specimens"),
+        "{}",
+        stderr(&out)
+    );
+}
