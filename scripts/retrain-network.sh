@@ -1,10 +1,15 @@
 #!/usr/bin/env bash
 # Trains a completion network from random weights on seeds of their roles
 # (experiments/seeds.toml): frames of the train seed, every epoch scored on frames of the select
-# seed, the best epoch kept as OUT/best. Nothing of the test seed is read.
+# seed, the best epoch kept as OUT/best, its calibration fitted on the calibrate seed. Nothing of
+# the test seed is read.
 #
 #   scripts/retrain-network.sh SCENARIO OUT EPOCHS [trepan train options...]
 #
+# OUT/best is the epoch with the lowest completion MAPE on the select frames (its data.json
+# records the train, select and calibrate trials). Its calibration: `trepan calibrate` on trials
+# 0-3 of the calibrate seed under SCENARIO, then the calibrated readings' spread on trials 4-7
+# under SPREAD_SCENARIO (the method that reads it; default SCENARIO).
 # Run it again with the same arguments (or more epochs) and it goes on after the last finished
 # epoch. The learning rate is 0.001 for the first half of the epochs, 0.0003 to three quarters,
 # then 0.0001. TREPAN names the binary (default: the release build, built if missing);
@@ -49,3 +54,21 @@ for e in $(seq 1 "$epochs"); do
   mv "$out/epochs/$e/select.json.tmp" "$out/epochs/$e/select.json"
   echo "epoch $e (lr $lr): $(cat "$out/epochs/$e/select.json")"
 done
+
+best=$(for f in "$out"/epochs/*/select.json; do
+  e=$(basename "$(dirname "$f")")
+  mape=$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["mape_percent"])' "$f")
+  echo "$mape $e"
+done | sort -g | head -1 | cut -d' ' -f2)
+echo "best epoch on the select frames: $best"
+if [ ! -f "$out/best/calibration.json" ]; then
+  rm -rf "$out/best"
+  cp -r "$out/epochs/$best" "$out/best"
+  rm -f "$out/best/select.json"
+  "$trepan" eval --model "$out/best" --data "$out/data/select" --record-selection
+  calibrate_seed=$(seed_of calibrate)
+  "$trepan" calibrate "$scenario" --model "$out/best" --seed "$calibrate_seed" --trials 4 \
+    --first-trial 0
+  "$trepan" calibrate "${SPREAD_SCENARIO:-$scenario}" --model "$out/best" --seed "$calibrate_seed" \
+    --trials 4 --first-trial 4 --evaluate --write-spread
+fi

@@ -585,6 +585,10 @@ pub struct EvalArgs {
     /// Use only the first N frames.
     #[arg(long)]
     pub limit: Option<usize>,
+    /// This evaluation chooses the model (its epoch or its stage): record the dataset's trials
+    /// as its selection data in the model's data.json.
+    #[arg(long)]
+    pub record_selection: bool,
     /// Print `{"map50":…, "mape_percent":…, "fps":…}` only.
     #[arg(long)]
     pub json: bool,

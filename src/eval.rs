@@ -6,8 +6,10 @@ use trepan_net::coco;
 use trepan_net::data::Dataset;
 use trepan_net::eval::evaluate;
 use trepan_net::predict::Predictor;
+use trepan_net::provenance::{ModelData, Role};
 
 use crate::cli::EvalArgs;
+use crate::train::dataset_range;
 
 /// Frames timed one by one for the fps figure.
 const FPS_FRAMES: usize = 50;
@@ -25,6 +27,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     )
     .with_context(|| format!("reading the dataset {}", args.data.display()))?;
     let m = evaluate(&predictor, &data, FPS_FRAMES);
+    if args.record_selection {
+        record_selection(args)?;
+    }
     if let Some(path) = &args.detections {
         let results = coco::results(&m.detections);
         coco::write_results(path, &results)?;
@@ -73,5 +78,20 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             );
         }
     }
+    Ok(())
+}
+
+/// Adds the dataset's trials to the model's data.json as the data it was chosen on.
+fn record_selection(args: &EvalArgs) -> anyhow::Result<()> {
+    let range = dataset_range(&args.data)?.with_context(|| {
+        format!(
+            "{} does not say which trials it holds: no selection to record",
+            args.data.display()
+        )
+    })?;
+    let mut record = ModelData::read(&args.model)?.unwrap_or_default();
+    eprintln!("recorded in {}: selected on {range}", args.model.display());
+    record.add(Role::Select, range);
+    record.write(&args.model)?;
     Ok(())
 }

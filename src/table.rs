@@ -158,44 +158,42 @@ impl Tables {
         })
     }
 
-    /// The blocks of `text` (a markdown file at `file`) made anew.
+    /// The blocks of `text` (a markdown file at `file`) made anew. A block is the lines between
+    /// a line `<!-- trepan table NAME -->` and a line `<!-- end table -->`; the markers named in
+    /// running text are not blocks.
     fn fill(&self, text: &str, links_from: &Path, file: &Path) -> anyhow::Result<Filled> {
         let mut out = String::with_capacity(text.len());
         let mut changed = Vec::new();
-        let mut rest = text;
-        while let Some(start) = rest.find(BEGIN) {
-            let (before, block) = rest.split_at(start);
-            out.push_str(before);
-            let header_end = block.find("-->").with_context(|| {
-                format!(
-                    "{}: a table's opening comment is not closed",
-                    file.display()
-                )
-            })?;
-            let name = block[BEGIN.len()..header_end].trim().to_owned();
-            let body_start = block[header_end..]
-                .find('\n')
-                .map(|i| header_end + i + 1)
-                .with_context(|| {
-                    format!("{}: table {name} has nothing after it", file.display())
-                })?;
-            let end = block
-                .find(END)
-                .with_context(|| format!("{}: table {name} has no `{END}`", file.display()))?;
-            ensure!(
-                end >= body_start,
-                "{}: table {name} ends on its opening line",
-                file.display()
-            );
-            let fresh = self.render(&name, links_from)?;
-            if block[body_start..end] != fresh {
-                changed.push(name);
+        let mut lines = text.split_inclusive('\n').enumerate();
+        while let Some((n, line)) = lines.next() {
+            out.push_str(line);
+            let Some(name) = line
+                .trim_end()
+                .strip_prefix(BEGIN)
+                .and_then(|rest| rest.strip_suffix("-->"))
+                .map(str::trim)
+            else {
+                continue;
+            };
+            let mut old = String::new();
+            let end = loop {
+                match lines.next() {
+                    Some((_, l)) if l.trim_end() == END => break l,
+                    Some((_, l)) => old.push_str(l),
+                    None => bail!(
+                        "{}:{}: table {name} has no `{END}` line after it",
+                        file.display(),
+                        n + 1
+                    ),
+                }
+            };
+            let fresh = self.render(name, links_from)?;
+            if old != fresh {
+                changed.push(name.to_owned());
             }
-            out.push_str(&block[..body_start]);
             out.push_str(&fresh);
-            rest = &block[end..];
+            out.push_str(end);
         }
-        out.push_str(rest);
         Ok(Filled { text: out, changed })
     }
 

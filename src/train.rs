@@ -123,7 +123,7 @@ fn record_data(args: &TrainArgs) -> anyhow::Result<()> {
 
 /// The scenario, seed and trials a dataset's frames came from, from its `annotations.json`
 /// (`trepan dataset` writes them under `info`); `None` for a dataset without them.
-fn dataset_range(dir: &std::path::Path) -> anyhow::Result<Option<DataRange>> {
+pub fn dataset_range(dir: &std::path::Path) -> anyhow::Result<Option<DataRange>> {
     let path = dir.join("annotations.json");
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("cannot read {}", path.display()))?;

@@ -72,7 +72,7 @@ fn batches_are_identical_across_runs_and_job_counts() {
     assert_eq!(first.len(), 4);
     for (k, line) in first.iter().enumerate() {
         assert_eq!(line["trial"], k as u64);
-        assert_eq!(line["seed"], trial_seed(2023, k as u64));
+        assert_eq!(line["seed"], trial_seed(202604, k as u64));
         for field in [
             "outcome",
             "drilling_time_s",
@@ -97,7 +97,7 @@ fn batches_are_identical_across_runs_and_job_counts() {
     // The oracle reads no model: nothing is in its data. The summary holds what made it.
     assert_eq!(sum["in_sample"], false);
     assert_eq!(sum["model_data"], Value::Null);
-    assert_eq!(sum["scenario_seed"], 2023);
+    assert_eq!(sum["scenario_seed"], 202604);
     assert_eq!(sum["trial_numbers"], serde_json::json!([0, 1, 2, 3]));
     assert!(
         sum["scenario_fnv1a64"]
@@ -128,13 +128,13 @@ fn network_batches_are_identical_across_job_counts() {
         "n.toml",
         0.4,
         true,
-        "[planner]\nstart_height_mm = 0.0\n",
+        "[planner]\nstart_height_mm = 0.0\n[trials]\nseed = 2023\n",
     );
     let Some((lines, with_two, told)) = with_one_job_and_two(&s, dir.path(), "2") else {
         return;
     };
     assert_eq!(lines.len(), 2);
-    // Trials 0 and 1 of the scenario's seed are among the shipped network's training trials
+    // Trials 0 and 1 of the legacy seed 2023 are among the shipped network's training trials
     // (its data.json): the terminal and the summary say so.
     assert!(
         told.contains("warning: in-sample: of these 2 trial(s), 2 of them in its training data (trials 0–128 of seed 2023"),
@@ -269,7 +269,7 @@ fn a_killed_batch_resumes_with_every_trial_once() {
     let trials: Vec<u64> = lines.iter().map(|l| l["trial"].as_u64().unwrap()).collect();
     assert_eq!(trials, vec![0, 1, 2, 3, 4], "each trial once, in order");
     let seeds: Vec<u64> = lines.iter().map(|l| l["seed"].as_u64().unwrap()).collect();
-    let expected: Vec<u64> = (0..5).map(|k| trial_seed(2023, k)).collect();
+    let expected: Vec<u64> = (0..5).map(|k| trial_seed(202604, k)).collect();
     assert_eq!(seeds, expected);
     assert_eq!(summary(&out)["trials"], 5);
 }
@@ -413,29 +413,30 @@ fn a_batch_on_another_seed_records_it_and_its_command() {
     let o = batch(
         &s,
         &out,
-        &["--trials", "2", "--jobs", "1", "--seed", "202604"],
+        &["--trials", "2", "--jobs", "1", "--seed", "202603"],
     );
     assert!(o.status.success(), "{}", stderr(&o));
     let lines = results(&out);
     for (k, line) in lines.iter().enumerate() {
-        assert_eq!(line["seed"], trial_seed(202604, k as u64));
+        assert_eq!(line["seed"], trial_seed(202603, k as u64));
     }
     let sum = summary(&out);
-    assert_eq!(sum["scenario_seed"], 202604);
+    assert_eq!(sum["scenario_seed"], 202603);
     let command: Vec<&str> = sum["command"]
         .as_array()
         .unwrap()
         .iter()
         .map(|a| a.as_str().unwrap())
         .collect();
-    assert!(command.ends_with(&["--seed", "202604"]), "{command:?}");
+    assert_eq!(command[..2], ["trepan", "batch"], "{command:?}");
+    assert!(command.ends_with(&["--seed", "202603"]), "{command:?}");
     // The scenario lies outside any git checkout: no commit to name, clean or not.
     assert_eq!(sum["git_commit"], Value::Null);
     assert_eq!(sum["git_dirty"], Value::Null);
     let again = batch(&s, &out, &["--trials", "2", "--resume"]);
     assert!(
         !again.status.success(),
-        "a resume under seed 2023 went on: {}",
+        "a resume under the scenario's own seed went on: {}",
         stdout(&again)
     );
 }

@@ -175,6 +175,24 @@ fn train_checkpoints_resumes_and_evaluates() {
         serde_json::from_slice(&std::fs::read(refined.join("model.json")).unwrap()).unwrap();
     assert_eq!(config["refine_channels"], 2);
     eval_json(&refined, &data);
+    // An evaluation that chooses the model records its frames as the model's selection data,
+    // once however often it is run.
+    assert_eq!(record(&refined)["select"], serde_json::json!([]));
+    for _ in 0..2 {
+        let chosen = trepan(&[
+            "eval",
+            "--model",
+            refined.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--record-selection",
+        ]);
+        assert!(chosen.status.success(), "{}", stderr(&chosen));
+    }
+    assert_eq!(
+        record(&refined)["select"],
+        serde_json::json!([record(&refined)["train"][0]])
+    );
     // The refined run's refinement can go on reading the frame itself under the box.
     let framed = dir.path().join("framed");
     let moved = train_into(

@@ -101,7 +101,10 @@ fn a_dataset_draws_other_specimens_than_a_batch_unless_asked() {
         assert_eq!(image["trial"], 3);
         seeds.push(image["trial_seed"].as_u64().unwrap());
     }
-    assert_eq!(seeds, [dataset_trial_seed(2023, 3), trial_seed(2023, 3)]);
+    assert_eq!(
+        seeds,
+        [dataset_trial_seed(202604, 3), trial_seed(202604, 3)]
+    );
     let (own, batch) = (
         egg("paper-egg.toml", seeds[0]),
         egg("paper-egg.toml", seeds[1]),

@@ -1,7 +1,7 @@
 //! `trepan table`: the tables README and docs show are the ones their committed result files
 //! make, and a table that differs from its files is named.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use serde_json::{Value, json};
@@ -15,6 +15,42 @@ fn trepan_in(dir: &Path, args: &[&str]) -> std::process::Output {
         .args(args)
         .output()
         .expect("trepan runs")
+}
+
+/// Every markdown file of README and docs/.
+fn markdown_files() -> Vec<PathBuf> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                walk(&path, out);
+            } else if path.extension().is_some_and(|e| e == "md") {
+                out.push(path);
+            }
+        }
+    }
+    let mut files = vec![PathBuf::from("README.md")];
+    let mut docs = Vec::new();
+    walk(&root().join("docs"), &mut docs);
+    files.extend(
+        docs.into_iter()
+            .map(|p| p.strip_prefix(root()).unwrap().to_owned()),
+    );
+    files
+}
+
+#[test]
+fn the_tables_of_readme_and_docs_are_made_from_the_committed_results() {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    assert!(
+        readme.contains("<!-- trepan table "),
+        "README shows no table made by `trepan table`"
+    );
+    let files = markdown_files();
+    let mut args = vec!["table", "--check"];
+    args.extend(files.iter().map(|f| f.to_str().unwrap()));
+    let out = trepan_in(&root(), &args);
+    assert!(out.status.success(), "{}", stderr(&out));
 }
 
 /// A results line: the golden paper trial as trial `k` of a batch, on egg `k`, drilled or not.
@@ -87,7 +123,7 @@ fn a_table_that_differs_from_its_results_is_named_and_written_anew() {
             .chain([false; 4])
             .collect::<Vec<_>>(),
     );
-    let page = "# Results\n\n<!-- trepan table methods -->\n| an old table |\n<!-- end table -->\n\nAfter.\n";
+    let page = "# Results\n\nA table: `<!-- trepan table NAME -->` in running text is none.\n\n<!-- trepan table methods -->\n| an old table |\n<!-- end table -->\n\nAfter.\n";
     std::fs::write(d.join("page.md"), page).unwrap();
 
     let check = trepan_in(
@@ -108,7 +144,7 @@ fn a_table_that_differs_from_its_results_is_named_and_written_anew() {
     );
     assert!(update.status.success(), "{}", stderr(&update));
     let written = std::fs::read_to_string(d.join("page.md")).unwrap();
-    assert!(written.starts_with("# Results\n\n<!-- trepan table methods -->\n| specimens |"));
+    assert!(written.starts_with("# Results\n\nA table: `<!-- trepan table NAME -->` in running text is none.\n\n<!-- trepan table methods -->\n| specimens |"));
     assert!(
         written.ends_with("<!-- end table -->\n\nAfter.\n"),
         "{written}"

@@ -82,8 +82,12 @@ pub fn record(
     summary["model_fnv1a64"] = identity.model_fnv1a64.clone().into();
     summary["git_commit"] = git_commit(Path::new(&identity.scenario)).into();
     summary["git_dirty"] = git_dirty(Path::new(&identity.scenario)).into();
-    // The command line that wrote this summary: what re-makes a committed result.
-    summary["command"] = std::env::args().collect::<Vec<_>>().into();
+    // The command line that wrote this summary, what re-makes a committed result; the binary
+    // named as a user runs it, not by where this machine keeps it.
+    let command: Vec<String> = std::iter::once("trepan".to_owned())
+        .chain(std::env::args().skip(1))
+        .collect();
+    summary["command"] = command.into();
     let seen = identity
         .model
         .as_deref()
