@@ -39,18 +39,24 @@ fn dataset_of(name: &str, dir: &Path, args: &[&str]) -> Option<std::path::PathBu
     Some(data)
 }
 
-/// `trepan eval --json` of `model` on `data`: its figures, or the test fails naming why.
-fn eval_json(model: &Path, data: &Path) -> serde_json::Value {
+/// `trepan eval` of `model` on `data` with `extra` options; the test fails naming why if it
+/// fails.
+fn eval(model: &Path, data: &Path, extra: &str) -> String {
     let out = trepan(&[
         "eval",
         "--model",
         model.to_str().unwrap(),
         "--data",
         data.to_str().unwrap(),
-        "--json",
+        extra,
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
-    serde_json::from_str(stdout(&out).trim()).unwrap()
+    stdout(&out)
+}
+
+/// `trepan eval --json` of `model` on `data`: its figures.
+fn eval_json(model: &Path, data: &Path) -> serde_json::Value {
+    serde_json::from_str(eval(model, data, "--json").trim()).unwrap()
 }
 
 #[test]
@@ -179,15 +185,7 @@ fn train_checkpoints_resumes_and_evaluates() {
     // once however often it is run.
     assert_eq!(record(&refined)["select"], serde_json::json!([]));
     for _ in 0..2 {
-        let chosen = trepan(&[
-            "eval",
-            "--model",
-            refined.to_str().unwrap(),
-            "--data",
-            data.to_str().unwrap(),
-            "--record-selection",
-        ]);
-        assert!(chosen.status.success(), "{}", stderr(&chosen));
+        eval(&refined, &data, "--record-selection");
     }
     assert_eq!(
         record(&refined)["select"],

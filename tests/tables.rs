@@ -107,22 +107,21 @@ method = "paper"
 result = "paper"
 "#;
 
+/// A directory with [`TABLES`] and its two rows: trepan's outcomes and the paper method's.
+fn two_rows(trepan: &[bool], paper: &[bool]) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("tables.toml"), TABLES).unwrap();
+    result(&dir.path().join("trepan"), trepan);
+    result(&dir.path().join("paper"), paper);
+    dir
+}
+
 #[test]
 fn a_table_that_differs_from_its_results_is_named_and_written_anew() {
-    let dir = tempfile::tempdir().unwrap();
-    let d = dir.path();
-    std::fs::write(d.join("tables.toml"), TABLES).unwrap();
     // Trepan drills all ten; the paper method the first three: seven discordant pairs, one way.
-    result(&d.join("trepan"), &[true; 10]);
-    result(
-        &d.join("paper"),
-        &[[true; 3], [false; 3]]
-            .concat()
-            .iter()
-            .copied()
-            .chain([false; 4])
-            .collect::<Vec<_>>(),
-    );
+    let paper: Vec<bool> = (0..10).map(|k| k < 3).collect();
+    let dir = two_rows(&[true; 10], &paper);
+    let d = dir.path();
     let page = "# Results\n\nA table: `<!-- trepan table NAME -->` in running text is none.\n\n<!-- trepan table methods -->\n| an old table |\n<!-- end table -->\n\nAfter.\n";
     std::fs::write(d.join("page.md"), page).unwrap();
 
@@ -171,11 +170,8 @@ fn a_table_that_differs_from_its_results_is_named_and_written_anew() {
 
 #[test]
 fn rows_on_different_specimens_are_not_compared_paired() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = two_rows(&[true; 4], &[true; 4]);
     let d = dir.path();
-    std::fs::write(d.join("tables.toml"), TABLES).unwrap();
-    result(&d.join("trepan"), &[true; 4]);
-    result(&d.join("paper"), &[true; 4]);
     // Trial 2 of the paper row is another egg.
     let path = d.join("paper/results.jsonl");
     let text = std::fs::read_to_string(&path).unwrap();
