@@ -318,12 +318,44 @@ fn read_row<'a>(spec: &'a RowSpec, dir: &Path) -> anyhow::Result<Row<'a>> {
         lines.len(),
         summary["trials"]
     );
+    // A row is the batch as it was planned: one stopped early (when failures showed, say) is
+    // not a result.
+    let planned = planned_trials(dir)?;
+    ensure!(
+        lines.keys().copied().eq(planned.iter().copied()),
+        "{}: {} of the {} planned trials ran; a table shows whole batches only \
+         (`trepan batch --resume` runs the rest)",
+        dir.display(),
+        lines.keys().filter(|k| planned.contains(k)).count(),
+        planned.len()
+    );
     Ok(Row {
         spec,
         dir: dir.to_owned(),
         summary,
         lines,
     })
+}
+
+/// The trials a batch directory was planned to hold (`batch.json`: the batch's trials, and its
+/// shard's share of them).
+fn planned_trials(dir: &Path) -> anyhow::Result<std::collections::BTreeSet<u64>> {
+    let path = dir.join("batch.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read the batch's plan {}", path.display()))?;
+    let identity: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    let field = |v: &serde_json::Value, key: &str| {
+        v[key]
+            .as_u64()
+            .with_context(|| format!("{}: no count {key:?}", path.display()))
+    };
+    let trials = field(&identity, "trials")?;
+    let (index, shards) = (
+        field(&identity["shard"], "index")?,
+        field(&identity["shard"], "count")?.max(1),
+    );
+    Ok((0..trials).filter(|k| k % shards == index).collect())
 }
 
 /// `row` against `other` on their trials, which must be the same specimens.

@@ -77,6 +77,8 @@ fn result(dir: &Path, outcomes: &[bool]) {
         .map(|(k, &s)| line(k as u64, s, 50.0 + k as f64).to_string() + "\n")
         .collect();
     std::fs::write(dir.join("results.jsonl"), lines.concat()).unwrap();
+    let plan = json!({"trials": outcomes.len(), "shard": {"index": 0, "count": 1}});
+    std::fs::write(dir.join("batch.json"), plan.to_string()).unwrap();
     let (n, s) = (
         outcomes.len() as u64,
         outcomes.iter().filter(|&&s| s).count() as u64,
@@ -190,6 +192,21 @@ fn rows_on_different_specimens_are_not_compared_paired() {
     assert!(!out.status.success());
     assert!(
         stderr(&out).contains("trial 2 of") && stderr(&out).contains("different specimens"),
+        "{}",
+        stderr(&out)
+    );
+}
+
+#[test]
+fn a_batch_that_ran_fewer_trials_than_planned_is_not_a_row() {
+    let dir = two_rows(&[true; 4], &[true; 4]);
+    let d = dir.path();
+    let plan = json!({"trials": 6, "shard": {"index": 0, "count": 1}});
+    std::fs::write(d.join("paper/batch.json"), plan.to_string()).unwrap();
+    let out = trepan_in(d, &["table", "methods", "--tables", "tables.toml"]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("paper: 4 of the 6 planned trials ran"),
         "{}",
         stderr(&out)
     );
