@@ -22,12 +22,8 @@ shift 3
 trepan=${TREPAN:-target/release/trepan}
 [ -x "$trepan" ] || cargo build --release --locked
 
-seed_of() {
-  awk -v role="$1" '/^seed = /{s=$3} /^role = /{gsub(/"/, "", $3); if ($3 == role) print s}' \
-    experiments/seeds.toml
-}
-train_seed=$(seed_of train)
-select_seed=$(seed_of select)
+train_seed=$(scripts/seed-of.sh train)
+select_seed=$(scripts/seed-of.sh select)
 
 for set in train:"$train_seed":"${FRAMES:-3000}" select:"$select_seed":"${SELECT_FRAMES:-150}"; do
   IFS=: read -r name seed frames <<<"$set"
@@ -66,7 +62,7 @@ if [ ! -f "$out/best/calibration.json" ]; then
   cp -r "$out/epochs/$best" "$out/best"
   rm -f "$out/best/select.json"
   "$trepan" eval --model "$out/best" --data "$out/data/select" --record-selection
-  calibrate_seed=$(seed_of calibrate)
+  calibrate_seed=$(scripts/seed-of.sh calibrate)
   "$trepan" calibrate "$scenario" --model "$out/best" --seed "$calibrate_seed" --trials 4 \
     --first-trial 0
   "$trepan" calibrate "${SPREAD_SCENARIO:-$scenario}" --model "$out/best" --seed "$calibrate_seed" \
