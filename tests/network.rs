@@ -235,13 +235,24 @@ fn train_checkpoints_resumes_and_evaluates() {
     assert!(shipped_map >= 50.0, "{shipped_map}");
 }
 
-/// The shipped model's figures on a small fixed test set (the first frames of the paper
-/// scenario's test trials, 100000 on, rendered here): pinned when it was shipped, so that a
-/// change to the model, the crop, the metrics or the renderer that moves them is seen.
+/// The shipped model's figures on a small fixed set (24 frames, one every 30 s, of the paper
+/// scenario's dataset trials 100000 on of the validate seed: three eggs, so that the floor's
+/// bins are not one egg's; rendered here): pinned, so that a change to the model, the crop, the
+/// metrics or the renderer that moves them is seen.
 #[test]
 fn the_shipped_model_keeps_its_figures_on_a_fixed_set() {
     let dir = tempfile::tempdir().unwrap();
-    let Some(data) = dataset(dir.path(), &["--frames", "24", "--first-trial", "100000"]) else {
+    let set = [
+        "--frames",
+        "24",
+        "--every",
+        "30",
+        "--first-trial",
+        "100000",
+        "--seed",
+        "202604",
+    ];
+    let Some(data) = dataset(dir.path(), &set) else {
         return;
     };
     let m = eval_json(&shipped(), &data);
@@ -310,10 +321,11 @@ fn the_skull_network_reads_skulls_the_egg_network_cannot() {
 /// The shipped model on the fixed set of [`the_shipped_model_keeps_its_figures_on_a_fixed_set`]
 /// (the tolerances there are the spread of a software renderer between Mesa versions, and of
 /// a few frames' boxes at the IoU threshold). Re-pinned when the eggs came to be placed in the
-/// tilting clamp and the membrane stopped being cut (the set's frames changed: 83.75 / 14.16 %
-/// before).
-const PINNED_MAP50: f64 = 87.41;
-const PINNED_MAPE: f64 = 14.10;
+/// tilting clamp and the membrane stopped being cut (83.75 / 14.16 % before), and when each
+/// trial's draws got streams of their own and the set its own seed and three eggs (87.41 /
+/// 14.10 % before): both times the set's frames changed, not the model.
+const PINNED_MAP50: f64 = 91.05;
+const PINNED_MAPE: f64 = 13.83;
 
 #[test]
 fn corrupt_truncated_and_mismatched_weights_name_the_file() {

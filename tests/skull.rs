@@ -6,7 +6,7 @@ use trepan_core::outcome::Outcome;
 use trepan_core::session::OracleEstimator;
 use trepan_sim::skull::Skull;
 use trepan_sim::specimen::{Specimen, SpecimenParams};
-use trepan_sim::trial::Trial;
+use trepan_sim::trial::{Trial, trial_seed};
 
 use crate::{root, stderr, stdout, trepan};
 
@@ -17,7 +17,9 @@ fn mouse_skull() -> Scenario {
 #[test]
 fn a_skull_trial_drills_the_skull_it_draws_and_reports_it() {
     let scenario = mouse_skull();
-    let trial = Trial::new(&scenario.sim_scenario(), 1).unwrap();
+    // Trial 0 of the validate seed: a skull on which the oracle's window reaches the dura (on
+    // most the hold leaves the last bone and the burr never touches it).
+    let trial = Trial::new(&scenario.sim_scenario(), trial_seed(202604, 0)).unwrap();
     let SpecimenParams::Skull(p) = *trial.specimen() else {
         panic!("a mouse_skull scenario draws a skull");
     };
