@@ -386,6 +386,11 @@ pub struct TrainForceArgs {
     /// Seed of the weights and the shuffling.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// The scenario seed the training and test trials are drawn from, instead of its
+    /// `[trials] seed` (the validate seed): the train seed of experiments/seeds.toml for a model
+    /// to ship.
+    #[arg(long)]
+    pub trials_seed: Option<u64>,
     /// Trials run at once (default: one per CPU).
     #[arg(long)]
     pub jobs: Option<usize>,

@@ -100,6 +100,9 @@ fn windows(
 /// Runs the command.
 pub fn run(args: &TrainForceArgs) -> anyhow::Result<()> {
     let mut scenario = Scenario::load(&args.scenario)?;
+    if let Some(seed) = args.trials_seed {
+        scenario.trials.seed = seed;
+    }
     require_sim(&scenario, "trepan train-force")?;
     let method = scenario.method.rules()?;
     ensure!(

@@ -606,3 +606,42 @@ fn the_hard_egg_network_under_reads_a_finished_groove_less_than_the_egg_network(
     );
     assert!(hard > egg + 0.01, "hard {hard} against egg {egg}");
 }
+
+/// `trepan train-force` draws its training and test trials from the seed it is given (a force
+/// model to ship learns from the train seed), and from the scenario's own seed otherwise; its
+/// metrics say which.
+#[test]
+fn train_force_draws_its_trials_from_the_seed_asked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = extending(
+        dir.path(),
+        "s.toml",
+        "paper-egg-trepan.toml",
+        "[sim]\nmax_time_min = 1.0\n\n[planner]\nstart_height_mm = 0.0\n",
+    );
+    for (extra, seed) in [(Some("202601"), 202601), (None, 202604)] {
+        let out = dir.path().join(format!("force-{seed}"));
+        let mut args = vec![
+            "train-force",
+            s.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--trials",
+            "1",
+            "--test-trials",
+            "1",
+            "--epochs",
+            "1",
+            "--jobs",
+            "1",
+        ];
+        if let Some(e) = extra {
+            args.extend(["--trials-seed", e]);
+        }
+        let run = trepan(&args);
+        assert!(run.status.success(), "{}", stderr(&run));
+        let metrics: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+        assert_eq!(metrics["scenario_seed"], seed, "{metrics}");
+    }
+}
