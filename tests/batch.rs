@@ -433,6 +433,15 @@ fn a_batch_on_another_seed_records_it_and_its_command() {
     // The scenario lies outside any git checkout: no commit to name, clean or not.
     assert_eq!(sum["git_commit"], Value::Null);
     assert_eq!(sum["git_dirty"], Value::Null);
+    // The test seed is said to be one on the terminal, from the checkout's seeds' roles.
+    let test = dir.path().join("t");
+    let o = batch(&s, &test, &["--trials", "1", "--seed", "202605"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("note: seed 202605 is the test seed"),
+        "{}",
+        stderr(&o)
+    );
     let again = batch(&s, &out, &["--trials", "2", "--resume"]);
     assert!(
         !again.status.success(),

@@ -165,6 +165,9 @@ pub fn run(args: &BatchArgs) -> anyhow::Result<()> {
         jobs,
         out.display()
     );
+    if let Some(note) = provenance::seed_role_note(scenario.trials.seed)? {
+        eprintln!("{note}");
+    }
     if let Some(dir) = model.as_deref() {
         let batch_trials: Vec<u64> = (0..trials).filter(|&k| shard.owns(k)).collect();
         let seen = provenance::InSample::of(dir, scenario.trials.seed, &batch_trials)?;

@@ -111,6 +111,30 @@ pub fn record(
     Ok(seen)
 }
 
+/// Where a batch run in a checkout finds the seeds' roles.
+const SEEDS_FILE: &str = "experiments/seeds.toml";
+
+/// A line for the terminal when the batch's seed is the test seed or a legacy one
+/// (`experiments/seeds.toml` of the working directory, where there is one).
+pub fn seed_role_note(seed: u64) -> anyhow::Result<Option<String>> {
+    let path = Path::new(SEEDS_FILE);
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let roles = trepan::seeds::SeedRoles::load(path)?;
+    Ok(match roles.role(seed) {
+        Some(trepan::seeds::SeedRole::Test) => Some(format!(
+            "note: seed {seed} is the test seed ({SEEDS_FILE}): read it once per frozen release \
+             of the models and methods, and tune nothing on what it shows"
+        )),
+        Some(trepan::seeds::SeedRole::Legacy) => Some(format!(
+            "note: seed {seed} is a legacy seed ({SEEDS_FILE}): the shipped models and settings \
+             were made on it, so its results are not out-of-sample"
+        )),
+        _ => None,
+    })
+}
+
 /// The commit of the repository holding `path`, if `git` can tell.
 pub fn git_commit(path: &Path) -> Option<String> {
     let out = git_in(path, &["rev-parse", "HEAD"])?;
