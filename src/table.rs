@@ -65,7 +65,8 @@ struct Row<'a> {
 
 impl Row<'_> {
     fn perception(&self) -> &str {
-        self.summary["perception"].as_str().unwrap_or("?")
+        // read_row checked it is there.
+        self.summary["perception"].as_str().unwrap_or_default()
     }
 
     fn seed(&self) -> Option<u64> {
@@ -84,24 +85,30 @@ pub fn run(args: &TableArgs) -> anyhow::Result<ExitCode> {
         print!("{}", tables.render(name, &args.links_from)?);
         return Ok(ExitCode::SUCCESS);
     }
-    let mut stale = Vec::new();
+    // Every file is made before any is written: a table that cannot be made leaves all as
+    // they were.
+    let mut filled = Vec::new();
     for file in args.check.iter().chain(&args.update) {
         let text = std::fs::read_to_string(file)
             .with_context(|| format!("cannot read {}", file.display()))?;
         let links_from = file.parent().unwrap_or(Path::new("."));
         let fresh = tables.fill(&text, links_from, file)?;
         if fresh.text != text {
-            if args.update.contains(file) {
-                write_atomically(file, |tmp| Ok(std::fs::write(tmp, &fresh.text)?))?;
-                println!(
-                    "{}: {} table(s) written",
-                    file.display(),
-                    fresh.changed.len()
-                );
-            } else {
-                for name in fresh.changed {
-                    stale.push(format!("{}: table {name}", file.display()));
-                }
+            filled.push((file, fresh));
+        }
+    }
+    let mut stale = Vec::new();
+    for (file, fresh) in filled {
+        if args.update.contains(file) {
+            write_atomically(file, |tmp| Ok(std::fs::write(tmp, &fresh.text)?))?;
+            println!(
+                "{}: {} table(s) written",
+                file.display(),
+                fresh.changed.len()
+            );
+        } else {
+            for name in fresh.changed {
+                stale.push(format!("{}: table {name}", file.display()));
             }
         }
     }
@@ -308,6 +315,11 @@ fn read_row<'a>(spec: &'a RowSpec, dir: &Path) -> anyhow::Result<Row<'a>> {
         .with_context(|| format!("cannot read the result {}", path.display()))?;
     let summary: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    ensure!(
+        summary["perception"].is_string(),
+        "{} says no perception",
+        path.display()
+    );
     let results = dir.join("results.jsonl");
     let (lines, _) = read_results(&results)?;
     let lines: BTreeMap<u64, BatchLine> = lines.into_iter().map(|l| (l.trial, l)).collect();
