@@ -12,7 +12,8 @@
 # under SPREAD_SCENARIO (the method that reads it; default SCENARIO).
 # Run it again with the same arguments (or more epochs) and it goes on after the last finished
 # epoch. The learning rate is 0.001 for the first half of the epochs, 0.0003 to three quarters,
-# then 0.0001. TREPAN names the binary (default: the release build, built if missing);
+# then 0.0001; LEARNING_RATES="A B C" sets the three (lower ones for a network fine-tuned from
+# another with --init-from, say). TREPAN names the binary (default: the release build, built if missing);
 # FRAMES and SELECT_FRAMES the sets' sizes (3000 and 150).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -33,11 +34,12 @@ for set in train:"$train_seed":"${FRAMES:-3000}" select:"$select_seed":"${SELECT
   fi
 done
 
+read -r lr_first lr_middle lr_last <<<"${LEARNING_RATES:-0.001 0.0003 0.0001}"
 for e in $(seq 1 "$epochs"); do
   [ -f "$out/epochs/$e/select.json" ] && continue
-  if [ "$e" -le $(((epochs + 1) / 2)) ]; then lr=0.001
-  elif [ "$e" -le $(((3 * epochs + 3) / 4)) ]; then lr=0.0003
-  else lr=0.0001
+  if [ "$e" -le $(((epochs + 1) / 2)) ]; then lr=$lr_first
+  elif [ "$e" -le $(((3 * epochs + 3) / 4)) ]; then lr=$lr_middle
+  else lr=$lr_last
   fi
   resume=()
   [ -f "$out/run/state.json" ] && resume=(--resume)
