@@ -17,7 +17,9 @@ fn dataset_writes_frames_targets_and_coco_boxes() {
         "--frames",
         "12",
         "--every",
-        "20",
+        "40",
+        "--full-completion-every",
+        "2",
     ]) else {
         return;
     };
@@ -47,6 +49,28 @@ fn dataset_writes_frames_targets_and_coco_boxes() {
     };
     assert_eq!(progress(&images[0]), 0.0);
     assert!(images.iter().map(progress).fold(0.0, f64::max) > 0.5);
+    // Trial 0 ran on to full completion (every point 98 % done, or the membrane gone), trial 1
+    // under the scenario's stop rule: trial 0's last frame shows a nearly finished groove.
+    assert_eq!(coco["info"]["full_completion_every"], 2);
+    let of = |k: u64| -> Vec<&serde_json::Value> {
+        images
+            .iter()
+            .filter(|i| i["trepan"]["trial"] == k)
+            .collect()
+    };
+    let (first, second) = (of(0), of(1));
+    assert!(
+        !first.is_empty() && !second.is_empty(),
+        "frames of trials 0 and 1"
+    );
+    assert!(first.iter().all(|i| i["trepan"]["full_completion"] == true));
+    assert!(
+        second
+            .iter()
+            .all(|i| i["trepan"]["full_completion"] == false)
+    );
+    let last = progress(first.last().unwrap());
+    assert!(last > 0.9, "trial 0 ended at a mean completion of {last}");
 }
 
 /// What a lab's annotator draws on a frame: the paper's six classes, the completion rounded to
