@@ -11,6 +11,7 @@ use trepan::scenario::Scenario;
 use trepan_core::method::StopRule;
 use trepan_core::perception::Target;
 use trepan_core::session::OracleEstimator;
+use trepan_net::provenance::DataRange;
 use trepan_sim::render::Rendered;
 use trepan_sim::trial::{Trial, dataset_trial_seed, trial_seed};
 
@@ -227,4 +228,33 @@ pub fn run(args: &DatasetArgs) -> anyhow::Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// The scenario, seed and trials a dataset's frames came from, from its `annotations.json`
+/// (`trepan dataset` writes them under `info`); `None` for a dataset without them.
+pub fn dataset_range(dir: &Path) -> anyhow::Result<Option<DataRange>> {
+    let path = dir.join("annotations.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let coco: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    let info = &coco["info"];
+    let trials = info["trials"].as_array().and_then(|t| match t.as_slice() {
+        [a, b] => Some([a.as_u64()?, b.as_u64()?]),
+        _ => None,
+    });
+    Ok(
+        match (
+            info["scenario"].as_str(),
+            info["scenario_seed"].as_u64(),
+            trials,
+        ) {
+            (Some(scenario), Some(seed), Some(trials)) => Some(DataRange {
+                scenario: scenario.to_string(),
+                seed,
+                trials,
+            }),
+            _ => None,
+        },
+    )
 }

@@ -9,7 +9,7 @@ use trepan_net::predict::Predictor;
 use trepan_net::provenance::{ModelData, Role};
 
 use crate::cli::EvalArgs;
-use crate::train::dataset_range;
+use crate::dataset::dataset_range;
 
 /// Frames timed one by one for the fps figure.
 const FPS_FRAMES: usize = 50;

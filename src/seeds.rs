@@ -9,6 +9,9 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use trepan_net::provenance::{ModelData, Role};
 
+/// Where a checkout keeps the seeds' roles, from its root.
+pub const SEEDS_FILE: &str = "experiments/seeds.toml";
+
 /// What a seed is for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -143,7 +146,7 @@ mod tests {
     use trepan_net::provenance::DataRange;
 
     fn roles() -> SeedRoles {
-        SeedRoles::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/seeds.toml"))
+        SeedRoles::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(SEEDS_FILE))
             .expect("experiments/seeds.toml")
     }
 

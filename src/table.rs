@@ -11,7 +11,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, bail, ensure};
 use serde::Deserialize;
-use trepan::seeds::SeedRoles;
+use trepan::seeds::{SEEDS_FILE, SeedRoles};
 use trepan_core::batch::BatchLine;
 use trepan_core::outcome::Outcome;
 use trepan_core::paired::Paired;
@@ -153,7 +153,8 @@ impl Tables {
         let seeds = path
             .parent()
             .unwrap_or(Path::new("."))
-            .join("../experiments/seeds.toml");
+            .join("..")
+            .join(SEEDS_FILE);
         let roles = seeds
             .is_file()
             .then(|| SeedRoles::load(&seeds))

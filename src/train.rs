@@ -4,12 +4,13 @@
 use anyhow::Context;
 use trepan_net::data::Dataset;
 use trepan_net::model::CompletionNetConfig;
-use trepan_net::provenance::{DATA_FILE, DataRange, ModelData, Role};
+use trepan_net::provenance::{DATA_FILE, ModelData, Role};
 use trepan_net::train::{Backend, Progress, TrainConfig, train};
 
 use crate::cli::BackendChoice;
 
 use crate::cli::TrainArgs;
+use crate::dataset::dataset_range;
 
 /// Runs the command.
 pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
@@ -119,33 +120,4 @@ fn record_data(args: &TrainArgs) -> anyhow::Result<()> {
     }
     record.write(&args.out)?;
     Ok(())
-}
-
-/// The scenario, seed and trials a dataset's frames came from, from its `annotations.json`
-/// (`trepan dataset` writes them under `info`); `None` for a dataset without them.
-pub fn dataset_range(dir: &std::path::Path) -> anyhow::Result<Option<DataRange>> {
-    let path = dir.join("annotations.json");
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("cannot read {}", path.display()))?;
-    let coco: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
-    let info = &coco["info"];
-    let trials = info["trials"].as_array().and_then(|t| match t.as_slice() {
-        [a, b] => Some([a.as_u64()?, b.as_u64()?]),
-        _ => None,
-    });
-    Ok(
-        match (
-            info["scenario"].as_str(),
-            info["scenario_seed"].as_u64(),
-            trials,
-        ) {
-            (Some(scenario), Some(seed), Some(trials)) => Some(DataRange {
-                scenario: scenario.to_string(),
-                seed,
-                trials,
-            }),
-            _ => None,
-        },
-    )
 }

@@ -216,8 +216,9 @@ impl Trial {
 
     /// Draws the specimen of `seed` ([`Streams`]) and builds the scene, the band and the loop.
     pub fn new(scenario: &SimScenario, seed: u64) -> Result<Self, TrialError> {
-        let specimen = SpecimenParams::draw(scenario, &Streams::of(scenario, seed));
-        Self::with_specimen(scenario, seed, specimen)
+        let streams = Streams::of(scenario, seed);
+        let specimen = SpecimenParams::draw(scenario, &streams);
+        Self::with_streams(scenario, streams, specimen)
     }
 
     /// Builds a trial around a given egg.
@@ -233,6 +234,15 @@ impl Trial {
     pub fn with_specimen(
         scenario: &SimScenario,
         seed: u64,
+        params: SpecimenParams,
+    ) -> Result<Self, TrialError> {
+        Self::with_streams(scenario, Streams::of(scenario, seed), params)
+    }
+
+    /// Builds a trial around `params`, its other draws from `streams`.
+    fn with_streams(
+        scenario: &SimScenario,
+        streams: Streams,
         params: SpecimenParams,
     ) -> Result<Self, TrialError> {
         let sim = &scenario.sim;
@@ -354,7 +364,6 @@ impl Trial {
         );
         let substep_s = period_s / substeps as f64;
         // A stream of its own, so that the sensor changes nothing else in the trial.
-        let streams = Streams::of(scenario, seed);
         let sensor_seed = streams.rng(Purpose::SensorNoise).random();
         platform.attach_force_sensor(ForceSensor::new(
             SensorSpec::of(fs),

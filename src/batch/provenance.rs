@@ -8,6 +8,8 @@ use anyhow::Context;
 use serde_json::{Value, json};
 use trepan_net::provenance::{DATA_FILE, ModelData, Overlap};
 
+use trepan::seeds::{SEEDS_FILE, SeedRole, SeedRoles};
+
 use super::store::Identity;
 
 /// A network batch's trials against its model's data.
@@ -111,9 +113,6 @@ pub fn record(
     Ok(seen)
 }
 
-/// Where a batch run in a checkout finds the seeds' roles.
-const SEEDS_FILE: &str = "experiments/seeds.toml";
-
 /// A line for the terminal when the batch's seed is the test seed or a legacy one
 /// (`experiments/seeds.toml` of the working directory, where there is one).
 pub fn seed_role_note(seed: u64) -> anyhow::Result<Option<String>> {
@@ -121,13 +120,13 @@ pub fn seed_role_note(seed: u64) -> anyhow::Result<Option<String>> {
     if !path.is_file() {
         return Ok(None);
     }
-    let roles = trepan::seeds::SeedRoles::load(path)?;
+    let roles = SeedRoles::load(path)?;
     Ok(match roles.role(seed) {
-        Some(trepan::seeds::SeedRole::Test) => Some(format!(
+        Some(SeedRole::Test) => Some(format!(
             "note: seed {seed} is the test seed ({SEEDS_FILE}): read it once per frozen release \
              of the models and methods, and tune nothing on what it shows"
         )),
-        Some(trepan::seeds::SeedRole::Legacy) => Some(format!(
+        Some(SeedRole::Legacy) => Some(format!(
             "note: seed {seed} is a legacy seed ({SEEDS_FILE}): the shipped models and settings \
              were made on it, so its results are not out-of-sample"
         )),
